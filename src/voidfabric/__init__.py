@@ -1,0 +1,68 @@
+"""voidfabric: DEM of undrained cyclic simple shear and the particle-void fabric of 2D packings.
+
+The public API is small and stable:
+
+* :func:`describe` -- particle-void descriptors (e_d, theta_d, e_L, E_d, A_d, ...)
+  of a periodic packing, from arrays or a :class:`Snapshot`;
+* :class:`Snapshot` -- one packing state (cell, positions, radii, ...);
+* :func:`read_snapshot` / :func:`write_snapshot` -- snapshot files;
+* :func:`run` / :func:`load_run` -- run the cyclic simple shear test and read its records.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from typing import Any
+
+from .errors import ConfigError, DataError, RunStoreError, VoidfabricError
+from .snapshot import Snapshot
+
+__all__ = [
+    "__version__",
+    "ConfigError",
+    "DataError",
+    "RunStoreError",
+    "Snapshot",
+    "VoidfabricError",
+    "describe",
+    "load_run",
+    "read_snapshot",
+    "run",
+    "write_snapshot",
+]
+
+
+def describe(*args: Any, **kwargs: Any) -> Any:
+    """Particle-void descriptors of a packing; see :func:`voidfabric.fabric.describe`."""
+    from .fabric import describe as _describe
+
+    return _describe(*args, **kwargs)
+
+
+def read_snapshot(*args: Any, **kwargs: Any) -> Snapshot:
+    """Read a snapshot file; see :func:`voidfabric.io.read_snapshot`."""
+    from .io import read_snapshot as _read
+
+    return _read(*args, **kwargs)
+
+
+def write_snapshot(*args: Any, **kwargs: Any) -> None:
+    """Write a snapshot file; see :func:`voidfabric.io.write_snapshot`."""
+    from .io import write_snapshot as _write
+
+    return _write(*args, **kwargs)
+
+
+def run(*args: Any, **kwargs: Any) -> Any:
+    """Run an undrained cyclic simple shear test; see :func:`voidfabric.protocols.run_test`."""
+    from .protocols import run_test
+
+    return run_test(*args, **kwargs)
+
+
+def load_run(*args: Any, **kwargs: Any) -> Any:
+    """Open a run folder; see :func:`voidfabric.store.load_run`."""
+    from .store import load_run as _load
+
+    return _load(*args, **kwargs)

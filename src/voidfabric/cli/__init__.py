@@ -1,0 +1,91 @@
+"""The ``voidfabric`` command line: one entry point, subcommands.
+
+Each subcommand lives in its own module of this package and is imported only
+when it is invoked, so that ``voidfabric --help`` stays fast. User errors
+(:class:`voidfabric.errors.VoidfabricError`) print one line and exit with
+status 2; click's own usage errors also exit with 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+
+import click
+
+from .. import __version__
+from ..errors import VoidfabricError
+
+# command name -> (module, attribute, one-line help)
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "describe": ("voidfabric.cli.describe", "describe", "Particle-void descriptors of a packing."),
+    "plot-cells": ("voidfabric.cli.describe", "plot_cells", "Draw the tessellated packing."),
+    "plot-rtheta": ("voidfabric.cli.describe", "plot_rtheta", "Draw r(theta) of one cell."),
+    "run": ("voidfabric.cli.runcmd", "run", "Run an undrained cyclic simple shear test."),
+    "resume": ("voidfabric.cli.runcmd", "resume", "Continue a stopped or killed run."),
+    "export-vtk": ("voidfabric.cli.runcmd", "export_vtk", "Export a run's snapshots for ParaView."),
+    "report": ("voidfabric.cli.reportcmd", "report", "Events, fits, figures and report of a run."),
+    "compare": ("voidfabric.cli.reportcmd", "compare", "Multi-run figures and a table."),
+    "sweep": ("voidfabric.cli.sweepcmd", "sweep", "Run many cases on Dask (default: the nine)."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        names = []
+        for name, (mod, _attr, _help) in COMMANDS.items():
+            if importlib.util.find_spec(mod) is not None:
+                names.append(name)
+        return names
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in COMMANDS:
+            return None
+        mod, attr, _help = COMMANDS[cmd_name]
+        try:
+            module = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name == mod:
+                return None
+            raise
+        return getattr(module, attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][2]) for name in self.list_commands(ctx)]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="voidfabric")
+def cli() -> None:
+    """voidfabric: DEM of undrained cyclic simple shear and particle-void fabric analysis."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; return the exit status (0 ok, 2 user error, 130 interrupted)."""
+    try:
+        cli.main(args=argv, prog_name="voidfabric", standalone_mode=False)
+    except VoidfabricError as exc:
+        click.echo(f"voidfabric: error: {exc}", err=True)
+        return 2
+    except click.exceptions.Abort:
+        click.echo("voidfabric: interrupted", err=True)
+        return 130
+    except click.ClickException as exc:
+        exc.show()
+        return 2
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except FileNotFoundError as exc:
+        click.echo(f"voidfabric: error: {exc.filename}: no such file", err=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

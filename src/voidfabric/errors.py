@@ -1,0 +1,25 @@
+"""The package's own exception hierarchy.
+
+User errors (a bad configuration value, a malformed data file, an impossible
+parameter) raise a subclass of :class:`VoidfabricError` whose message is one line
+naming what is wrong and where. The command line prints that line and exits
+with status 2; anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class VoidfabricError(Exception):
+    """Base class of every user-facing error of voidfabric."""
+
+
+class ConfigError(VoidfabricError):
+    """A configuration value or combination of values is invalid."""
+
+
+class DataError(VoidfabricError):
+    """Input data (a file, arrays, a run folder) is malformed or inconsistent."""
+
+
+class RunStoreError(DataError):
+    """A run folder is missing, corrupt or truncated."""
