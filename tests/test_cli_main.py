@@ -15,7 +15,14 @@ def test_version(capsys):
 def test_help_lists_commands(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "Commands" in out
+    assert "Usage: voidfabric" in out
+    import click
+
+    from voidfabric.cli import cli
+
+    available = cli.list_commands(click.Context(cli))
+    for name in available:
+        assert name in out
 
 
 def test_unknown_command_is_usage_error(capsys):
