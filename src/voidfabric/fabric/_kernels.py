@@ -1,0 +1,380 @@
+"""Numba kernels of the fast route: per-particle clipping of power half-planes, and the exact
+closed-form descriptors of the resulting polygons.
+
+All lengths are in the units of the inputs (m in the package). No Python objects are touched
+in the loops; outputs go into preallocated flat arrays (vertices with offsets).
+
+Power half-plane. For particle i at P_i (radius R_i) and an image Q of particle j (radius R_j),
+with d = Q - P_i and y = x - P_i, the condition |x-P_i|^2 - R_i^2 <= |x-Q|^2 - R_j^2 reads
+
+    y . d <= c,   c = (|d|^2 + R_i^2 - R_j^2) / 2,
+
+a half-plane whose boundary lies at signed distance p = c / |d| from P_i.
+
+Certified stopping radius. With R_max the largest radius, every candidate at distance |d| >= D
+has p >= f(D) = (D^2 + R_i^2 - R_max^2) / (2 D), and f increases with D because
+R_i^2 - R_max^2 <= 0. A half-plane can only cut the current polygon if p < rho, rho the largest
+vertex distance from P_i. Candidates are gathered by Chebyshev rings of cell-list bins (ring K
+done means every other image lies farther than K w_min, w_min the smaller bin width) and clipped
+nearest first; the loop stops as soon as f(min(next candidate distance, K w_min)) >= rho, i.e.
+for D >= rho + sqrt(rho^2 + R_max^2 - R_i^2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# error codes written into err[0]
+OK = 0
+ERR_CENTRE_OUTSIDE = 1  # err[1] = i, err[2] = j
+ERR_CAND_BUFFER = 2  # candidate buffer too small
+ERR_POLY_BUFFER = 3  # polygon work buffer too small
+ERR_OPEN_CELL = 4  # polygon still has an edge of the starting box (should not happen)
+ERR_RINGS = 5  # too many rings without certification (should not happen)
+
+
+@njit(cache=True)
+def _clip(n, px, py, pj, p0, p1, qx, qy, qj, q0, q1, dx, dy, c, eps, lj, l0, l1):
+    """Clip polygon p (n vertices, CCW, edge k = vertex k -> k+1 labelled pj/p0/p1[k]) by the
+    half-plane y.d <= c; write the result into q and return its vertex count (0: empty).
+    Vertices within eps of the line count as on it (no duplicate vertices are created)."""
+    m = 0
+    cap = qx.shape[0]
+    for k in range(n):
+        kn = k + 1
+        if kn == n:
+            kn = 0
+        sa = px[k] * dx + py[k] * dy - c
+        sb = px[kn] * dx + py[kn] * dy - c
+        a_in = sa <= eps
+        b_in = sb <= eps
+        if a_in:
+            if m >= cap:
+                return -1
+            qx[m] = px[k]
+            qy[m] = py[k]
+            if b_in:
+                qj[m] = pj[k]
+                q0[m] = p0[k]
+                q1[m] = p1[k]
+                m += 1
+            elif sa >= -eps:
+                # A on the line, B out: the boundary leaves A along the new line
+                qj[m] = lj
+                q0[m] = l0
+                q1[m] = l1
+                m += 1
+            else:
+                qj[m] = pj[k]
+                q0[m] = p0[k]
+                q1[m] = p1[k]
+                m += 1
+                if m >= cap:
+                    return -1
+                t = sa / (sa - sb)
+                qx[m] = px[k] + t * (px[kn] - px[k])
+                qy[m] = py[k] + t * (py[kn] - py[k])
+                qj[m] = lj
+                q0[m] = l0
+                q1[m] = l1
+                m += 1
+        elif b_in and sb < -eps:
+            # A out, B strictly in: re-enter at the intersection, then the old edge
+            if m >= cap:
+                return -1
+            t = sa / (sa - sb)
+            qx[m] = px[k] + t * (px[kn] - px[k])
+            qy[m] = py[k] + t * (py[kn] - py[k])
+            qj[m] = pj[k]
+            q0[m] = p0[k]
+            q1[m] = p1[k]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _merge(n, px, py, pj, p0, p1, tol):
+    """Drop zero-length edges in place: vertex k merged into k+1 when |v_k - v_k+1| <= tol."""
+    changed = True
+    while changed and n > 2:
+        changed = False
+        for k in range(n):
+            kn = k + 1
+            if kn == n:
+                kn = 0
+            ex = px[kn] - px[k]
+            ey = py[kn] - py[k]
+            if ex * ex + ey * ey <= tol * tol:
+                for q in range(k, n - 1):
+                    px[q] = px[q + 1]
+                    py[q] = py[q + 1]
+                    pj[q] = pj[q + 1]
+                    p0[q] = p0[q + 1]
+                    p1[q] = p1[q + 1]
+                n -= 1
+                changed = True
+                break
+    return n
+
+
+@njit(cache=True)
+def _bound(dist, ri2, rmax2):
+    """Lower bound of the power-bisector distance p over candidates at distance >= dist."""
+    if dist <= 0.0:
+        return -np.inf
+    return (dist * dist + ri2 - rmax2) / (2.0 * dist)
+
+
+@njit(cache=True)
+def _gather_ring(r, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj, cw0, cw1, m):
+    """Append the images in Chebyshev ring r of bins around (bx, by) to the candidate buffer.
+    Returns the new count, or -1 when the buffer is full."""
+    cap = cd2.shape[0]
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    for oy in range(-r, r + 1):
+        gy = by + oy
+        wy = gy // nby
+        iy = gy - wy * nby
+        edge_y = oy == -r or oy == r
+        for ox in range(-r, r + 1):
+            if not edge_y and ox != -r and ox != r:
+                continue
+            gx = bx + ox
+            wx = gx // nbx
+            ix = gx - wx * nbx
+            sx = wx * hr[0, 0] + wy * hr[0, 1]
+            sy = wx * hr[1, 0] + wy * hr[1, 1]
+            b = iy * nbx + ix
+            for q in range(bin_start[b], bin_start[b + 1]):
+                j = bin_items[q]
+                if j == i and wx == 0 and wy == 0:
+                    continue
+                if m >= cap:
+                    return -1
+                ddx = pos[j, 0] + sx - xi
+                ddy = pos[j, 1] + sy - yi
+                cd2[m] = ddx * ddx + ddy * ddy
+                cj[m] = j
+                cw0[m] = wx
+                cw1[m] = wy
+                m += 1
+    return m
+
+
+@njit(cache=True)
+def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_items, pbin,
+                      rmax, wmin, box, rtol, first_rings, cand_cap, poly_cap,
+                      out_xy, out_nb, out_sh, offsets, err):
+    """Power cells of all particles (see the module docstring).
+
+    pos (N,2): positions wrapped into the reduced cell hr; kshift (N,2): integer k_i with
+    pos_i = x_i - hr k_i, x_i the position in the user's cell; umat: hr = H umat.
+    Outputs: out_xy (cap,2) vertices relative to the particle centre (CCW), out_nb (cap,) the
+    particle across edge k -> k+1, out_sh (cap,2) its image shift in the user's cell basis,
+    offsets (N+1,). Returns the total vertex count (may exceed cap: then nothing past cap was
+    written and the caller retries with a larger buffer). err[0] != 0 flags a failure.
+    """
+    n = pos.shape[0]
+    cap = out_xy.shape[0]
+    rmax2 = rmax * rmax
+    px = np.empty(poly_cap)
+    py = np.empty(poly_cap)
+    pj = np.empty(poly_cap, dtype=np.int64)
+    p0 = np.empty(poly_cap, dtype=np.int64)
+    p1 = np.empty(poly_cap, dtype=np.int64)
+    qx = np.empty(poly_cap)
+    qy = np.empty(poly_cap)
+    qj = np.empty(poly_cap, dtype=np.int64)
+    q0 = np.empty(poly_cap, dtype=np.int64)
+    q1 = np.empty(poly_cap, dtype=np.int64)
+    cd2 = np.empty(cand_cap)
+    cj = np.empty(cand_cap, dtype=np.int64)
+    cw0 = np.empty(cand_cap, dtype=np.int64)
+    cw1 = np.empty(cand_cap, dtype=np.int64)
+    order = np.empty(cand_cap, dtype=np.int64)
+    total = 0
+    max_rings = 4 * (nbx + nby) + 64
+    for i in range(n):
+        offsets[i] = total
+        ri2 = radii[i] * radii[i]
+        bx = pbin[i, 0]
+        by = pbin[i, 1]
+        # starting box (half size box), CCW, labels -1
+        px[0] = -box
+        py[0] = -box
+        px[1] = box
+        py[1] = -box
+        px[2] = box
+        py[2] = box
+        px[3] = -box
+        py[3] = box
+        for k in range(4):
+            pj[k] = -1
+            p0[k] = 0
+            p1[k] = 0
+        nv = 4
+        rho = box * np.sqrt(2.0)
+        done = False
+        r_lo = 0
+        r_hi = first_rings
+        while not done:
+            if r_lo > max_rings:
+                err[0] = ERR_RINGS
+                err[1] = i
+                return total
+            m = 0
+            for r in range(r_lo, r_hi + 1):
+                m = _gather_ring(r, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
+                                 cd2, cj, cw0, cw1, m)
+                if m < 0:
+                    err[0] = ERR_CAND_BUFFER
+                    err[1] = i
+                    return total
+            # insertion sort of the batch by distance
+            for a in range(m):
+                order[a] = a
+            for a in range(1, m):
+                key = order[a]
+                kd = cd2[key]
+                b = a - 1
+                while b >= 0 and cd2[order[b]] > kd:
+                    order[b + 1] = order[b]
+                    b -= 1
+                order[b + 1] = key
+            dk = r_hi * wmin  # every image not gathered yet lies farther than this
+            for a in range(m):
+                q = order[a]
+                d2 = cd2[q]
+                dist = np.sqrt(d2)
+                dlow = dist if dist < dk else dk
+                if _bound(dlow, ri2, rmax2) >= rho * (1.0 + 1e-12):
+                    done = True
+                    break
+                j = cj[q]
+                c2 = d2 + ri2 - radii[j] * radii[j]
+                if c2 < 0.0:
+                    err[0] = ERR_CENTRE_OUTSIDE
+                    err[1] = i
+                    err[2] = j
+                    return total
+                c = 0.5 * c2
+                wx = cw0[q]
+                wy = cw1[q]
+                ddx = pos[j, 0] + wx * hr[0, 0] + wy * hr[0, 1] - pos[i, 0]
+                ddy = pos[j, 1] + wx * hr[1, 0] + wy * hr[1, 1] - pos[i, 1]
+                eps = rtol * rho * dist
+                # quick test: does the line cut the polygon at all?
+                cuts = False
+                for k in range(nv):
+                    if px[k] * ddx + py[k] * ddy - c > eps:
+                        cuts = True
+                        break
+                if not cuts:
+                    continue
+                # image shift in the reduced basis relative to the reduced-wrapped positions,
+                # then in the user's basis relative to the user-wrapped positions
+                s0 = wx - kshift[j, 0] + kshift[i, 0]
+                s1 = wy - kshift[j, 1] + kshift[i, 1]
+                l0 = umat[0, 0] * s0 + umat[0, 1] * s1
+                l1 = umat[1, 0] * s0 + umat[1, 1] * s1
+                nv = _clip(nv, px, py, pj, p0, p1, qx, qy, qj, q0, q1, ddx, ddy, c, eps,
+                           j, l0, l1)
+                if nv < 0:
+                    err[0] = ERR_POLY_BUFFER
+                    err[1] = i
+                    return total
+                px, qx = qx, px
+                py, qy = qy, py
+                pj, qj = qj, pj
+                p0, q0 = q0, p0
+                p1, q1 = q1, p1
+                if nv < 3:
+                    err[0] = ERR_CENTRE_OUTSIDE
+                    err[1] = i
+                    err[2] = j
+                    return total
+                rho = 0.0
+                for k in range(nv):
+                    rr = px[k] * px[k] + py[k] * py[k]
+                    if rr > rho:
+                        rho = rr
+                rho = np.sqrt(rho)
+            if not done:
+                if _bound(dk, ri2, rmax2) >= rho * (1.0 + 1e-12):
+                    done = True
+                else:
+                    r_lo = r_hi + 1
+                    r_hi = r_lo
+        nv = _merge(nv, px, py, pj, p0, p1, rtol * rho)
+        for k in range(nv):
+            if pj[k] < 0:
+                err[0] = ERR_OPEN_CELL
+                err[1] = i
+                return total
+        if total + nv <= cap:
+            for k in range(nv):
+                out_xy[total + k, 0] = px[k]
+                out_xy[total + k, 1] = py[k]
+                out_nb[total + k] = pj[k]
+                out_sh[total + k, 0] = p0[k]
+                out_sh[total + k, 1] = p1[k]
+        total += nv
+    offsets[n] = total
+    return total
+
+
+@njit(cache=True)
+def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
+    """Exact S0, S2 and the cell area of every polygon (vertices ``loc`` relative to the particle
+    centre, CCW; flat with ``offsets``).
+
+    An edge from V1 to V2 at distance p from the centre, with outward normal n = (cos phi,
+    sin phi), length L and subtended angle dth = u2 - u1, contributes to
+    S2 = closed-integral of R_c^2 e^{2 i theta} d theta:
+        p^2 e^{2 i phi} [2u - tan u - 2i ln cos u]_{u1}^{u2}
+      = e^{2 i phi} (2 p^2 dth - p L + 2i p^2 ln(|V2| / |V1|)),
+    using tan u = t / p (t the coordinate along the edge) and cos u = p / |V|; and p L to S0
+    (= 2 A_cell). pmin receives the smallest edge distance p of each polygon.
+    Units: area (length^2), S0 and S2 (length^2).
+    """
+    n = offsets.shape[0] - 1
+    for i in range(n):
+        o0 = offsets[i]
+        o1 = offsets[i + 1]
+        sr = 0.0
+        si = 0.0
+        a0 = 0.0
+        pm = np.inf
+        for k in range(o0, o1):
+            kn = k + 1
+            if kn == o1:
+                kn = o0
+            x1 = loc[k, 0]
+            y1 = loc[k, 1]
+            x2 = loc[kn, 0]
+            y2 = loc[kn, 1]
+            ex = x2 - x1
+            ey = y2 - y1
+            el = np.sqrt(ex * ex + ey * ey)
+            nx = ey / el
+            ny = -ex / el
+            p = x1 * nx + y1 * ny
+            if p < pm:
+                pm = p
+            dth = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
+            r1 = np.sqrt(x1 * x1 + y1 * y1)
+            r2 = np.sqrt(x2 * x2 + y2 * y2)
+            re = 2.0 * p * p * dth - p * el
+            im = 2.0 * p * p * np.log(r2 / r1)
+            c2 = nx * nx - ny * ny
+            sn2 = 2.0 * nx * ny
+            sr += c2 * re - sn2 * im
+            si += c2 * im + sn2 * re
+            a0 += 0.5 * p * el
+        area[i] = a0
+        s0[i] = 2.0 * a0
+        s2re[i] = sr
+        s2im[i] = si
+        pmin[i] = pm

@@ -1,0 +1,348 @@
+"""Periodic radical (power, Laguerre) tessellation of disks in a parallelogram cell.
+
+The cell of particle i is {x : |x - P_i|^2 - R_i^2 <= |x - P_j|^2 - R_j^2 for every j, periodic
+images included} (METHOD.md section 3). Two independent routes:
+
+* ``method="fast"`` (default): a numba kernel clipping a starting polygon by the power
+  half-planes of the neighbours found with a cell list over the periodic images, nearest first,
+  with a certified stopping radius (see :mod:`voidfabric.fabric._kernels`). Cost O(N).
+* ``method="qhull"``: the reference. scipy's qhull convex hull of the lifted points
+  (x, y, x^2 + y^2 - R^2), particles and enough periodic ghost images, lower hull = regular
+  triangulation; each cell is the fan of power centres around its particle. Cost O(N log N).
+
+Both reduce the lattice basis first (:func:`voidfabric.fabric.lattice.reduce_basis`), so any
+equivalent cell H U gives the same cells, and merge vertices closer than ``rtol`` times the cell
+size (co-circular points of perfect lattices give no duplicate vertices or zero-length edges).
+Lengths are in the units of the input (m in the package).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DataError
+from ..snapshot import Snapshot
+from . import _kernels as K
+from .lattice import cell_widths, reduce_basis
+
+__all__ = ["Tessellation", "tessellate", "as_snapshot"]
+
+RTOL = 1e-10  # relative tolerance: vertices on a clip line, merged vertices
+
+
+@dataclass(frozen=True)
+class Tessellation:
+    """The power cells of a periodic packing (all lengths in m, areas in m^2).
+
+    Attributes
+    ----------
+    positions : (N, 2) centres wrapped into ``cell`` (input order).
+    radii : (N,) radii.
+    cell : (2, 2) the cell matrix H as given (columns = lattice vectors).
+    areas : (N,) cell areas.
+    offsets : (N+1,) polygon of i = ``vertices[offsets[i]:offsets[i+1]]``.
+    vertices : (V, 2) absolute vertex coordinates, CCW around each particle's own centre.
+    neighbors : (V,) the particle across edge k (vertex k -> k+1 of its polygon).
+    shifts : (V, 2) integer image of that neighbour: it sits at ``positions[j] + cell @ shift``.
+    method : "fast" or "qhull".
+    """
+
+    positions: np.ndarray
+    radii: np.ndarray
+    cell: np.ndarray
+    areas: np.ndarray
+    offsets: np.ndarray
+    vertices: np.ndarray
+    neighbors: np.ndarray
+    shifts: np.ndarray
+    method: str
+    local: np.ndarray = field(repr=False)  # (V, 2) vertices relative to their particle centre
+
+    @property
+    def n(self) -> int:
+        """Number of particles."""
+        return int(self.positions.shape[0])
+
+    def polygon(self, i: int) -> np.ndarray:
+        """Vertices (k, 2) of the cell of particle ``i``, absolute (m), CCW."""
+        return self.vertices[self.offsets[i]:self.offsets[i + 1]]
+
+    def local_polygon(self, i: int) -> np.ndarray:
+        """Vertices (k, 2) of the cell of particle ``i`` relative to its centre (m), CCW."""
+        return self.local[self.offsets[i]:self.offsets[i + 1]]
+
+    def edges(self, i: int) -> list[tuple[int, tuple[int, int]]]:
+        """(neighbour, image shift) across each edge of cell ``i``, in polygon order."""
+        sl = slice(self.offsets[i], self.offsets[i + 1])
+        return [(int(j), (int(s[0]), int(s[1])))
+                for j, s in zip(self.neighbors[sl], self.shifts[sl], strict=True)]
+
+
+def as_snapshot(positions, radii=None, cell=None, source: str = "describe") -> Snapshot:
+    """Validated :class:`Snapshot` from a Snapshot or from arrays (positions (N,2) m, radii (N,)
+    m, cell (2,2) m)."""
+    if isinstance(positions, Snapshot):
+        if radii is not None or cell is not None:
+            raise DataError(f"{source}: give either a Snapshot or positions, radii and cell")
+        return positions
+    if radii is None or cell is None:
+        raise DataError(f"{source}: positions, radii and cell are all required")
+    return Snapshot(cell, positions, radii, source=source)
+
+
+def tessellate(positions, radii=None, cell=None, method: str = "fast") -> Tessellation:
+    """Periodic radical tessellation of a packing.
+
+    Parameters
+    ----------
+    positions : (N, 2) array of centres (m), or a :class:`~voidfabric.snapshot.Snapshot`
+        (then ``radii`` and ``cell`` are omitted).
+    radii : (N,) radii (m).
+    cell : (2, 2) cell matrix H, columns = lattice vectors (m), det H > 0.
+    method : "fast" (numba kernel, default) or "qhull" (scipy reference).
+
+    Raises
+    ------
+    DataError
+        Invalid arrays, or a particle whose centre lies outside its own power cell (it sits
+        inside a larger disk j: |P_i - P_j|^2 < R_j^2 - R_i^2); the message names the particle.
+    """
+    snap = as_snapshot(positions, radii, cell, source="tessellate")
+    return _tessellate_snapshot(snap, method)
+
+
+def _tessellate_snapshot(snap: Snapshot, method: str) -> Tessellation:
+    x = np.ascontiguousarray(snap.positions, dtype=float)
+    r = np.ascontiguousarray(snap.radii, dtype=float)
+    h = np.array(snap.cell, dtype=float)
+    if method == "fast":
+        local, nb, sh, off = _fast(x, r, h, snap.source)
+    elif method == "qhull":
+        local, nb, sh, off = _qhull(x, r, h, snap.source)
+    else:
+        raise DataError(f"{snap.source}: unknown tessellation method {method!r}"
+                        " (expected 'fast' or 'qhull')")
+    owner = np.repeat(np.arange(x.shape[0]), np.diff(off))
+    verts = local + x[owner]
+    areas = _shoelace(local, off)
+    return Tessellation(positions=x, radii=r, cell=h, areas=areas, offsets=off, vertices=verts,
+                        neighbors=nb, shifts=sh, method=method, local=local)
+
+
+def _shoelace(local: np.ndarray, off: np.ndarray) -> np.ndarray:
+    nxt = np.arange(local.shape[0]) + 1
+    nxt[off[1:] - 1] = off[:-1]
+    cr = local[:, 0] * local[nxt, 1] - local[:, 1] * local[nxt, 0]
+    return 0.5 * np.add.reduceat(cr, off[:-1]) if local.shape[0] else np.zeros(0)
+
+
+def _outside_error(source: str, i: int, j: int, x, r, shift=None) -> DataError:
+    return DataError(
+        f"{source}: particle {i} has its centre outside its own power cell: it lies inside the"
+        f" larger disk of particle {j} (|P_i - P_j|^2 < R_j^2 - R_i^2 with R_i = {r[i]:.6g},"
+        f" R_j = {r[j]:.6g}), so r(theta) is undefined")
+
+
+def _reduced_frame(x: np.ndarray, h: np.ndarray):
+    """Reduced cell, U, positions wrapped into it and their integer offsets k (x' = x - Hr k)."""
+    hr, u = reduce_basis(h)
+    s = np.linalg.solve(hr, x.T).T
+    k = np.floor(s)
+    s = s - k
+    s[s >= 1.0] = 0.0  # a value just below an integer can round up
+    return hr, u, s, s @ hr.T, k.astype(np.int64)
+
+
+# ----------------------------------------------------------------------------- fast route
+
+def _fast(x, r, h, source):
+    n = x.shape[0]
+    hr, u, s, pos, kshift = _reduced_frame(x, h)
+    wa, wb = cell_widths(hr)
+    det = abs(float(np.linalg.det(hr)))
+    # bins of about one particle each; the first batch (rings 0..2) then reaches 2 w, more than
+    # the stopping radius of a dense packing
+    target = np.sqrt(det / n)
+    nbx = max(1, int(wa / target))
+    nby = max(1, int(wb / target))
+    ib = np.minimum((s[:, 0] * nbx).astype(np.int64), nbx - 1)
+    jb = np.minimum((s[:, 1] * nby).astype(np.int64), nby - 1)
+    code = jb * nbx + ib
+    items = np.argsort(code, kind="stable").astype(np.int64)
+    bin_start = np.searchsorted(code[items], np.arange(nbx * nby + 1)).astype(np.int64)
+    pbin = np.column_stack([ib, jb]).astype(np.int64)
+    wmin = min(wa / nbx, wb / nby)
+    box = float(np.hypot(*hr[:, 0]) + np.hypot(*hr[:, 1]))
+    rmax = float(r.max())
+    cap = 8 * n + 64
+    cand_cap = 512
+    poly_cap = 128
+    for _ in range(20):
+        out_xy = np.empty((cap, 2))
+        out_nb = np.empty(cap, dtype=np.int64)
+        out_sh = np.empty((cap, 2), dtype=np.int64)
+        off = np.empty(n + 1, dtype=np.int64)
+        err = np.zeros(3, dtype=np.int64)
+        total = K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, bin_start, items, pbin,
+                                    rmax, wmin, box, RTOL, 2, cand_cap, poly_cap,
+                                    out_xy, out_nb, out_sh, off, err)
+        if err[0] == K.ERR_CENTRE_OUTSIDE:
+            raise _outside_error(source, int(err[1]), int(err[2]), x, r)
+        if err[0] == K.ERR_CAND_BUFFER:
+            cand_cap *= 4
+            continue
+        if err[0] == K.ERR_POLY_BUFFER:
+            poly_cap *= 4
+            continue
+        if err[0] != K.OK:  # pragma: no cover - a bug, not a user error
+            raise RuntimeError(f"fast tessellation failed (code {err[0]}, particle {err[1]})")
+        if total > cap:
+            cap = int(total)
+            continue
+        return out_xy[:total].copy(), out_nb[:total].copy(), out_sh[:total].copy(), off
+    raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover
+
+
+# ---------------------------------------------------------------------------- qhull route
+
+def _qhull(x, r, h, source):
+    from scipy.spatial import ConvexHull
+
+    n = x.shape[0]
+    hr, u, s, _, kshift = _reduced_frame(x, h)
+    wa, wb = cell_widths(hr)
+    det = abs(float(np.linalg.det(hr)))
+    rmax = float(r.max())
+    margin = 3.0 * np.sqrt(det / n) + 2.0 * rmax
+    centre = hr @ np.array([0.5, 0.5])
+    for _ in range(30):
+        gs, gi, gn = lifted_ghosts(s, hr, margin / wa, margin / wb)
+        xy = gs @ hr.T - centre
+        scale = np.sqrt(det / n)
+        xy_s = xy / scale
+        w = (r[gi] / scale) ** 2
+        pts = np.column_stack([xy_s, (xy_s**2).sum(axis=1) - w])
+        hull = ConvexHull(pts, qhull_options="Qt Qbb Qc")
+        lower = hull.equations[:, 2] < -1e-12
+        tri = hull.simplices[lower]
+        out = _fans(tri, xy, r[gi], n)
+        if out[0] is None:
+            i = out[1]
+            d2 = ((xy - xy[i]) ** 2).sum(axis=1) + r[i] ** 2 - r[gi] ** 2
+            d2[i] = np.inf
+            raise _outside_error(source, i, int(gi[int(np.argmin(d2))]), x, r)
+        local, nbg, off = out
+        rho = np.sqrt(np.maximum.reduceat((local**2).sum(axis=1), off[:-1]))
+        need = rho + np.sqrt(rho**2 + rmax**2 - r**2)
+        if need.max() > margin:
+            margin = 1.25 * need.max()
+            continue
+        nb = gi[nbg]
+        owner = np.repeat(np.arange(n), np.diff(off))
+        # reduced shift n' relative to the reduced-wrapped positions -> the user's basis
+        s_red = gn[nbg] - kshift[nb] + kshift[owner]
+        sh = s_red @ u.T
+        # validation: an edge whose power bisector passes on the far side of the centre
+        d = xy[nbg] - xy[owner]
+        c2 = (d**2).sum(axis=1) + r[owner] ** 2 - r[nb] ** 2
+        if np.any(c2 < 0):
+            e = int(np.argmax(c2 < 0))
+            raise _outside_error(source, int(owner[e]), int(nb[e]), x, r)
+        return local, nb.astype(np.int64), sh.astype(np.int64), off
+    raise RuntimeError("qhull tessellation: ghost margin did not converge")  # pragma: no cover
+
+
+def lifted_ghosts(s: np.ndarray, hr: np.ndarray, fa: float, fb: float):
+    """Fractional coordinates of the particles (first, unshifted) and of all their images with
+    fractional coordinates in [-fa, 1 + fa] x [-fb, 1 + fb]; with the particle index and the
+    integer image shift of each point."""
+    n = s.shape[0]
+    ma = int(np.ceil(fa)) + 1
+    mb = int(np.ceil(fb)) + 1
+    pts = [s]
+    idx = [np.arange(n)]
+    shf = [np.zeros((n, 2), dtype=np.int64)]
+    for a in range(-ma, ma + 1):
+        for b in range(-mb, mb + 1):
+            if a == 0 and b == 0:
+                continue
+            t = s + np.array([a, b])
+            keep = (t[:, 0] >= -fa) & (t[:, 0] <= 1 + fa) & (t[:, 1] >= -fb) & (t[:, 1] <= 1 + fb)
+            if np.any(keep):
+                pts.append(t[keep])
+                idx.append(np.nonzero(keep)[0])
+                shf.append(np.tile(np.array([a, b], dtype=np.int64), (int(keep.sum()), 1)))
+    return np.concatenate(pts), np.concatenate(idx), np.concatenate(shf)
+
+
+def _fans(tri: np.ndarray, xy: np.ndarray, w_r: np.ndarray, n: int):
+    """Cells of points 0..n-1 from the triangles of the regular triangulation: CCW fan walk.
+
+    Returns (local vertices, ghost index of the neighbour across each edge, offsets), or
+    (None, i, None) when particle i is not a vertex of the triangulation.
+    """
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    tri = tri.copy()
+    flip = cross < 0
+    tri[flip, 1], tri[flip, 2] = tri[flip, 2].copy(), tri[flip, 1].copy()
+    # power centre: 2 (P_b - P_a).c = (|P_b|^2 - w_b) - (|P_a|^2 - w_a), likewise for c
+    lift = (xy**2).sum(axis=1) - w_r**2
+    pa, pb, pc = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    m = np.stack([2 * (pb - pa), 2 * (pc - pa)], axis=1)  # (T, 2, 2)
+    rhs = np.stack([lift[tri[:, 1]] - lift[tri[:, 0]], lift[tri[:, 2]] - lift[tri[:, 0]]], axis=1)
+    cen = np.linalg.solve(m, rhs[..., None])[..., 0]
+    # for each triangle and each corner i (in CCW order i, u, v): key (i, u) -> (triangle, v)
+    nxt: dict[tuple[int, int], tuple[int, int]] = {}
+    first: dict[int, int] = {}
+    for t, (p, q, s_) in enumerate(tri.tolist()):
+        for i, u_, v_ in ((p, q, s_), (q, s_, p), (s_, p, q)):
+            if i < n:
+                nxt[(i, u_)] = (t, v_)
+                first.setdefault(i, u_)
+    locs = []
+    nbs = []
+    off = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        if i not in first:
+            return (None, i, None)
+        u0 = first[i]
+        u_ = u0
+        vs = []
+        ls = []
+        for _ in range(10_000):
+            t, v_ = nxt[(i, u_)]
+            vs.append(cen[t] - xy[i])
+            ls.append(v_)
+            u_ = v_
+            if u_ == u0:
+                break
+        else:  # pragma: no cover
+            raise RuntimeError(f"qhull tessellation: open fan around particle {i}")
+        vs_a = np.array(vs)
+        ls_a = np.array(ls, dtype=np.int64)
+        rho = np.sqrt((vs_a**2).sum(axis=1).max())
+        vs_a, ls_a = _merge_close(vs_a, ls_a, RTOL * rho)
+        locs.append(vs_a)
+        nbs.append(ls_a)
+        off[i + 1] = off[i] + len(ls_a)
+    return np.concatenate(locs), np.concatenate(nbs), off
+
+
+def _merge_close(v: np.ndarray, lab: np.ndarray, tol: float):
+    """Drop zero-length edges (vertex k merged into k+1 when closer than tol)."""
+    v = list(v)
+    lab = list(lab)
+    changed = True
+    while changed and len(v) > 2:
+        changed = False
+        for k in range(len(v)):
+            kn = (k + 1) % len(v)
+            if np.hypot(*(v[kn] - v[k])) <= tol:
+                del v[k]
+                del lab[k]
+                changed = True
+                break
+    return np.array(v), np.array(lab, dtype=np.int64)

@@ -1,0 +1,87 @@
+"""Small generators of test packings (SI units: radii 0.15-0.45 mm)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+RMIN = 0.15e-3
+RMAX = 0.45e-3
+
+
+def sheared_cell(side: float, gamma: float) -> np.ndarray:
+    """Cell matrix of a square of side ``side`` (m) sheared by gamma = H_xy / H_yy."""
+    return np.array([[side, gamma * side], [0.0, side]])
+
+
+def min_image(d: np.ndarray, cell: np.ndarray) -> np.ndarray:
+    """Shortest periodic image of displacement vectors d (..., 2), brute force over +-3 cells
+    of the reduced basis (enough for the cells used here)."""
+    from voidfabric.fabric.lattice import reduce_basis
+
+    hr, _ = reduce_basis(cell)
+    s = np.linalg.solve(hr, d.reshape(-1, 2).T).T
+    s -= np.rint(s)
+    base = s @ hr.T
+    best = base.copy()
+    bestd = (base**2).sum(axis=1)
+    for a in range(-2, 3):
+        for b in range(-2, 3):
+            v = base + hr @ np.array([a, b])
+            dd = (v**2).sum(axis=1)
+            m = dd < bestd
+            best[m] = v[m]
+            bestd[m] = dd[m]
+    return best.reshape(d.shape)
+
+
+def rsa_packing(rng: np.random.Generator, n: int, cell: np.ndarray,
+                overlap: float = 0.0, tries: int = 20000):
+    """Random sequential addition of n disks with radii uniform in [RMIN, RMAX] (m) into the
+    periodic ``cell``; pairs may overlap by up to ``overlap`` times the smaller radius.
+    The radii are scaled down if the cell is too small to hold them. Returns (positions, radii).
+    """
+    area = abs(np.linalg.det(cell))
+    radii = np.sort(rng.uniform(RMIN, RMAX, n))[::-1]
+    phi = np.pi * (radii**2).sum() / area
+    if phi > 0.5:
+        radii *= np.sqrt(0.5 / phi)
+    pos = np.empty((0, 2))
+    placed = []
+    for r in radii:
+        for _ in range(tries):
+            p = cell @ rng.random(2)
+            if pos.shape[0] == 0:
+                break
+            d = np.sqrt((min_image(pos - p, cell) ** 2).sum(axis=1))
+            rr = np.array(placed)
+            if np.all(d >= rr + r - overlap * np.minimum(rr, r)):
+                break
+        else:
+            raise RuntimeError("RSA packing: could not place a disk")
+        pos = np.vstack([pos, p])
+        placed.append(r)
+    perm = rng.permutation(n)
+    return pos[perm], np.array(placed)[perm]
+
+
+def square_lattice(m: int, a: float):
+    """m x m square lattice of spacing a (m): positions, cell."""
+    g = (np.arange(m) + 0.25) * a
+    pos = np.array([[x, y] for x in g for y in g])
+    return pos, np.eye(2) * (m * a)
+
+
+def rect_lattice(mx: int, my: int, a: float, b: float):
+    """mx x my rectangular lattice of spacings a (x) and b (y) (m): positions, cell."""
+    pos = np.array([[(i + 0.3) * a, (j + 0.6) * b] for i in range(mx) for j in range(my)])
+    return pos, np.diag([mx * a, my * b])
+
+
+def hex_lattice(m: int, a: float):
+    """Hexagonal lattice, 2m x m points of spacing a (m) in a rectangular cell: positions, cell."""
+    pos = []
+    h = a * np.sqrt(3) / 2
+    for j in range(2 * m):
+        for i in range(m):
+            pos.append([(i + 0.5 * (j % 2) + 0.1) * a, (j + 0.2) * h])
+    return np.array(pos), np.diag([m * a, 2 * m * h])
