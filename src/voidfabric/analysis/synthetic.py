@@ -1,0 +1,200 @@
+"""Synthetic run records with known answers, for tests, demonstrations and figure checks.
+
+:func:`synthetic_run` builds a series with the run-store columns (SI units) that looks like an
+undrained cyclic simple shear test: a few pre-liquefaction half cycles of shrinking vertical
+effective stress, then flow / hardening half cycles whose flow strain gamma_0, hardening strain
+gamma_d, jamming state (A_d, E_d on a known hardening state line) and |A_d| at unloading are
+chosen in advance and returned as the truth. Within a flow / hardening half cycle Z, A_d and E_d
+are linear in gamma around the jamming point, so that linear interpolation between records
+recovers the truth exactly when Z is noiseless.
+
+E_d is built as E_0 - k |A_d| + c (Z - 2): records with Z >= 2 lie on or above the line and
+records with Z < 2 below it, so the HSL classifier is exact on noiseless data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["SyntheticRun", "synthetic_run"]
+
+
+@dataclass
+class SyntheticRun:
+    """A synthetic run: ``series``, ``events`` (store-style dicts), ``config`` and the truth."""
+
+    series: pd.DataFrame
+    events: list[dict[str, Any]]
+    config: dict[str, Any]
+    truth: dict[str, Any]
+    snapshots: list = field(default_factory=list)
+    status: dict[str, Any] = field(default_factory=lambda: {"state": "finished", "reason": "test"})
+
+
+def synthetic_run(
+    *,
+    n_pre_half: int = 5,
+    n_post_half: int = 8,
+    records_per_half: int = 60,
+    tau_cyc: float = 25e3,
+    E_0: float = 0.32,
+    k: float = 0.12,
+    c_z: float = 0.01,
+    flow_fit: tuple[tuple[float, float], tuple[float, float]] = ((0.01, 0.30), (0.005, 0.20)),
+    z_noise: float = 0.0,
+    seed: int = 0,
+    liquefy: bool = True,
+    truncate_at: int | None = None,
+) -> SyntheticRun:
+    """Build a synthetic run (see the module docstring).
+
+    ``flow_fit`` gives (intercept, slope) of gamma_0 = c0 + c1 |A_d at unloading| for unloading
+    at +tau_cyc (first pair) and at -tau_cyc (second). ``tau_cyc`` in Pa. ``z_noise`` is the
+    standard deviation of Gaussian noise added to Z (the truth is then only approximate).
+    ``liquefy=False`` gives only pre-liquefaction half cycles (sigma'_v stays above 5 kPa);
+    ``truncate_at`` cuts the series after that many rows (a run still going).
+    """
+    rng = np.random.default_rng(seed)
+    rows: list[dict[str, float]] = []
+    events: list[dict[str, Any]] = []
+    truth_half: list[dict[str, float]] = []
+    jams: list[dict[str, float]] = []
+    dt = 0.01
+    state = {"t": 0.0, "step": 0, "rev": 0, "liq": False}
+
+    def add(g: float, tau: float, syy: float, z: float, ed: float, ad: float, d: int) -> None:
+        state["t"] += dt
+        state["step"] += 100
+        r = state["rev"]
+        rows.append({
+            "t": state["t"], "step": state["step"], "phase": "shear", "gamma": g, "tau": tau,
+            "sigma_xx": syy * 1.05, "sigma_yy": syy, "p": syy * 1.025, "Z": z,
+            "Z_no_rattlers": max(z, 0.0) * 1.1, "E_d": ed, "A_d": ad,
+            "Theta_d": (math.pi / 4 if ad >= 0 else 3 * math.pi / 4), "void_ratio": 0.2,
+            "inertial_number": 1e-4, "unbalanced_force": 0.01, "cycle": 1 + r // 2,
+            "post_cycle": 0, "half_cycle": r, "direction": d, "liquefied": state["liq"],
+        })
+
+    def reversal(g: float, tau: float, syy: float) -> None:
+        state["rev"] += 1
+        events.append({"kind": "reversal", "record": len(rows) - 1, "step": state["step"],
+                       "t": state["t"], "gamma": g, "tau": tau, "sigma_yy": syy,
+                       "cycle": 1 + (state["rev"] - 1) // 2, "post_cycle": 0})
+
+    n = records_per_half
+    # first loading 0 -> +tau_cyc and the pre-liquefaction half cycles
+    amp = 0.002
+    n_pre = n_pre_half if liquefy else n_pre_half + n_post_half
+    syy_end = 5e3
+    total_pre = (n_pre + 1) * n
+    i_rec = 0
+    sign = 1
+    g = 0.0
+    for h in range(n_pre + 1):
+        g_from = g
+        g_to = sign * amp * (1 + 0.3 * h)
+        for i in range(1, n + 1):
+            u = i / n
+            gg = g_from + (g_to - g_from) * u
+            i_rec += 1
+            syy = 100e3 + (syy_end - 100e3) * i_rec / total_pre
+            tau = tau_cyc * sign * (2 * u - 1) if h > 0 else tau_cyc * u
+            ad = 0.05 * sign * u
+            add(gg, tau, syy, 4.0 - 0.5 * i_rec / total_pre, 0.30 + 0.01 * u, ad, sign)
+        g = g_to
+        reversal(g, sign * tau_cyc, rows[-1]["sigma_yy"])
+        sign = -sign
+    if not liquefy:
+        return _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=False,
+                       E_0=E_0, k=k)
+    # flow / hardening half cycles; half cycle 0 is the one in which liquefaction happens
+    a_unl = [float(rng.uniform(0.15, 0.45)) for _ in range(n_post_half + 2)]
+    liq_row: int | None = None
+    for h in range(n_post_half + 1):
+        s_unl = -sign  # sign of tau at this half cycle's unloading point
+        if h == 0:
+            a0 = 0.05
+        else:
+            a0 = a_unl[h]
+        c0, c1 = flow_fit[0] if s_unl > 0 else flow_fit[1]
+        g0 = c0 + c1 * a0 if h > 0 else 0.03
+        gd = 0.3 * g0 + 0.002
+        U = g0 + gd
+        A_start = s_unl * a0
+        A_end = sign * a_unl[h + 1]  # the next unloading is at tau of sign ``sign``
+        g_unl = g
+        syy0 = rows[-1]["sigma_yy"]
+        for i in range(1, n + 1):
+            u = U * i / n
+            gg = g_unl + sign * u
+            if u <= g0 / 2:
+                z = 3.0 - 2.5 * u / (g0 / 2)
+            else:
+                z = min(0.5 + 1.5 * (u - g0 / 2) / (g0 / 2), 3.5)
+            ad = A_start + (A_end - A_start) * u / U
+            ed = E_0 - k * abs(ad) + c_z * (z - 2.0)
+            if u < 0.1 * g0:
+                tau = s_unl * tau_cyc * (1 - u / (0.1 * g0))
+                syy = max(syy0 * (1 - u / (0.1 * g0)), 100.0)
+            elif u < g0:
+                tau, syy = 0.0, 100.0
+            else:
+                x = (u - g0) / gd
+                tau, syy = sign * tau_cyc * x * x, 100.0 + 1.5 * tau_cyc * x * x
+            if not state["liq"] and syy < 500.0:
+                state["liq"] = True
+                liq_row = len(rows)
+            zz = z + (rng.normal(0.0, z_noise) if z_noise > 0 else 0.0)
+            add(gg, tau, syy, zz, ed, ad, sign)
+        if h == 0:
+            events.append({"kind": "initial_liquefaction", "record": liq_row,
+                           "step": rows[liq_row]["step"], "t": rows[liq_row]["t"],
+                           "gamma": rows[liq_row]["gamma"], "tau": rows[liq_row]["tau"],
+                           "sigma_yy": rows[liq_row]["sigma_yy"], "cycle": rows[liq_row]["cycle"],
+                           "post_cycle": 0})
+        aj = A_start + (A_end - A_start) * g0 / U
+        jams.append({"half_cycle": h, "gamma": g_unl + sign * g0, "A_d": aj,
+                     "E_d": E_0 - k * abs(aj)})
+        if h > 0:
+            truth_half.append({"half_cycle": h, "sign": s_unl, "gamma_0": g0, "gamma_d": gd,
+                               "A_d_at_unloading": rows_at_unloading(rows, events)})
+        g = g_unl + sign * U
+        reversal(g, sign * tau_cyc, rows[-1]["sigma_yy"])
+        sign = -sign
+    return _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=True,
+                   E_0=E_0, k=k, liq_row=liq_row, flow_fit=flow_fit)
+
+
+def rows_at_unloading(rows: list[dict], events: list[dict]) -> float:
+    """A_d of the record of the latest reversal event (the current unloading point)."""
+    last = [e for e in events if e["kind"] == "reversal"][-1]
+    return float(rows[last["record"]]["A_d"])
+
+
+def _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, *, liquefied, E_0, k,
+            liq_row=None, flow_fit=None) -> SyntheticRun:
+    series = pd.DataFrame(rows)
+    if liq_row is not None:
+        lq = series["liquefied"].to_numpy()
+        pc = np.zeros(len(series), dtype=int)
+        revs = [e["record"] for e in events if e["kind"] == "reversal" and e["record"] >= liq_row]
+        for h, r in enumerate(revs, start=1):
+            pc[r:] = (h + 1) // 2
+        series["post_cycle"] = np.where(lq, pc, -1)
+    else:
+        series["post_cycle"] = -1
+    if truncate_at is not None:
+        series = series.iloc[:truncate_at].reset_index(drop=True)
+        events = [e for e in events if e["record"] is not None and e["record"] < truncate_at]
+    config = {"tau_cyc": tau_cyc, "csr": tau_cyc / 100e3, "sample": "synthetic",
+              "sigma_v0": 100e3, "n_particles": 0}
+    truth = {"E_0": E_0, "k": k, "half_cycles": truth_half, "jamming": jams,
+             "liquefied": liquefied, "liquefaction_row": liq_row, "flow_fit": flow_fit}
+    status = {"state": "finished" if truncate_at is None else "running",
+              "reason": "synthetic"}
+    return SyntheticRun(series=series, events=events, config=config, truth=truth, status=status)
