@@ -1,0 +1,191 @@
+"""Snapshot files: the project's formats and those of other DEM codes.
+
+``read_snapshot(path, format=None, cell=None, **opts)`` reads one packing state;
+``write_snapshot(snapshot, path, format=None)`` writes one; ``iter_snapshots`` walks every
+frame of a multi-frame file (LAMMPS dumps). Formats (exact layouts in the modules' docstrings):
+
+========  ==========================  =====================================  =======
+name      extensions                  module                                 writes
+========  ==========================  =====================================  =======
+json      .json                       :mod:`voidfabric.io.jsonfmt`           yes
+text      .txt .dat .csv              :mod:`voidfabric.io.text`              yes
+npz       .npz                        :mod:`voidfabric.io.npz`               yes
+lammps    .dump .lammpstrj            :mod:`voidfabric.io.lammps`            no
+yade      (sniffed from .txt etc.)    :mod:`voidfabric.io.yade`              no
+========  ==========================  =====================================  =======
+
+With ``format=None`` the format comes from the extension, and for ``.txt``/``.dat``/``.csv``
+or unknown extensions from the content: a zip archive is npz, a leading ``{`` json, a first
+line ``ITEM: TIMESTEP`` lammps; a table with Yade's ``#format x_y_z_r`` or ``# hSize`` header,
+or whose first data row has 4 or more values without a ``# columns`` line, is yade; any other
+table is text. Every reader error is a :class:`voidfabric.errors.DataError` naming the file
+and, for text formats, the line. ParaView export: :func:`voidfabric.io.vtk.write_vtk`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from ..errors import DataError
+from ..snapshot import Snapshot
+from ._common import PathLike, check_file
+from .jsonfmt import read_json, write_json
+from .lammps import iter_lammps, read_lammps
+from .npz import read_npz, write_npz
+from .text import read_text, split_row, write_text
+from .yade import read_yade
+
+__all__ = ["FORMATS", "WRITABLE", "detect_format", "iter_snapshots", "read_snapshot",
+           "write_snapshot"]
+
+FORMATS: tuple[str, ...] = ("json", "text", "npz", "lammps", "yade")
+WRITABLE: tuple[str, ...] = ("json", "text", "npz")
+
+_ALIASES = {"json": "json", "text": "text", "txt": "text", "dat": "text", "csv": "text",
+            "npz": "npz", "lammps": "lammps", "dump": "lammps", "lammpstrj": "lammps",
+            "yade": "yade"}
+_EXT = {".json": "json", ".npz": "npz", ".dump": "lammps", ".lammpstrj": "lammps"}
+_TEXT_EXT = (".txt", ".dat", ".csv", ".tsv", ".text", ".xyzr")
+_READERS = {"json": read_json, "text": read_text, "npz": read_npz, "lammps": read_lammps,
+            "yade": read_yade}
+
+
+def _normalise(format: str, path: PathLike) -> str:
+    name = _ALIASES.get(str(format).strip().lower())
+    if name is None:
+        raise DataError(f"{path}: unknown format {format!r}; known formats: "
+                        f"{', '.join(FORMATS)}")
+    return name
+
+
+def _sniff(path: PathLike) -> str | None:
+    """Guess a format from the first bytes of a file (None if nothing fits)."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    if head.startswith(b"PK\x03\x04"):
+        return "npz"
+    try:
+        text = head.decode("utf-8", errors="strict")
+    except UnicodeDecodeError:
+        text = head.decode("utf-8", errors="replace")
+    stripped = text.lstrip()
+    if stripped.startswith("{"):
+        return "json"
+    lines = [ln.strip() for ln in text.splitlines()]
+    lines = [ln for ln in lines if ln]
+    if lines and lines[0] == "ITEM: TIMESTEP":
+        return "lammps"
+    has_columns = False
+    for ln in lines:
+        if ln.startswith("#"):
+            low = ln[1:].strip().lower()
+            if low.startswith("format x_y_z_r") or low.startswith("hsize"):
+                return "yade"
+            if low.startswith("columns"):
+                has_columns = True
+            continue
+        toks = split_row(ln)
+        numeric = all(_is_number(t) for t in toks)
+        if not numeric:
+            return "text" if not any(_is_number(t) for t in toks) else None
+        if len(toks) >= 4 and not has_columns:
+            return "yade"
+        return "text"
+    return "text" if any(ln.startswith("#") for ln in lines) else None
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def detect_format(path: PathLike, format: str | None = None) -> str:
+    """The canonical format name of ``path`` (see the module docstring for the rules)."""
+    if format is not None:
+        return _normalise(format, path)
+    p = check_file(path)
+    ext = p.suffix.lower()
+    if ext in _EXT:
+        return _EXT[ext]
+    guess = _sniff(p)
+    if guess is None or (ext not in _TEXT_EXT and guess == "text"
+                         and not _looks_like_vf_text(p)):
+        raise DataError(f"{path}: cannot tell the format from its name or content; pass "
+                        f"format= (CLI: --format), one of: {', '.join(FORMATS)}")
+    return guess
+
+
+def _looks_like_vf_text(p: Path) -> bool:
+    with open(p, "rb") as fh:
+        head = fh.read(65536).decode("utf-8", errors="replace").lower()
+    return "# cell" in head or "# columns" in head
+
+
+def read_snapshot(path: PathLike, format: str | None = None, cell: Any = None,
+                  **opts: Any) -> Snapshot:
+    """Read one packing state from ``path``.
+
+    Parameters
+    ----------
+    path:
+        The file.
+    format:
+        One of :data:`FORMATS` (aliases: txt, dat, csv, dump, lammpstrj); ``None`` detects it.
+    cell:
+        Optional cell matrix H (m), 2x2 with the lattice vectors as columns or flat
+        ``[h11, h12, h21, h22]``; replaces the file's cell. Required for a Yade export without
+        a cell header.
+    **opts:
+        Format options: ``frame=`` (lammps; 0 = first, -1 = last).
+
+    Raises
+    ------
+    voidfabric.errors.DataError
+        Missing file, unknown format, or malformed content (the message names file and line).
+    """
+    fmt = detect_format(path, format)
+    check_file(path)
+    return _READERS[fmt](path, cell=cell, **opts)
+
+
+def iter_snapshots(path: PathLike, format: str | None = None, cell: Any = None,
+                   **opts: Any) -> Iterator[Snapshot]:
+    """Yield every frame of ``path`` (several for a LAMMPS dump, one for the other formats)."""
+    fmt = detect_format(path, format)
+    if fmt == "lammps":
+        if opts:
+            raise DataError(f"{path}: unknown option(s) for iterating frames: {sorted(opts)}")
+        yield from iter_lammps(path, cell=cell)
+    else:
+        yield _READERS[fmt](path, cell=cell, **opts)
+
+
+def write_snapshot(snapshot: Snapshot, path: PathLike, format: str | None = None) -> None:
+    """Write ``snapshot`` to ``path`` as json, text or npz (from the extension if None).
+
+    Floats are stored exactly: reading the file back gives equal arrays. The text format
+    keeps particles (and velocities) only, not contacts.
+    """
+    if format is None:
+        ext = Path(path).suffix.lower()
+        fmt = {".json": "json", ".npz": "npz"}.get(ext, "text" if ext in _TEXT_EXT else None)
+        if fmt is None:
+            raise DataError(f"{path}: cannot tell the format to write from the extension "
+                            f"{ext or '(none)'!r}; pass format=, one of: {', '.join(WRITABLE)}")
+    else:
+        fmt = _normalise(format, path)
+    if fmt not in WRITABLE:
+        raise DataError(f"{path}: format {fmt!r} is read-only; writable formats: "
+                        f"{', '.join(WRITABLE)}")
+    if not isinstance(snapshot, Snapshot):
+        raise TypeError(f"write_snapshot needs a Snapshot, got {type(snapshot).__name__}")
+    writer = {"json": write_json, "text": write_text, "npz": write_npz}[fmt]
+    try:
+        writer(snapshot, path)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot write ({exc.strerror or exc})") from None

@@ -1,0 +1,103 @@
+"""NumPy ``.npz`` snapshots.
+
+Arrays (SI units): ``cell`` (2, 2) H with lattice vectors as columns (m), ``positions``
+(N, 2) (m), ``radii`` (N,) (m); optional ``velocities`` (N, 2) (m/s),
+``angular_velocities`` (N,) (rad/s), ``contacts`` (M, 2) int, ``contact_shifts`` (M, 2) int,
+``contact_forces`` (M, 2) (N), ``thickness`` () (m) and ``metadata`` (a 0-d string array
+holding a JSON object). Object arrays are never loaded (``allow_pickle=False``).
+An NPZ archive has no lines; its errors name the file and the array.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from typing import Any
+
+import numpy as np
+
+from ..snapshot import Snapshot
+from ._common import PathLike, check_cell, check_file, located, make_snapshot
+
+__all__ = ["read_npz", "write_npz"]
+
+_ARRAYS = ("velocities", "angular_velocities", "contacts", "contact_shifts", "contact_forces")
+_KNOWN = ("cell", "positions", "radii", *_ARRAYS, "thickness", "metadata")
+
+
+def read_npz(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
+    """Read an NPZ snapshot; ``cell``, when given, replaces the archive's cell."""
+    if opts:
+        raise located(path, None, f"unknown option(s) for the npz format: {sorted(opts)}")
+    check_file(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise located(path, None, f"not a readable NPZ archive (truncated or corrupt?): {exc}"
+                      ) from None
+    except ValueError as exc:
+        raise located(path, None, f"NPZ archive holds an unsupported array: {exc}") from None
+    unknown = sorted(set(arrays) - set(_KNOWN))
+    if unknown:
+        raise located(path, None, f"unknown array {unknown[0]!r}; known: {', '.join(_KNOWN)}")
+    for key in ("positions", "radii") + (("cell",) if cell is None else ()):
+        if key not in arrays:
+            raise located(path, None, f"missing array {key!r} (present: "
+                                      f"{', '.join(sorted(arrays)) or 'none'})")
+    h = check_cell(arrays["cell"] if cell is None else cell, path, None,
+                   origin="array 'cell'" if cell is None else "the cell argument")
+    fields: dict[str, Any] = {}
+    for key in ("positions", "radii", *_ARRAYS):
+        if key not in arrays:
+            continue
+        a = arrays[key]
+        if a.dtype.kind not in "biuf":
+            raise located(path, None, f"array {key!r} has dtype {a.dtype}, expected numbers")
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            idx = tuple(int(b) for b in np.argwhere(~np.isfinite(a))[0])
+            raise located(path, None, f"array {key!r} has a non-finite value at index {idx}")
+        fields[key] = a
+    if "thickness" in arrays:
+        fields["thickness"] = float(arrays["thickness"])
+    meta: dict[str, Any] = {}
+    if "metadata" in arrays:
+        try:
+            meta = json.loads(str(arrays["metadata"]))
+        except ValueError:
+            raise located(path, None, "array 'metadata' is not a JSON object") from None
+        if not isinstance(meta, dict):
+            raise located(path, None, "array 'metadata' is not a JSON object")
+    positions = fields.pop("positions")
+    radii = fields.pop("radii")
+    return make_snapshot(path, h, positions, radii, metadata=meta, **fields)
+
+
+def write_npz(snapshot: Snapshot, path: PathLike, compress: bool = True) -> None:
+    """Write ``snapshot`` as an NPZ archive (compressed by default); exact round trip."""
+    arrays: dict[str, np.ndarray] = {
+        "cell": snapshot.cell, "positions": snapshot.positions, "radii": snapshot.radii,
+    }
+    for key in _ARRAYS:
+        v = getattr(snapshot, key)
+        if v is not None:
+            arrays[key] = v
+    if snapshot.thickness is not None:
+        arrays["thickness"] = np.array(snapshot.thickness)
+    if snapshot.metadata:
+        try:
+            arrays["metadata"] = np.array(json.dumps(snapshot.metadata, allow_nan=False,
+                                                     default=_default))
+        except (TypeError, ValueError) as exc:
+            raise located(path, None, f"metadata cannot be stored: {exc}") from None
+    saver = np.savez_compressed if compress else np.savez
+    with open(path, "wb") as fh:  # an open file: numpy must not append ".npz"
+        saver(fh, **arrays)
+
+
+def _default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
