@@ -1,0 +1,35 @@
+"""Particle-void fabric of periodic 2D packings: the radical tessellation and its exact
+descriptors (METHOD.md section 3).
+
+```python
+from voidfabric.fabric import describe, tessellate, r_theta
+d = describe(positions, radii, cell)        # or describe(snapshot); method="qhull" = reference
+t = tessellate(positions, radii, cell)
+r = r_theta(t, i, theta)                    # R_c(theta) / R_p of particle i
+```
+"""
+
+from __future__ import annotations
+
+from .descriptors import (
+    Description,
+    GammaFit,
+    OrientationHistogram,
+    describe,
+    describe_tessellation,
+    r_theta,
+)
+from .lattice import reduce_basis
+from .tessellation import Tessellation, tessellate
+
+__all__ = [
+    "Description",
+    "GammaFit",
+    "OrientationHistogram",
+    "Tessellation",
+    "describe",
+    "describe_tessellation",
+    "r_theta",
+    "reduce_basis",
+    "tessellate",
+]

@@ -34,68 +34,74 @@ ERR_OPEN_CELL = 4  # polygon still has an edge of the starting box (should not h
 ERR_RINGS = 5  # too many rings without certification (should not happen)
 
 
-@njit(cache=True)
-def _clip(n, px, py, pj, p0, p1, qx, qy, qj, q0, q1, dx, dy, c, eps, lj, l0, l1):
-    """Clip polygon p (n vertices, CCW, edge k = vertex k -> k+1 labelled pj/p0/p1[k]) by the
-    half-plane y.d <= c; write the result into q and return its vertex count (0: empty).
-    Vertices within eps of the line count as on it (no duplicate vertices are created)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _clip(n, vx, vy, lab, a, sv, eps, lj, l0, l1):
+    """Clip polygon ``a`` of the double buffers (n vertices, CCW, edge k = vertex k -> k+1
+    labelled lab[a, k, :] = (neighbour, shift0, shift1)) by the half-plane y.d <= c, given
+    sv[k] = v_k.d - c; write the result into buffer 1 - a and return its vertex count (-1:
+    buffer full). Vertices within eps of the line count as on it, so no duplicate vertices are
+    created."""
+    b = 1 - a
     m = 0
-    cap = qx.shape[0]
+    cap = vx.shape[1]
     for k in range(n):
         kn = k + 1
         if kn == n:
             kn = 0
-        sa = px[k] * dx + py[k] * dy - c
-        sb = px[kn] * dx + py[kn] * dy - c
+        xa = vx[a, k]
+        ya = vy[a, k]
+        xb = vx[a, kn]
+        yb = vy[a, kn]
+        sa = sv[k]
+        sb = sv[kn]
         a_in = sa <= eps
         b_in = sb <= eps
         if a_in:
-            if m >= cap:
+            if m + 2 > cap:
                 return -1
-            qx[m] = px[k]
-            qy[m] = py[k]
+            vx[b, m] = xa
+            vy[b, m] = ya
             if b_in:
-                qj[m] = pj[k]
-                q0[m] = p0[k]
-                q1[m] = p1[k]
+                lab[b, m, 0] = lab[a, k, 0]
+                lab[b, m, 1] = lab[a, k, 1]
+                lab[b, m, 2] = lab[a, k, 2]
                 m += 1
             elif sa >= -eps:
                 # A on the line, B out: the boundary leaves A along the new line
-                qj[m] = lj
-                q0[m] = l0
-                q1[m] = l1
+                lab[b, m, 0] = lj
+                lab[b, m, 1] = l0
+                lab[b, m, 2] = l1
                 m += 1
             else:
-                qj[m] = pj[k]
-                q0[m] = p0[k]
-                q1[m] = p1[k]
+                lab[b, m, 0] = lab[a, k, 0]
+                lab[b, m, 1] = lab[a, k, 1]
+                lab[b, m, 2] = lab[a, k, 2]
                 m += 1
-                if m >= cap:
-                    return -1
                 t = sa / (sa - sb)
-                qx[m] = px[k] + t * (px[kn] - px[k])
-                qy[m] = py[k] + t * (py[kn] - py[k])
-                qj[m] = lj
-                q0[m] = l0
-                q1[m] = l1
+                vx[b, m] = xa + t * (xb - xa)
+                vy[b, m] = ya + t * (yb - ya)
+                lab[b, m, 0] = lj
+                lab[b, m, 1] = l0
+                lab[b, m, 2] = l1
                 m += 1
         elif b_in and sb < -eps:
             # A out, B strictly in: re-enter at the intersection, then the old edge
-            if m >= cap:
+            if m + 1 > cap:
                 return -1
             t = sa / (sa - sb)
-            qx[m] = px[k] + t * (px[kn] - px[k])
-            qy[m] = py[k] + t * (py[kn] - py[k])
-            qj[m] = pj[k]
-            q0[m] = p0[k]
-            q1[m] = p1[k]
+            vx[b, m] = xa + t * (xb - xa)
+            vy[b, m] = ya + t * (yb - ya)
+            lab[b, m, 0] = lab[a, k, 0]
+            lab[b, m, 1] = lab[a, k, 1]
+            lab[b, m, 2] = lab[a, k, 2]
             m += 1
     return m
 
 
-@njit(cache=True)
-def _merge(n, px, py, pj, p0, p1, tol):
-    """Drop zero-length edges in place: vertex k merged into k+1 when |v_k - v_k+1| <= tol."""
+@njit(cache=True, error_model="numpy")
+def _merge(n, vx, vy, lab, a, tol):
+    """Drop zero-length edges of polygon ``a`` in place: vertex k is merged into k+1 (its
+    entry, the edge k -> k+1, removed) when |v_k - v_k+1| <= tol."""
     changed = True
     while changed and n > 2:
         changed = False
@@ -103,22 +109,22 @@ def _merge(n, px, py, pj, p0, p1, tol):
             kn = k + 1
             if kn == n:
                 kn = 0
-            ex = px[kn] - px[k]
-            ey = py[kn] - py[k]
+            ex = vx[a, kn] - vx[a, k]
+            ey = vy[a, kn] - vy[a, k]
             if ex * ex + ey * ey <= tol * tol:
                 for q in range(k, n - 1):
-                    px[q] = px[q + 1]
-                    py[q] = py[q + 1]
-                    pj[q] = pj[q + 1]
-                    p0[q] = p0[q + 1]
-                    p1[q] = p1[q + 1]
+                    vx[a, q] = vx[a, q + 1]
+                    vy[a, q] = vy[a, q + 1]
+                    lab[a, q, 0] = lab[a, q + 1, 0]
+                    lab[a, q, 1] = lab[a, q + 1, 1]
+                    lab[a, q, 2] = lab[a, q + 1, 2]
                 n -= 1
                 changed = True
                 break
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bound(dist, ri2, rmax2):
     """Lower bound of the power-bisector distance p over candidates at distance >= dist."""
     if dist <= 0.0:
@@ -126,7 +132,7 @@ def _bound(dist, ri2, rmax2):
     return (dist * dist + ri2 - rmax2) / (2.0 * dist)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gather_ring(r, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj, cw0, cw1, m):
     """Append the images in Chebyshev ring r of bins around (bx, by) to the candidate buffer.
     Returns the new count, or -1 when the buffer is full."""
@@ -163,32 +169,28 @@ def _gather_ring(r, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj,
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_items, pbin,
                       rmax, wmin, box, rtol, first_rings, cand_cap, poly_cap,
-                      out_xy, out_nb, out_sh, offsets, err):
+                      xorig, out_xy, out_abs, out_nb, out_sh, offsets, areas, err):
     """Power cells of all particles (see the module docstring).
 
     pos (N,2): positions wrapped into the reduced cell hr; kshift (N,2): integer k_i with
     pos_i = x_i - hr k_i, x_i the position in the user's cell; umat: hr = H umat.
-    Outputs: out_xy (cap,2) vertices relative to the particle centre (CCW), out_nb (cap,) the
-    particle across edge k -> k+1, out_sh (cap,2) its image shift in the user's cell basis,
-    offsets (N+1,). Returns the total vertex count (may exceed cap: then nothing past cap was
-    written and the caller retries with a larger buffer). err[0] != 0 flags a failure.
+    xorig (N,2): the positions wrapped into the user's cell. Outputs: out_xy (cap,2) vertices
+    relative to the particle centre (CCW), out_abs (cap,2) the same absolute (xorig + out_xy),
+    out_nb (cap,) the particle across edge k -> k+1, out_sh (cap,2) its image shift in the
+    user's cell basis, offsets (N+1,), areas (N,) the cell areas (shoelace). Returns the total
+    vertex count (may exceed cap: then nothing past cap was written and the caller retries
+    with a larger buffer). err[0] != 0 flags a failure.
     """
     n = pos.shape[0]
     cap = out_xy.shape[0]
     rmax2 = rmax * rmax
-    px = np.empty(poly_cap)
-    py = np.empty(poly_cap)
-    pj = np.empty(poly_cap, dtype=np.int64)
-    p0 = np.empty(poly_cap, dtype=np.int64)
-    p1 = np.empty(poly_cap, dtype=np.int64)
-    qx = np.empty(poly_cap)
-    qy = np.empty(poly_cap)
-    qj = np.empty(poly_cap, dtype=np.int64)
-    q0 = np.empty(poly_cap, dtype=np.int64)
-    q1 = np.empty(poly_cap, dtype=np.int64)
+    vx = np.empty((2, poly_cap))
+    vy = np.empty((2, poly_cap))
+    lab = np.empty((2, poly_cap, 3), dtype=np.int64)
+    sv = np.empty(poly_cap)
     cd2 = np.empty(cand_cap)
     cj = np.empty(cand_cap, dtype=np.int64)
     cw0 = np.empty(cand_cap, dtype=np.int64)
@@ -202,18 +204,19 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
         bx = pbin[i, 0]
         by = pbin[i, 1]
         # starting box (half size box), CCW, labels -1
-        px[0] = -box
-        py[0] = -box
-        px[1] = box
-        py[1] = -box
-        px[2] = box
-        py[2] = box
-        px[3] = -box
-        py[3] = box
+        cur = 0
+        vx[0, 0] = -box
+        vy[0, 0] = -box
+        vx[0, 1] = box
+        vy[0, 1] = -box
+        vx[0, 2] = box
+        vy[0, 2] = box
+        vx[0, 3] = -box
+        vy[0, 3] = box
         for k in range(4):
-            pj[k] = -1
-            p0[k] = 0
-            p1[k] = 0
+            lab[0, k, 0] = -1
+            lab[0, k, 1] = 0
+            lab[0, k, 2] = 0
         nv = 4
         rho = box * np.sqrt(2.0)
         done = False
@@ -266,12 +269,13 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
                 ddy = pos[j, 1] + wx * hr[1, 0] + wy * hr[1, 1] - pos[i, 1]
                 eps = rtol * rho * dist
                 # quick test: does the line cut the polygon at all?
-                cuts = False
+                smax = -np.inf
                 for k in range(nv):
-                    if px[k] * ddx + py[k] * ddy - c > eps:
-                        cuts = True
-                        break
-                if not cuts:
+                    sk = vx[cur, k] * ddx + vy[cur, k] * ddy - c
+                    sv[k] = sk
+                    if sk > smax:
+                        smax = sk
+                if smax <= eps:
                     continue
                 # image shift in the reduced basis relative to the reduced-wrapped positions,
                 # then in the user's basis relative to the user-wrapped positions
@@ -279,17 +283,12 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
                 s1 = wy - kshift[j, 1] + kshift[i, 1]
                 l0 = umat[0, 0] * s0 + umat[0, 1] * s1
                 l1 = umat[1, 0] * s0 + umat[1, 1] * s1
-                nv = _clip(nv, px, py, pj, p0, p1, qx, qy, qj, q0, q1, ddx, ddy, c, eps,
-                           j, l0, l1)
+                nv = _clip(nv, vx, vy, lab, cur, sv, eps, j, l0, l1)
                 if nv < 0:
                     err[0] = ERR_POLY_BUFFER
                     err[1] = i
                     return total
-                px, qx = qx, px
-                py, qy = qy, py
-                pj, qj = qj, pj
-                p0, q0 = q0, p0
-                p1, q1 = q1, p1
+                cur = 1 - cur
                 if nv < 3:
                     err[0] = ERR_CENTRE_OUTSIDE
                     err[1] = i
@@ -297,7 +296,7 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
                     return total
                 rho = 0.0
                 for k in range(nv):
-                    rr = px[k] * px[k] + py[k] * py[k]
+                    rr = vx[cur, k] * vx[cur, k] + vy[cur, k] * vy[cur, k]
                     if rr > rho:
                         rho = rr
                 rho = np.sqrt(rho)
@@ -307,25 +306,34 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
                 else:
                     r_lo = r_hi + 1
                     r_hi = r_lo
-        nv = _merge(nv, px, py, pj, p0, p1, rtol * rho)
+        nv = _merge(nv, vx, vy, lab, cur, rtol * rho)
         for k in range(nv):
-            if pj[k] < 0:
+            if lab[cur, k, 0] < 0:
                 err[0] = ERR_OPEN_CELL
                 err[1] = i
                 return total
+        ar = 0.0
+        for k in range(nv):
+            kn = k + 1
+            if kn == nv:
+                kn = 0
+            ar += vx[cur, k] * vy[cur, kn] - vy[cur, k] * vx[cur, kn]
+        areas[i] = 0.5 * ar
         if total + nv <= cap:
             for k in range(nv):
-                out_xy[total + k, 0] = px[k]
-                out_xy[total + k, 1] = py[k]
-                out_nb[total + k] = pj[k]
-                out_sh[total + k, 0] = p0[k]
-                out_sh[total + k, 1] = p1[k]
+                out_xy[total + k, 0] = vx[cur, k]
+                out_xy[total + k, 1] = vy[cur, k]
+                out_abs[total + k, 0] = xorig[i, 0] + vx[cur, k]
+                out_abs[total + k, 1] = xorig[i, 1] + vy[cur, k]
+                out_nb[total + k] = lab[cur, k, 0]
+                out_sh[total + k, 0] = lab[cur, k, 1]
+                out_sh[total + k, 1] = lab[cur, k, 2]
         total += nv
     offsets[n] = total
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
     """Exact S0, S2 and the cell area of every polygon (vertices ``loc`` relative to the particle
     centre, CCW; flat with ``offsets``).
@@ -347,14 +355,16 @@ def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
         si = 0.0
         a0 = 0.0
         pm = np.inf
+        x1 = loc[o0, 0]
+        y1 = loc[o0, 1]
+        q1 = x1 * x1 + y1 * y1
         for k in range(o0, o1):
             kn = k + 1
             if kn == o1:
                 kn = o0
-            x1 = loc[k, 0]
-            y1 = loc[k, 1]
             x2 = loc[kn, 0]
             y2 = loc[kn, 1]
+            q2 = x2 * x2 + y2 * y2
             ex = x2 - x1
             ey = y2 - y1
             el = np.sqrt(ex * ex + ey * ey)
@@ -364,15 +374,17 @@ def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
             if p < pm:
                 pm = p
             dth = np.arctan2(x1 * y2 - y1 * x2, x1 * x2 + y1 * y2)
-            r1 = np.sqrt(x1 * x1 + y1 * y1)
-            r2 = np.sqrt(x2 * x2 + y2 * y2)
-            re = 2.0 * p * p * dth - p * el
-            im = 2.0 * p * p * np.log(r2 / r1)
+            pp = p * p
+            re = 2.0 * pp * dth - p * el
+            im = pp * np.log(q2 / q1)  # 2 p^2 ln(|V2| / |V1|)
             c2 = nx * nx - ny * ny
             sn2 = 2.0 * nx * ny
             sr += c2 * re - sn2 * im
             si += c2 * im + sn2 * re
             a0 += 0.5 * p * el
+            x1 = x2
+            y1 = y2
+            q1 = q2
         area[i] = a0
         s0[i] = 2.0 * a0
         s2re[i] = sr

@@ -118,15 +118,15 @@ def _tessellate_snapshot(snap: Snapshot, method: str) -> Tessellation:
     r = np.ascontiguousarray(snap.radii, dtype=float)
     h = np.array(snap.cell, dtype=float)
     if method == "fast":
-        local, nb, sh, off = _fast(x, r, h, snap.source)
+        local, verts, nb, sh, off, areas = _fast(x, r, h, snap.source)
     elif method == "qhull":
         local, nb, sh, off = _qhull(x, r, h, snap.source)
+        owner = np.repeat(np.arange(x.shape[0]), np.diff(off))
+        verts = local + x[owner]
+        areas = _shoelace(local, off)
     else:
         raise DataError(f"{snap.source}: unknown tessellation method {method!r}"
                         " (expected 'fast' or 'qhull')")
-    owner = np.repeat(np.arange(x.shape[0]), np.diff(off))
-    verts = local + x[owner]
-    areas = _shoelace(local, off)
     return Tessellation(positions=x, radii=r, cell=h, areas=areas, offsets=off, vertices=verts,
                         neighbors=nb, shifts=sh, method=method, local=local)
 
@@ -162,9 +162,9 @@ def _fast(x, r, h, source):
     hr, u, s, pos, kshift = _reduced_frame(x, h)
     wa, wb = cell_widths(hr)
     det = abs(float(np.linalg.det(hr)))
-    # bins of about one particle each; the first batch (rings 0..2) then reaches 2 w, more than
-    # the stopping radius of a dense packing
-    target = np.sqrt(det / n)
+    # bins of about 0.64 particle each; the first batch (rings 0..2) then reaches 2 w, about the
+    # stopping radius of a dense packing (timed best on 4,000-16,000 disks)
+    target = 0.8 * np.sqrt(det / n)
     nbx = max(1, int(wa / target))
     nby = max(1, int(wb / target))
     ib = np.minimum((s[:, 0] * nbx).astype(np.int64), nbx - 1)
@@ -181,13 +181,15 @@ def _fast(x, r, h, source):
     poly_cap = 128
     for _ in range(20):
         out_xy = np.empty((cap, 2))
+        out_abs = np.empty((cap, 2))
         out_nb = np.empty(cap, dtype=np.int64)
         out_sh = np.empty((cap, 2), dtype=np.int64)
         off = np.empty(n + 1, dtype=np.int64)
+        areas = np.empty(n)
         err = np.zeros(3, dtype=np.int64)
         total = K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, bin_start, items, pbin,
                                     rmax, wmin, box, RTOL, 2, cand_cap, poly_cap,
-                                    out_xy, out_nb, out_sh, off, err)
+                                    x, out_xy, out_abs, out_nb, out_sh, off, areas, err)
         if err[0] == K.ERR_CENTRE_OUTSIDE:
             raise _outside_error(source, int(err[1]), int(err[2]), x, r)
         if err[0] == K.ERR_CAND_BUFFER:
@@ -201,7 +203,7 @@ def _fast(x, r, h, source):
         if total > cap:
             cap = int(total)
             continue
-        return out_xy[:total].copy(), out_nb[:total].copy(), out_sh[:total].copy(), off
+        return out_xy[:total], out_abs[:total], out_nb[:total], out_sh[:total], off, areas
     raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover
 
 
