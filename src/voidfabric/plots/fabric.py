@@ -1,0 +1,414 @@
+"""Figures of the particle-void fabric of one packing (METHOD.md section 5).
+
+Pure functions: data in, :class:`matplotlib.figure.Figure` out. They never touch pyplot's
+global state (the figures are built on the Agg canvas), so they are safe in scripts, tests
+and servers. Lengths are shown in m, mm or um, whichever reads best; angles in degrees.
+
+* :func:`plot_cells` -- the tessellated packing: disks, their power cells coloured by e_d (or
+  e_L), the periodic cell outline, and per particle a bar of the particle's diameter along
+  theta_d whose width grows with e_d.
+* :func:`plot_rtheta` -- r(theta) = R_c(theta)/R_p of one cell, exact, against its
+  second-harmonic approximation r^2 ~ (A_r/pi) [1 + e_d cos 2(theta - theta_d)].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.axes import Axes
+from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Polygon
+from matplotlib.ticker import MaxNLocator
+
+from ..errors import ConfigError
+
+__all__ = ["plot_cells", "plot_rtheta", "length_unit"]
+
+_STYLE = {
+    "font.size": 9.0,
+    "axes.labelsize": 9.0,
+    "axes.titlesize": 9.5,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "legend.fontsize": 8.0,
+    "axes.linewidth": 0.8,
+    "xtick.direction": "out",
+    "ytick.direction": "out",
+    "savefig.dpi": 300,
+    "savefig.bbox": "tight",
+    "mathtext.fontset": "dejavusans",
+}
+
+_DISK_FACE = "#e8e8e8"
+_DISK_EDGE = "#4d4d4d"
+_BAR = "#b2182b"
+
+
+def length_unit(length: float) -> tuple[float, str]:
+    """(factor, label) to show a length scale ``length`` (m): x_shown = x / factor."""
+    for factor, label in ((1.0, "m"), (1e-3, "mm"), (1e-6, r"$\mu$m")):
+        if length >= 0.5 * factor:
+            return factor, label
+    return 1e-9, "nm"
+
+
+def _as_description(obj: Any) -> Any:
+    """A Description from a Description or a Tessellation (descriptors computed from it)."""
+    if hasattr(obj, "tessellation") and hasattr(obj, "e_d"):
+        return obj
+    if hasattr(obj, "offsets") and hasattr(obj, "vertices"):
+        from ..fabric import describe_tessellation
+
+        return describe_tessellation(obj)
+    raise TypeError(f"expected a fabric Description or Tessellation, got {type(obj).__name__}")
+
+
+def _new_figure(figsize: tuple[float, float]) -> Figure:
+    return Figure(figsize=figsize, layout="constrained")
+
+
+def _styled(func: Any) -> Any:
+    """Run a plotting function inside the house style (fonts, line widths)."""
+    import functools
+
+    import matplotlib as mpl
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Figure:
+        with mpl.rc_context(_STYLE):
+            return func(*args, **kwargs)
+
+    return wrapper
+
+
+def _image_shifts(frac: np.ndarray) -> list[tuple[int, int]]:
+    """Lattice shifts n for which the fractional box of ``frac`` (k, 2) + n meets [0, 1]^2."""
+    lo, hi = frac.min(axis=0), frac.max(axis=0)
+    r0 = range(math.ceil(-hi[0] - 1e-12), math.floor(1.0 - lo[0] + 1e-12) + 1)
+    r1 = range(math.ceil(-hi[1] - 1e-12), math.floor(1.0 - lo[1] + 1e-12) + 1)
+    return [(a, b) for a in r0 for b in r1]
+
+
+@_styled
+def plot_cells(
+    description_or_tessellation: Any,
+    ax: Axes | None = None,
+    *,
+    color_by: str | None = "e_d",
+    periodic: str = "clip",
+    show_particles: bool = True,
+    show_orientation: bool = True,
+    linewidth_range: tuple[float, float] = (0.4, 3.2),
+    e_d_ref: float | None = None,
+    cmap: str = "viridis",
+    title: str | None = None,
+    colorbar: bool = True,
+) -> Figure:
+    """Draw a tessellated periodic packing.
+
+    Parameters
+    ----------
+    description_or_tessellation:
+        A :class:`voidfabric.fabric.Description` (or a ``Tessellation``, whose descriptors are
+        then computed).
+    ax:
+        Axes to draw into; a new figure is made when None.
+    color_by:
+        ``"e_d"`` (cell shape factor), ``"e_L"`` (local void ratio) or None (plain cells).
+    periodic:
+        ``"clip"``: every cell and disk with its periodic images, clipped to the cell, so the
+        cell is tiled exactly once; ``"images"``: the cells around their own centres drawn in
+        full, with their images outside the cell faded.
+    show_particles, show_orientation:
+        Draw the disks; draw the theta_d bars (particles with undefined theta_d get none).
+    linewidth_range:
+        Bar width (points) at e_d = 0 and at e_d = ``e_d_ref`` (default: the largest e_d).
+    cmap, title, colorbar:
+        Colour map of the cells; a title (default: N, e, E_d, A_d, Theta_d); whether to add a
+        colour bar.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if periodic not in ("clip", "images"):
+        raise ConfigError(f"periodic={periodic!r}: expected 'clip' or 'images'")
+    if color_by not in ("e_d", "e_L", None, "none"):
+        raise ConfigError(f"color_by={color_by!r}: expected 'e_d', 'e_L' or None")
+    color_by = None if color_by == "none" else color_by
+    d = _as_description(description_or_tessellation)
+    t = d.tessellation
+    h = np.asarray(t.cell, dtype=float)
+    corners = np.array([[0.0, 0.0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
+    extent = float(np.ptp(corners, axis=0).max())
+    factor, unit = length_unit(extent)
+    hs = h / factor
+    corners_s = corners / factor
+
+    if ax is None:
+        w = np.ptp(corners_s[:, 0])
+        hgt = np.ptp(corners_s[:, 1])
+        aspect = float(np.clip(hgt / w, 0.3, 3.0))
+        width = 5.6
+        fig = _new_figure((width + (0.9 if colorbar and color_by else 0.0), width * aspect + 0.9))
+        ax = fig.add_subplot()
+        own_figure = True
+    else:
+        fig = ax.figure
+        own_figure = False
+
+    values = {"e_d": d.e_d, "e_L": d.e_L}.get(color_by) if color_by else None
+    inv = np.linalg.inv(hs)
+    polys: list[np.ndarray] = []
+    poly_vals: list[float] = []
+    poly_primary: list[bool] = []
+    centres: list[np.ndarray] = []
+    disk_r: list[float] = []
+    disk_primary: list[bool] = []
+    bars: list[np.ndarray] = []
+    bar_w: list[float] = []
+    bar_primary: list[bool] = []
+    ed = np.asarray(d.e_d, dtype=float)
+    finite_ed = ed[np.isfinite(ed)]
+    ref = e_d_ref if e_d_ref is not None else (float(finite_ed.max()) if finite_ed.size else 1.0)
+    ref = ref if ref > 0 else 1.0
+    w0, w1 = linewidth_range
+    for i in range(t.n):
+        poly = t.polygon(i) / factor
+        x = t.positions[i] / factor
+        r = float(t.radii[i]) / factor
+        frac = poly @ inv.T
+        shifts = _image_shifts(frac) if periodic == "clip" else [
+            (a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+        th = float(d.theta_d[i])
+        bar = None
+        if show_orientation and math.isfinite(th):
+            u = r * np.array([math.cos(th), math.sin(th)])
+            bar = np.array([x - u, x + u])
+            width = w0 + (w1 - w0) * min(float(ed[i]) / ref, 1.0)
+        for a, b in shifts:
+            off = hs @ np.array([a, b], dtype=float)
+            primary = a == 0 and b == 0
+            polys.append(poly + off)
+            poly_vals.append(float(values[i]) if values is not None else 0.0)
+            poly_primary.append(primary)
+            centres.append(x + off)
+            disk_r.append(r)
+            disk_primary.append(primary)
+            if bar is not None:
+                bars.append(bar + off)
+                bar_w.append(width)
+                bar_primary.append(primary)
+
+    outline = Polygon(corners_s, closed=True, fill=False, edgecolor="black", linewidth=1.1,
+                      zorder=5)
+    ax.add_patch(outline)
+    clip = Polygon(corners_s, closed=True, transform=ax.transData, visible=False)
+    ax.add_patch(clip)
+
+    cm = colormaps[cmap]
+    norm = None
+    if values is not None:
+        fin = np.asarray(values)[np.isfinite(values)]
+        vmin = 0.0 if color_by == "e_d" else float(fin.min()) if fin.size else 0.0
+        vmax = float(fin.max()) if fin.size else 1.0
+        norm = Normalize(vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1.0)
+
+    def collections(select: np.ndarray, bar_select: np.ndarray, alpha: float,
+                    clip_it: bool) -> PolyCollection | None:
+        sel = np.flatnonzero(select)
+        if sel.size == 0:
+            return None
+        pc = PolyCollection([polys[k] for k in sel], closed=True, linewidths=0.5,
+                            edgecolors="#202020", zorder=1, alpha=alpha)
+        if values is not None:
+            pc.set_array(np.asarray(poly_vals)[sel])
+            pc.set_cmap(cm)
+            pc.set_norm(norm)
+        else:
+            pc.set_facecolor("#f7f7f7")
+        ax.add_collection(pc)
+        made = [pc]
+        if show_particles:
+            xy = np.asarray(centres)[sel]
+            diam = 2.0 * np.asarray(disk_r)[sel]
+            ec = EllipseCollection(diam, diam, np.zeros(sel.size), units="xy", offsets=xy,
+                                   offset_transform=ax.transData, facecolors=_DISK_FACE,
+                                   edgecolors=_DISK_EDGE, linewidths=0.4, zorder=2,
+                                   alpha=min(1.0, alpha + 0.1))
+            ax.add_collection(ec)
+            made.append(ec)
+        bsel = np.flatnonzero(bar_select)
+        if bsel.size:
+            lc = LineCollection([bars[k] for k in bsel], linewidths=np.asarray(bar_w)[bsel],
+                                colors=_BAR, capstyle="round", zorder=3, alpha=alpha)
+            ax.add_collection(lc)
+            made.append(lc)
+        if clip_it:
+            for c in made:
+                c.set_clip_path(clip)
+        return pc
+
+    bar_prim = np.asarray(bar_primary, dtype=bool)
+    if periodic == "clip":
+        mappable = collections(np.ones(len(polys), bool), np.ones(len(bars), bool), 1.0, True)
+        pad = 0.02 * float(np.ptp(corners_s, axis=0).max())
+        lo, hi = corners_s.min(axis=0) - pad, corners_s.max(axis=0) + pad
+    else:
+        prim = np.asarray(poly_primary)
+        collections(~prim, ~bar_prim, 0.3, False)
+        mappable = collections(prim, bar_prim, 1.0, False)
+        allpts = np.vstack([polys[k] for k in np.flatnonzero(prim)] + [corners_s])
+        pad = 0.03 * float(np.ptp(allpts, axis=0).max())
+        lo, hi = allpts.min(axis=0) - pad, allpts.max(axis=0) + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"$x$ ({unit})")
+    ax.set_ylabel(f"$y$ ({unit})")
+    if title is None:
+        th = d.Theta_d
+        th_txt = f"{math.degrees(th):.1f}°" if math.isfinite(th) else "undefined"
+        title = (f"N = {t.n},  e = {d.void_ratio:.3f},  $E_d$ = {d.E_d:.3f},  "
+                 f"$A_d$ = {d.A_d:+.3f},  $\\Theta_d$ = {th_txt}")
+    if title:
+        ax.set_title(title)
+    if colorbar and values is not None and mappable is not None:
+        label = (r"cell shape factor $e_d$ (–)" if color_by == "e_d"
+                 else r"local void ratio $e_L$ (–)")
+        cb = fig.colorbar(mappable, ax=ax, shrink=0.85, pad=0.02, aspect=30)
+        cb.set_label(label)
+    if show_orientation and bars:
+        levels = [0.25 * ref, 0.5 * ref, ref]
+        handles = [Line2D([], [], color=_BAR, solid_capstyle="round",
+                          linewidth=w0 + (w1 - w0) * lv / ref, label=f"$e_d$ = {lv:.2g}")
+                   for lv in levels]
+        handles.insert(0, Line2D([], [], linestyle="none", label=r"bar along $\theta_d$:"))
+        if own_figure:
+            fig.legend(handles=handles, loc="outside lower center", ncols=4, frameon=False,
+                       handlelength=1.8)
+        else:
+            ax.legend(handles=handles, loc="lower left", ncols=2, fontsize=7.0, framealpha=0.85)
+    return fig
+
+
+def _approx(d: Any, i: int, theta: np.ndarray) -> np.ndarray:
+    """Second-harmonic approximation of r(theta) of particle i."""
+    t = d.tessellation
+    a_r = float(d.cell_area[i]) / float(t.radii[i]) ** 2  # A_r = 1/2 closed-integral r^2 dtheta
+    e = float(d.e_d[i])
+    th = float(d.theta_d[i])
+    harmonic = e * np.cos(2.0 * (theta - th)) if math.isfinite(th) else np.zeros_like(theta)
+    return np.sqrt(np.clip(a_r / math.pi * (1.0 + harmonic), 0.0, None))
+
+
+@_styled
+def plot_rtheta(description: Any, i: int, *, kind: str = "both", n_theta: int = 2881
+                ) -> Figure:
+    """r(theta) of the cell of particle ``i`` (0-based, input order) and its approximation.
+
+    Parameters
+    ----------
+    description:
+        A :class:`voidfabric.fabric.Description` (or a ``Tessellation``).
+    i:
+        The particle.
+    kind:
+        ``"both"`` (polar and cartesian panels side by side), ``"polar"`` or ``"cartesian"``.
+    n_theta:
+        Number of directions sampled on [0, 2 pi] (the cell's vertex directions are added, so
+        the corners of the exact curve are sharp).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from ..fabric import r_theta
+
+    if kind not in ("both", "polar", "cartesian"):
+        raise ConfigError(f"kind={kind!r}: expected 'both', 'polar' or 'cartesian'")
+    d = _as_description(description)
+    t = d.tessellation
+    if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= int(i) < t.n:
+        raise ConfigError(f"particle {i!r} is out of range 0..{t.n - 1}")
+    i = int(i)
+    local = t.local_polygon(i)
+    corners = np.mod(np.arctan2(local[:, 1], local[:, 0]), 2 * math.pi)
+    theta = np.unique(np.concatenate([np.linspace(0.0, 2 * math.pi, n_theta), corners]))
+    r = r_theta(t, i, theta)
+    fit = _approx(d, i, theta)
+    e = float(d.e_d[i])
+    th = float(d.theta_d[i])
+    th_txt = f"{math.degrees(th):.1f}°" if math.isfinite(th) else "undefined"
+    factor, unit = length_unit(float(t.radii[i]) * 10)
+    info = (f"particle {i}\n$R_p$ = {t.radii[i] / factor:.4g} {unit}\n"
+            f"$e_d$ = {e:.4f}\n$\\theta_d$ = {th_txt}\n$e_L$ = {float(d.e_L[i]):.4f}")
+
+    panels = ["polar", "cartesian"] if kind == "both" else [kind]
+    size = (7.2, 3.3) if kind == "both" else ((3.8, 3.6) if kind == "polar" else (4.6, 3.2))
+    fig = _new_figure(size)
+    exact_style = dict(color="#1b4f8a", linewidth=1.4, label=r"exact $r(\theta)$")
+    fit_style = dict(color="#d95f02", linewidth=1.3, linestyle="--",
+                     label=r"$r^2 \approx (A_r/\pi)\,[1 + e_d \cos 2(\theta - \theta_d)]$")
+    rmax = float(max(r.max(), fit.max())) * 1.08
+    for k, panel in enumerate(panels):
+        if panel == "polar":
+            ax = fig.add_subplot(1, len(panels), k + 1, projection="polar")
+            ax.fill(theta, np.ones_like(theta), color=_DISK_FACE, zorder=0, label="particle")
+            ax.plot(theta, np.ones_like(theta), color=_DISK_EDGE, linewidth=0.8)
+            ax.plot(theta, r, **exact_style)
+            ax.plot(theta, fit, **fit_style)
+            if math.isfinite(th):
+                ax.plot([th, th + math.pi], [rmax, rmax], linestyle="none")
+                ax.annotate("", xy=(th, rmax * 0.98), xytext=(th + math.pi, rmax * 0.98),
+                            arrowprops=dict(arrowstyle="-", color=_BAR, linewidth=1.0,
+                                            linestyle=":"))
+            ax.set_rmax(rmax)
+            step = 0.5 if rmax <= 2.6 else 1.0 if rmax <= 5.0 else None
+            if step is None:
+                ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
+            else:
+                ax.set_rticks(np.arange(step, rmax, step))
+            ax.set_rlabel_position((math.degrees(th) + 90.0) % 180.0 if math.isfinite(th)
+                                   else 112.5)
+            ax.tick_params(labelsize=7.5)
+            ax.set_title(r"$r(\theta) = R_c(\theta)/R_p$ (–)", pad=12)
+            ax.grid(linewidth=0.4, alpha=0.6)
+        else:
+            ax = fig.add_subplot(1, len(panels), k + 1)
+            deg = np.degrees(theta)
+            ax.axhline(1.0, color=_DISK_EDGE, linewidth=0.8, linestyle="-", alpha=0.7,
+                       label=r"particle surface, $r = 1$")
+            ax.plot(deg, r, **exact_style)
+            ax.plot(deg, fit, **fit_style)
+            if math.isfinite(th):
+                for a in (math.degrees(th), math.degrees(th) + 180.0):
+                    ax.axvline(a % 360.0, color=_BAR, linewidth=0.9, linestyle=":")
+            ax.set_xlim(0.0, 360.0)
+            ax.set_xticks(np.arange(0, 361, 60))
+            ax.set_ylim(0.0, rmax)
+            ax.set_xlabel(r"direction $\theta$ (°)")
+            ax.set_ylabel(r"$r(\theta) = R_c(\theta)/R_p$ (–)")
+            ax.grid(linewidth=0.4, alpha=0.4)
+            ax.text(0.98, 0.04, info, transform=ax.transAxes, ha="right", va="bottom",
+                    fontsize=7.5, bbox=dict(boxstyle="round,pad=0.3", facecolor="white",
+                                            edgecolor="#999999", linewidth=0.5))
+    if len(panels) == 2:
+        for ax, tag in zip(fig.axes, "ab", strict=True):
+            ax.text(-0.12, 1.08, f"({tag})", transform=ax.transAxes, fontweight="bold",
+                    va="top")
+    if kind == "polar":
+        fig.axes[0].text(1.02, 0.0, info, transform=fig.axes[0].transAxes, fontsize=7.5,
+                         va="bottom")
+    handles = [Line2D([], [], **exact_style), Line2D([], [], **fit_style)]
+    if math.isfinite(th):
+        handles.append(Line2D([], [], color=_BAR, linewidth=0.9, linestyle=":",
+                              label=r"$\theta_d$"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
+    return fig
