@@ -1,0 +1,209 @@
+"""``voidfabric describe``, ``plot-cells`` and ``plot-rtheta``: the fabric of one snapshot file.
+
+User errors (a missing or malformed file, an unknown format or method, a particle index out of
+range, an output that cannot be written) raise :class:`voidfabric.errors.DataError` or
+:class:`voidfabric.errors.ConfigError`; the top-level ``main()`` prints them as one line and
+exits with status 2.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from ..errors import ConfigError, DataError
+
+METHODS = ("fast", "qhull")
+
+_FORMAT_HELP = "Input format: json, text, npz, lammps or yade (default: from the file)."
+_CELL_HELP = ("Cell matrix H row by row, in m (columns of H are the lattice vectors); "
+              "replaces the file's cell; needed for Yade exports without a cell header.")
+
+
+def _input_options(func: Any) -> Any:
+    """The options shared by the three commands: format, cell, frame, method."""
+    func = click.option("--method", default="fast", show_default=True, metavar="fast|qhull",
+                        help="Tessellation route: the compiled kernel or scipy's qhull "
+                             "reference.")(func)
+    func = click.option("--frame", type=int, default=None, metavar="K",
+                        help="Frame of a multi-frame LAMMPS dump (0 = first, -1 = last).")(func)
+    func = click.option("--cell", nargs=4, type=float, default=None,
+                        metavar="H11 H12 H21 H22", help=_CELL_HELP)(func)
+    func = click.option("--format", "fmt", default=None, metavar="FORMAT",
+                        help=_FORMAT_HELP)(func)
+    return click.argument("file", type=click.Path(path_type=Path, dir_okay=True))(func)
+
+
+def _load(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
+          method: str) -> tuple[Any, Any, dict[str, float]]:
+    """Read ``file`` and describe it; return (snapshot, description, timings in s)."""
+    from ..fabric import describe
+    from ..io import read_snapshot
+
+    if method not in METHODS:
+        raise ConfigError(f"--method {method!r} is unknown; choose one of: "
+                          f"{', '.join(METHODS)}")
+    opts = {} if frame is None else {"frame": frame}
+    t0 = time.perf_counter()
+    snap = read_snapshot(file, format=fmt, cell=list(cell) if cell else None, **opts)
+    t1 = time.perf_counter()
+    d = describe(snap, method=method)
+    t2 = time.perf_counter()
+    timings = {"read": t1 - t0, "describe": t2 - t1}
+    for key in ("tessellation", "descriptors"):
+        if key in getattr(d, "timings", {}):
+            timings[key] = float(d.timings[key])
+    return snap, d, timings
+
+
+def _ms(seconds: float) -> str:
+    return f"{1e3 * seconds:.1f} ms" if seconds < 10 else f"{seconds:.2f} s"
+
+
+def _deg(angle: float) -> str:
+    return f"{math.degrees(angle):.2f} deg" if math.isfinite(angle) else "undefined"
+
+
+def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
+    """CSV of the per-particle descriptors (input order; NaN written as ``nan``)."""
+    cols = {
+        "index": np.arange(d.n),
+        "x_m": snap.positions[:, 0],
+        "y_m": snap.positions[:, 1],
+        "radius_m": snap.radii,
+        "cell_area_m2": d.cell_area,
+        "e_L": d.e_L,
+        "e_d": d.e_d,
+        "theta_d_rad": d.theta_d,
+        "theta_d_deg": np.degrees(d.theta_d),
+    }
+    lines = [",".join(cols)]
+    table = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
+    for row in table:
+        cells = [str(int(row[0]))] + [repr(float(v)) if math.isfinite(v) else "nan"
+                                      for v in row[1:]]
+        lines.append(",".join(cells))
+    try:
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise DataError(f"{path}: cannot write the per-particle table "
+                        f"({exc.strerror or exc})") from None
+
+
+def _json_number(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+@click.command("describe")
+@_input_options
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (per-particle lists in input order, NaN as null).")
+@click.option("--per-particle", "per_particle", type=click.Path(path_type=Path), default=None,
+              metavar="OUT.csv", help="Also write the per-particle descriptors as CSV.")
+def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
+             method: str, as_json: bool, per_particle: Path | None) -> None:
+    """Particle-void descriptors of the packing in FILE.
+
+    Prints N, the void ratio, E_d, the signed A_d, Theta_d (rad and degrees) and the time
+    taken. With --json, prints one JSON object with keys n_particles, void_ratio, E_d, A_d,
+    Theta_d, e_d, theta_d, e_L (and a few more).
+    """
+    snap, d, timings = _load(file, fmt, cell, frame, method)
+    if per_particle is not None:
+        _write_per_particle(per_particle, snap, d)
+    if as_json:
+        out: dict[str, Any] = {"file": str(file), "method": method}
+        out.update(d.to_dict(per_particle=True))
+        out["Theta_d_deg"] = _json_number(math.degrees(d.Theta_d))
+        out["time_s"] = timings
+        click.echo(json.dumps(out, allow_nan=False))
+        return
+    fabric_time = timings.get("tessellation", timings["describe"])
+    rows = [
+        ("file", f"{file}"),
+        ("particles", f"N = {d.n}"),
+        ("void ratio", f"e = {d.void_ratio:.6g}"),
+        ("E_d", f"{d.E_d:.6g}  (mean cell shape factor)"),
+        ("A_d", f"{d.A_d:+.6g}  (|A_d| = {d.abs_A_d:.6g})"),
+        ("Theta_d", f"{d.Theta_d:.6g} rad = {_deg(d.Theta_d)}" if math.isfinite(d.Theta_d)
+         else "undefined (no particle has a defined theta_d)"),
+        ("e_L", f"mean {d.e_L_mean:.6g}, std {d.e_L_std:.6g}"),
+        ("time", f"read {_ms(timings['read'])}, tessellation {_ms(fabric_time)}, "
+                 f"descriptors {_ms(timings.get('descriptors', 0.0))} ({method})"),
+    ]
+    if per_particle is not None:
+        rows.append(("per particle", str(per_particle)))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        click.echo(f"{key:<{width}}  {value}")
+
+
+def _save(fig: Any, out: Path, dpi: int) -> None:
+    supported = fig.canvas.get_supported_filetypes()
+    ext = out.suffix.lower().lstrip(".")
+    if ext not in supported:
+        raise ConfigError(f"{out}: unsupported figure type {ext or '(none)'!r}; use one of: "
+                          f"{', '.join(sorted(supported))}")
+    try:
+        fig.savefig(out, dpi=dpi, bbox_inches="tight")
+    except OSError as exc:
+        raise DataError(f"{out}: cannot write the figure ({exc.strerror or exc})") from None
+
+
+_OUT = click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True,
+                    metavar="OUT.png", help="Figure file (png, pdf, svg, ...).")
+_DPI = click.option("--dpi", type=int, default=300, show_default=True,
+                    help="Resolution of raster figures.")
+
+
+@click.command("plot-cells")
+@_input_options
+@_OUT
+@_DPI
+@click.option("--color-by", default="e_d", show_default=True, metavar="e_d|e_L|none",
+              help="Colour the cells by their shape factor, their local void ratio, or not.")
+@click.option("--images/--clip", "images", default=False,
+              help="--images: whole cells around their own centres with faded periodic "
+                   "images; --clip (default): cells and their images clipped to the cell.")
+def plot_cells(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
+               method: str, out: Path, dpi: int, color_by: str, images: bool) -> None:
+    """Draw the tessellated packing of FILE: disks, power cells, theta_d bars."""
+    from ..plots.fabric import plot_cells as _plot
+
+    if color_by not in ("e_d", "e_L", "none"):
+        raise ConfigError(f"--color-by {color_by!r} is unknown; choose e_d, e_L or none")
+    _, d, _ = _load(file, fmt, cell, frame, method)
+    fig = _plot(d, color_by=color_by, periodic="images" if images else "clip")
+    _save(fig, out, dpi)
+    click.echo(f"wrote {out}")
+
+
+@click.command("plot-rtheta")
+@_input_options
+@click.option("--particle", "-p", "particle", type=int, required=True, metavar="I",
+              help="Particle index (0-based, in the file's order; LAMMPS: sorted by id).")
+@_OUT
+@_DPI
+@click.option("--kind", default="both", show_default=True, metavar="both|polar|cartesian",
+              help="Panels to draw.")
+def plot_rtheta(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
+                method: str, particle: int, out: Path, dpi: int, kind: str) -> None:
+    """Draw r(theta) of the cell of one particle of FILE with its second-harmonic fit."""
+    from ..plots.fabric import plot_rtheta as _plot
+
+    if kind not in ("both", "polar", "cartesian"):
+        raise ConfigError(f"--kind {kind!r} is unknown; choose both, polar or cartesian")
+    _, d, _ = _load(file, fmt, cell, frame, method)
+    if not 0 <= particle < d.n:
+        raise ConfigError(f"--particle {particle} is out of range: {file} has {d.n} "
+                          f"particles (0..{d.n - 1})")
+    fig = _plot(d, particle, kind=kind)
+    _save(fig, out, dpi)
+    click.echo(f"wrote {out}")

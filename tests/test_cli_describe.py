@@ -1,0 +1,201 @@
+"""``voidfabric describe``, ``plot-cells`` and ``plot-rtheta`` through ``voidfabric.cli.main``."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from voidfabric import Snapshot, write_snapshot
+from voidfabric.cli import main
+from voidfabric.fabric import describe
+
+
+def _packing(seed: int = 11) -> Snapshot:
+    """30 non-overlapping polydisperse disks on a jittered grid in a sheared cell (m)."""
+    rng = np.random.default_rng(seed)
+    nx, ny, a = 6, 5, 1e-3
+    h = np.array([[nx * a, 0.15 * ny * a], [0.0, ny * a]])
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    s = np.column_stack([(i.ravel() + 0.5) / nx, (j.ravel() + 0.5) / ny])
+    s += rng.uniform(-0.06, 0.06, s.shape) / np.array([nx, ny])
+    return Snapshot(h, s @ h.T, rng.uniform(0.18, 0.32, nx * ny) * a)
+
+
+@pytest.fixture(scope="module")
+def snap():
+    return _packing()
+
+
+@pytest.fixture
+def packing_file(tmp_path, snap):
+    path = tmp_path / "packing.json"
+    write_snapshot(snap, path)
+    return path
+
+
+@pytest.fixture
+def lattice_file(tmp_path):
+    n = 4
+    pos = [[(a + 0.5) / n, (b + 0.5) / n] for a in range(n) for b in range(n)]
+    path = tmp_path / "square.txt"
+    write_snapshot(Snapshot(np.eye(2), pos, np.full(n * n, 0.1 / n)), path)
+    return path
+
+
+def _one_line_error(capsys, rc: int, *words: str) -> str:
+    out, err = capsys.readouterr()
+    assert rc == 2
+    assert err.startswith("voidfabric: error: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err + out
+    for w in words:
+        assert w in err, err
+    return err
+
+
+def test_describe_prints_the_packing_descriptors(capsys, packing_file, snap):
+    assert main(["describe", str(packing_file)]) == 0
+    out = capsys.readouterr().out
+    d = describe(snap)
+    assert "N = 30" in out
+    assert f"e = {d.void_ratio:.6g}" in out
+    assert f"E_d         {d.E_d:.6g}" in out
+    assert f"{d.A_d:+.6g}" in out
+    assert f"{math.degrees(d.Theta_d):.2f} deg" in out
+    assert "time" in out and "ms" in out
+
+
+def test_describe_json(capsys, packing_file, snap):
+    assert main(["describe", str(packing_file), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for key in ("n_particles", "void_ratio", "E_d", "A_d", "Theta_d", "e_d", "theta_d", "e_L"):
+        assert key in doc
+    d = describe(snap)
+    assert doc["n_particles"] == 30
+    assert doc["E_d"] == pytest.approx(d.E_d, rel=1e-12)
+    assert doc["A_d"] == pytest.approx(d.A_d, rel=1e-12)
+    assert doc["Theta_d_deg"] == pytest.approx(math.degrees(d.Theta_d))
+    np.testing.assert_allclose(doc["e_d"], d.e_d, rtol=1e-12)
+    np.testing.assert_allclose(doc["e_L"], d.e_L, rtol=1e-12)
+    assert len(doc["theta_d"]) == 30
+
+
+def test_describe_json_nan_is_null(capsys, lattice_file):
+    assert main(["describe", str(lattice_file), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)  # strict JSON: no NaN tokens
+    assert doc["Theta_d"] is None and doc["A_d"] == 0.0
+    assert doc["theta_d"] == [None] * 16
+    assert doc["E_d"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_describe_per_particle_csv(capsys, packing_file, snap, tmp_path):
+    out = tmp_path / "pp.csv"
+    assert main(["describe", str(packing_file), "--per-particle", str(out)]) == 0
+    assert str(out) in capsys.readouterr().out
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[:4] == ["index", "x_m", "y_m", "radius_m"]
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    d = describe(snap)
+    assert table.shape == (30, len(header))
+    np.testing.assert_array_equal(table[:, 0], np.arange(30))
+    np.testing.assert_allclose(table[:, header.index("e_d")], d.e_d, rtol=1e-12)
+    np.testing.assert_allclose(table[:, header.index("theta_d_deg")], np.degrees(d.theta_d))
+
+
+def test_describe_yade_with_cell_option_and_qhull(capsys, tmp_path, snap):
+    path = tmp_path / "yade.txt"
+    rows = [f"{float(x)!r} {float(y)!r} 0 {float(r)!r}"
+            for (x, y), r in zip(snap.positions, snap.radii, strict=True)]
+    path.write_text("#format x_y_z_r\n" + "\n".join(rows) + "\n")
+    h = snap.cell
+    cell = [repr(float(v)) for v in (h[0, 0], h[0, 1], h[1, 0], h[1, 1])]
+    assert main(["describe", str(path), "--cell", *cell, "--method", "qhull", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["method"] == "qhull"
+    assert doc["E_d"] == pytest.approx(describe(snap).E_d, rel=1e-9)
+    rc = main(["describe", str(path)])  # no cell anywhere
+    _one_line_error(capsys, rc, "no periodic cell", "--cell")
+
+
+def test_describe_format_option(capsys, tmp_path, snap):
+    path = tmp_path / "packing.bin"
+    write_snapshot(snap, path, format="npz")
+    assert main(["describe", str(path), "--format", "npz"]) == 0
+    assert "N = 30" in capsys.readouterr().out
+
+
+def test_error_missing_file(capsys, tmp_path):
+    rc = main(["describe", str(tmp_path / "missing.json")])
+    _one_line_error(capsys, rc, "missing.json", "no such file")
+
+
+def test_error_unknown_format(capsys, packing_file):
+    rc = main(["describe", str(packing_file), "--format", "xyz"])
+    _one_line_error(capsys, rc, "unknown format 'xyz'", "json, text, npz, lammps, yade")
+
+
+def test_error_corrupt_file(capsys, packing_file):
+    text = packing_file.read_text()
+    packing_file.write_text(text[: len(text) // 2])
+    rc = main(["describe", str(packing_file)])
+    err = _one_line_error(capsys, rc, "invalid JSON")
+    assert f"{packing_file}:1:" in err  # json.dumps writes one line
+
+
+def test_error_bad_method(capsys, packing_file):
+    rc = main(["describe", str(packing_file), "--method", "voro"])
+    _one_line_error(capsys, rc, "--method 'voro'", "fast, qhull")
+
+
+def test_plot_commands_write_figures(capsys, packing_file, tmp_path):
+    cells = tmp_path / "cells.png"
+    assert main(["plot-cells", str(packing_file), "-o", str(cells), "--dpi", "60"]) == 0
+    assert cells.read_bytes()[:4] == b"\x89PNG"
+    images = tmp_path / "cells.pdf"
+    assert main(["plot-cells", str(packing_file), "-o", str(images), "--images",
+                 "--color-by", "e_L"]) == 0
+    assert images.read_bytes()[:4] == b"%PDF"
+    rt = tmp_path / "rt.png"
+    assert main(["plot-rtheta", str(packing_file), "--particle", "29", "-o", str(rt),
+                 "--dpi", "60"]) == 0
+    assert rt.read_bytes()[:4] == b"\x89PNG"
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("index", ["30", "-1"])
+def test_error_particle_out_of_range(capsys, packing_file, tmp_path, index):
+    rc = main(["plot-rtheta", str(packing_file), "--particle", index, "-o",
+               str(tmp_path / "x.png")])
+    _one_line_error(capsys, rc, f"--particle {index} is out of range", "30 particles (0..29)")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_error_plot_options(capsys, packing_file, tmp_path):
+    rc = main(["plot-cells", str(packing_file), "-o", str(tmp_path / "x.xyz")])
+    _one_line_error(capsys, rc, "unsupported figure type 'xyz'")
+    rc = main(["plot-cells", str(packing_file), "-o", str(tmp_path / "x.png"), "--color-by", "p"])
+    _one_line_error(capsys, rc, "--color-by 'p'")
+    rc = main(["plot-rtheta", str(packing_file), "-p", "0", "-o", str(tmp_path / "x.png"),
+               "--kind", "3d"])
+    _one_line_error(capsys, rc, "--kind '3d'")
+    rc = main(["plot-cells", str(packing_file), "-o", str(tmp_path / "no" / "dir" / "x.png")])
+    _one_line_error(capsys, rc, "cannot write the figure")
+
+
+def test_subprocess_error_and_normal_run(tmp_path, packing_file):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    cmd = [sys.executable, "-m", "voidfabric.cli"]
+    bad = subprocess.run(cmd + ["describe", str(tmp_path / "missing.json")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().count("\n") == 0 and "Traceback" not in bad.stderr
+    assert "missing.json: no such file" in bad.stderr
+    good = subprocess.run(cmd + ["describe", str(packing_file), "--json"],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert good.returncode == 0, good.stderr
+    assert json.loads(good.stdout)["n_particles"] == 30
