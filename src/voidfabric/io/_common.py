@@ -81,6 +81,21 @@ def to_float(token: str, path: PathLike, line: int, what: str) -> float:
 
 
 
+def fast_table(rows: list[list[str]], columns: list[int]) -> np.ndarray | None:
+    """Convert the given columns of equally long token rows to a finite float array at once.
+
+    Returns None when any value is not a finite number; the caller then walks the rows one by
+    one to report the first bad value with its line.
+    """
+    try:
+        arr = np.array([[row[c] for c in columns] for row in rows], dtype=float)
+    except (ValueError, IndexError):
+        return None
+    if arr.shape != (len(rows), len(columns)) or not np.all(np.isfinite(arr)):
+        return None
+    return arr
+
+
 def check_cell(cell: Any, path: PathLike, line: int | None, origin: str = "cell") -> np.ndarray:
     """Validate a 2x2 cell matrix (finite, right-handed, non-singular); return it as an array."""
     try:

@@ -45,7 +45,15 @@ import numpy as np
 
 from ..errors import DataError
 from ..snapshot import Snapshot
-from ._common import PathLike, check_cell, iter_lines, located, make_snapshot, to_float
+from ._common import (
+    PathLike,
+    check_cell,
+    fast_table,
+    iter_lines,
+    located,
+    make_snapshot,
+    to_float,
+)
 
 __all__ = ["read_lammps", "iter_lammps", "cell_from_bounds"]
 
@@ -211,8 +219,8 @@ def _frame(lines: _Lines, frame_index: int, cell: np.ndarray | None, parse: bool
         wanted.append("omegaz")
     idx = [col[w] for w in wanted]
     nc = len(columns)
-    data = np.empty((n_atoms, len(wanted)))
     first_line = atoms_line + 1
+    raw: list[list[str]] = []
     for j in range(n_atoms):
         kk, v = lines.need(f"atom line {j + 1} of {n_atoms}")
         if j == 0:
@@ -225,8 +233,13 @@ def _frame(lines: _Lines, frame_index: int, cell: np.ndarray | None, parse: bool
             what = "missing" if len(toks) < nc else "extra"
             raise located(path, kk, f"{len(toks)} values, expected {nc} ({' '.join(columns)}); "
                                     f"{what} column(s)")
-        for c, (w, i) in enumerate(zip(wanted, idx, strict=True)):
-            data[j, c] = to_float(toks[i], path, kk, f"column {w!r}")
+        raw.append(toks)
+    data = fast_table(raw, idx)
+    if data is None:  # find and report the first bad value
+        data = np.empty((n_atoms, len(wanted)))
+        for j, toks in enumerate(raw):
+            for c, (w, i) in enumerate(zip(wanted, idx, strict=True)):
+                data[j, c] = to_float(toks[i], path, first_line + j, f"column {w!r}")
     line_of = first_line + np.arange(n_atoms)
     if has_id:
         ids = data[:, wanted.index("id")]

@@ -34,7 +34,15 @@ from typing import Any
 import numpy as np
 
 from ..snapshot import Snapshot
-from ._common import PathLike, check_cell, located, make_snapshot, read_lines, to_float
+from ._common import (
+    PathLike,
+    check_cell,
+    fast_table,
+    located,
+    make_snapshot,
+    read_lines,
+    to_float,
+)
 
 __all__ = ["read_text", "write_text"]
 
@@ -144,16 +152,19 @@ def read_text(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
     if not rows:
         raise located(path, len(lines) or 1, "no data rows (the packing has no particles)")
     ncol = len(columns)
-    data = np.empty((len(rows), ncol))
-    for i, (k, toks) in enumerate(rows):
+    for k, toks in rows:
         if len(toks) < ncol:
             raise located(path, k, f"{len(toks)} values, expected {ncol} "
                                    f"({' '.join(columns)}); missing column {columns[len(toks)]!r}")
         if len(toks) > ncol:
             raise located(path, k, f"{len(toks)} values, expected {ncol} ({' '.join(columns)});"
                                    " declare extra columns with '# columns ...'")
-        for j, t in enumerate(toks):
-            data[i, j] = to_float(t, path, k, f"column {columns[j]!r}")
+    data = fast_table([toks for _, toks in rows], list(range(ncol)))
+    if data is None:  # find and report the first bad value
+        data = np.empty((len(rows), ncol))
+        for i, (k, toks) in enumerate(rows):
+            for j, t in enumerate(toks):
+                data[i, j] = to_float(t, path, k, f"column {columns[j]!r}")
     if n_declared is not None and n_declared != len(rows):
         last = rows[-1][0]
         raise located(path, last, f"{len(rows)} data rows but '# particles {n_declared}' "
