@@ -2,7 +2,8 @@
 
 Per particle (input order): S0 = closed-integral of R_c^2 dtheta = 2 A_cell and
 S2 = closed-integral of R_c^2 e^{2i theta} dtheta, exactly from the polygon edges; e_d = 2|S2|/S0,
-theta_d = arg(S2)/2 in [0, pi) (NaN where |S2| <= 1e-12 S0), e_L = A_cell / (pi R^2) - 1.
+theta_d = arg(S2)/2 in [0, pi) (where |S2| <= 1e-12 S0, e_d is zero to rounding: reported
+as 0, and theta_d as NaN), e_L = A_cell / (pi R^2) - 1.
 Packing: E_d = mean e_d; orientation fabric F = mean n n^T over particles with a defined
 theta_d, a = 4 (F - I/2); |A_d| = 2 |mean e^{2i theta_d}|, Theta_d = arg(mean e^{2i theta_d})/2 in
 [0, pi); A_d = +|A_d| for Theta_d in [0, pi/2] (0 and pi/2 to rounding included), -|A_d| for
@@ -211,8 +212,9 @@ def describe_tessellation(t: Tessellation) -> Description:
     t0 = time.perf_counter()
     area, s0, s2, _ = cell_moments(t)
     abs_s2 = np.abs(s2)
-    e_d = 2.0 * abs_s2 / s0
     defined = abs_s2 > DEGENERATE_S2 * s0
+    # zero to rounding (|S2| <= 1e-12 S0): reported as exactly 0, theta_d undefined
+    e_d = np.where(defined, 2.0 * abs_s2 / s0, 0.0)
     theta = np.full(t.n, np.nan)
     theta[defined] = np.mod(0.5 * np.angle(s2[defined]), np.pi)
     theta[theta >= np.pi] = 0.0

@@ -1,4 +1,4 @@
-"""Small generators of test packings (SI units: radii 0.15-0.45 mm)."""
+"""Small generators of test packings (SI units: radii 0.15-0.45 mm) and comparison helpers."""
 
 from __future__ import annotations
 
@@ -85,3 +85,42 @@ def hex_lattice(m: int, a: float):
         for i in range(m):
             pos.append([(i + 0.5 * (j % 2) + 0.1) * a, (j + 0.2) * h])
     return np.array(pos), np.diag([m * a, 2 * m * h])
+
+
+def rotation(alpha: float) -> np.ndarray:
+    """2x2 rotation matrix by ``alpha`` (rad)."""
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([[c, -s], [s, c]])
+
+
+def branches(t, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Neighbours of cell i and their branch vectors (m), sorted by the branch direction:
+    comparable across equivalent cells (the branch is physical, the shift depends on the cell).
+    """
+    sl = slice(t.offsets[i], t.offsets[i + 1])
+    b = t.positions[t.neighbors[sl]] + t.shifts[sl] @ t.cell.T - t.positions[i]
+    ang = np.arctan2(b[:, 1], b[:, 0])
+    ang[ang < -np.pi + 1e-9] += 2 * np.pi  # the direction -x sorts last, whatever its rounding
+    order = np.argsort(ang)
+    return t.neighbors[sl][order], b[order]
+
+
+def assert_same_cells(t1, t2, rtol: float = 1e-10) -> None:
+    """The two tessellations have the same neighbours (with the same physical images) and
+    areas, particle by particle."""
+    assert t1.n == t2.n
+    scale = np.sqrt(np.abs(np.linalg.det(t1.cell)) / t1.n)
+    for i in range(t1.n):
+        j1, b1 = branches(t1, i)
+        j2, b2 = branches(t2, i)
+        assert j1.tolist() == j2.tolist(), f"particle {i}: neighbours {j1} vs {j2}"
+        np.testing.assert_allclose(b1, b2, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(t1.areas, t2.areas, rtol=rtol)
+
+
+UNIMODULAR = [
+    np.array([[1, 3], [0, 1]]),
+    np.array([[2, 1], [1, 1]]),
+    np.array([[1, -5], [1, -4]]),
+    np.array([[0, -1], [1, 0]]),
+]
