@@ -106,7 +106,7 @@ def plot_cells(
     show_orientation: bool = True,
     linewidth_range: tuple[float, float] = (0.4, 3.2),
     e_d_ref: float | None = None,
-    cmap: str = "viridis",
+    cmap: str = "YlGnBu",
     title: str | None = None,
     colorbar: bool = True,
 ) -> Figure:
