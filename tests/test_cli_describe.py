@@ -129,6 +129,35 @@ def test_describe_format_option(capsys, tmp_path, snap):
     assert "N = 30" in capsys.readouterr().out
 
 
+def test_describe_lammps_frame(capsys, tmp_path, snap):
+    path = tmp_path / "two.dump"
+    frames = []
+    for step, dx in ((0, 0.0), (100, 1e-4)):
+        h = snap.cell.tolist()
+        rows = "\n".join(f"{k + 1} 1 {float(x) + dx!r} {float(y)!r} 0 {2 * float(r)!r}"
+                         for k, ((x, y), r) in enumerate(zip(snap.positions, snap.radii,
+                                                             strict=True)))
+        frames.append(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{snap.n}\n"
+                      f"ITEM: BOX BOUNDS xy xz yz pp pp pp\n0 {h[0][0] + h[0][1]!r} "
+                      f"{h[0][1]!r}\n0 {h[1][1]!r} 0\n-1e-3 1e-3 0\n"
+                      f"ITEM: ATOMS id type x y z diameter\n{rows}\n")
+    path.write_text("".join(frames))
+    assert main(["describe", str(path), "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(["describe", str(path), "--json", "--frame", "-1"]) == 0
+    last = json.loads(capsys.readouterr().out)
+    # a rigid translation leaves every descriptor unchanged
+    assert first["E_d"] == pytest.approx(describe(snap).E_d, rel=1e-9)
+    assert last["E_d"] == pytest.approx(first["E_d"], rel=1e-9)
+    rc = main(["describe", str(path), "--frame", "2"])
+    _one_line_error(capsys, rc, "frame 2 requested, the dump has 2 frame")
+
+
+def test_error_frame_on_a_single_frame_format(capsys, packing_file):
+    rc = main(["describe", str(packing_file), "--frame", "1"])
+    _one_line_error(capsys, rc, "--frame applies to LAMMPS dumps only")
+
+
 def test_error_missing_file(capsys, tmp_path):
     rc = main(["describe", str(tmp_path / "missing.json")])
     _one_line_error(capsys, rc, "missing.json", "no such file")

@@ -44,12 +44,15 @@ def _load(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: in
           method: str) -> tuple[Any, Any, dict[str, float]]:
     """Read ``file`` and describe it; return (snapshot, description, timings in s)."""
     from ..fabric import describe
-    from ..io import read_snapshot
+    from ..io import detect_format, read_snapshot
 
     if method not in METHODS:
         raise ConfigError(f"--method {method!r} is unknown; choose one of: "
                           f"{', '.join(METHODS)}")
     opts = {} if frame is None else {"frame": frame}
+    if frame is not None and detect_format(file, fmt) != "lammps":
+        raise ConfigError(f"--frame applies to LAMMPS dumps only; {file} is "
+                          f"{detect_format(file, fmt)}")
     t0 = time.perf_counter()
     snap = read_snapshot(file, format=fmt, cell=list(cell) if cell else None, **opts)
     t1 = time.perf_counter()
