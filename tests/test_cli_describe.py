@@ -70,6 +70,15 @@ def test_describe_prints_the_packing_descriptors(capsys, packing_file, snap):
     assert "time" in out and "ms" in out
 
 
+def test_describe_repeat(capsys, packing_file):
+    assert main(["describe", str(packing_file), "--repeat", "3"]) == 0
+    assert "fastest of 2 repeat(s)" in capsys.readouterr().out
+    assert main(["describe", str(packing_file), "--repeat", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["time_s"]["describe_warm_min"] > 0
+    rc = main(["describe", str(packing_file), "--repeat", "0"])
+    _one_line_error(capsys, rc, "--repeat 0")
+
+
 def test_describe_json(capsys, packing_file, snap):
     assert main(["describe", str(packing_file), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)

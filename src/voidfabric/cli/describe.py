@@ -110,15 +110,29 @@ def _json_number(v: float) -> float | None:
               help="Print one JSON object (per-particle lists in input order, NaN as null).")
 @click.option("--per-particle", "per_particle", type=click.Path(path_type=Path), default=None,
               metavar="OUT.csv", help="Also write the per-particle descriptors as CSV.")
+@click.option("--repeat", type=int, default=1, show_default=True, metavar="N",
+              help="Describe N times and also report the fastest warm run (the first run "
+                   "includes loading the compiled kernels).")
 def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
-             method: str, as_json: bool, per_particle: Path | None) -> None:
+             method: str, as_json: bool, per_particle: Path | None, repeat: int) -> None:
     """Particle-void descriptors of the packing in FILE.
 
     Prints N, the void ratio, E_d, the signed A_d, Theta_d (rad and degrees) and the time
     taken. With --json, prints one JSON object with keys n_particles, void_ratio, E_d, A_d,
     Theta_d, e_d, theta_d, e_L (and a few more).
     """
+    if repeat < 1:
+        raise ConfigError(f"--repeat {repeat} must be >= 1")
     snap, d, timings = _load(file, fmt, cell, frame, method)
+    if repeat > 1:
+        from ..fabric import describe as _describe
+
+        warm = []
+        for _ in range(repeat - 1):
+            t0 = time.perf_counter()
+            _describe(snap, method=method)
+            warm.append(time.perf_counter() - t0)
+        timings["describe_warm_min"] = min(warm)
     if per_particle is not None:
         _write_per_particle(per_particle, snap, d)
     if as_json:
@@ -141,6 +155,9 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
         ("time", f"read {_ms(timings['read'])}, tessellation {_ms(fabric_time)}, "
                  f"descriptors {_ms(timings.get('descriptors', 0.0))} ({method})"),
     ]
+    if "describe_warm_min" in timings:
+        rows.append(("warm", f"describe {_ms(timings['describe_warm_min'])} "
+                             f"(fastest of {repeat - 1} repeat(s))"))
     if per_particle is not None:
         rows.append(("per particle", str(per_particle)))
     width = max(len(k) for k, _ in rows)
