@@ -113,3 +113,43 @@ def test_large_shear_equals_reduced_cell():
     assert big[0, 1] / big[1, 1] == pytest.approx(7.3)
     assert_same_cells(tessellate(pos, r, cell), tessellate(pos, r, big))
     assert_same_cells(tessellate(pos, r, big, method="qhull"), tessellate(pos, r, big))
+
+
+@pytest.mark.parametrize("gamma", [0.0, -1.4])
+def test_strong_polydispersity_stopping_radius(gamma):
+    # a few disks 8x larger than the rest: the stopping radius must use R_max (a large disk far
+    # away can still cut a small disk's cell)
+    from fabric_helpers import min_image, sheared_cell
+
+    rng = np.random.default_rng(21)
+    cell = sheared_cell(8e-3, gamma)
+    big = np.array([[2e-3, 2e-3], [6e-3, 5.5e-3]])
+    small = []
+    while len(small) < 120:
+        p = cell @ rng.random(2)
+        d_big = np.min(np.hypot(*min_image(big - p, cell).T))
+        d_small = np.hypot(*min_image(np.array(small) - p, cell).T) if small else [1.0]
+        if d_big > 1.75e-3 and np.min(d_small) > 0.3e-3:
+            small.append(p)
+    pos = np.vstack([big, small])
+    r = np.r_[1.6e-3, 1.6e-3, np.full(len(small), 0.2e-3)]
+    tf = tessellate(pos, r, cell)
+    tq = tessellate(pos, r, cell, method="qhull")
+    assert_same_cells(tf, tq)
+    assert tf.areas.sum() == pytest.approx(np.linalg.det(cell), rel=1e-12)
+
+
+@pytest.mark.parametrize("method", ["fast", "qhull"])
+@pytest.mark.parametrize("shape", [(2, 1.0, 0.0), (3, 20.0, 0.3), (5, 0.05, 1.9)])
+def test_few_particles_and_thin_cells(method, shape):
+    # few particles in thin or tilted cells: neighbours are images several cells away
+    n, aspect, gamma = shape
+    rng = np.random.default_rng(n)
+    h = np.sqrt(n * 1e-6 / aspect)
+    cell = np.array([[aspect * h, gamma * h], [0.0, h]])
+    pos = cell @ rng.random((2, n))
+    r = np.full(n, 0.1 * min(aspect * h, h))
+    t = tessellate(pos.T, r, cell, method=method)
+    assert t.areas.sum() == pytest.approx(np.linalg.det(cell), rel=1e-12)
+    if method == "fast":
+        assert_same_cells(t, tessellate(pos.T, r, cell, method="qhull"))

@@ -162,9 +162,10 @@ def _fast(x, r, h, source):
     hr, u, s, pos, kshift = _reduced_frame(x, h)
     wa, wb = cell_widths(hr)
     det = abs(float(np.linalg.det(hr)))
-    # bins of about 0.64 particle each; the first batch (rings 0..2) then reaches 2 w, about the
-    # stopping radius of a dense packing (timed best on 4,000-16,000 disks)
-    target = 0.8 * np.sqrt(det / n)
+    # bins of about one particle each; the first batch (rings 0..2, ~25 candidates) then reaches
+    # 2 w, beyond the stopping radius of most cells of a dense polydisperse packing (fewest
+    # candidates and extra rings among the sizes tried on 4,000 disks)
+    target = np.sqrt(det / n)
     nbx = max(1, int(wa / target))
     nby = max(1, int(wb / target))
     ib = np.minimum((s[:, 0] * nbx).astype(np.int64), nbx - 1)

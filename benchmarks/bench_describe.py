@@ -1,0 +1,231 @@
+"""Benchmark of voidfabric.fabric: ms per snapshot, tessellation and descriptors separately.
+
+    python benchmarks/bench_describe.py [--json] [--sizes 1000 4000 16000 64000] [--repeats 7]
+
+For each N: a dense polydisperse packing (radii uniform 0.15-0.45 mm, packing fraction 0.80,
+square periodic cell) is made cheaply: disks on a jittered hexagonal lattice sized for that
+packing fraction, radii assigned at random, then a few sweeps of overlap removal (each
+overlapping pair pushed apart along its branch by half the overlap, cell list, numba) so
+that the remaining overlaps are small (the residual is printed). Then, on one core (numba
+threads = 1, BLAS threads = 1), the minimum over ``repeats`` after one warm-up of:
+
+* tessellation: ``voidfabric.fabric.tessellate(positions, radii, cell)`` (fast route);
+* descriptors: ``describe_tessellation(t)`` (S0, S2, e_d, theta_d, packing values);
+* qhull alone: ``scipy.spatial.ConvexHull`` of the same lifted points (x, y, x^2+y^2-R^2)
+  with the periodic ghosts the qhull route uses: the floor of any qhull-based route;
+* the full qhull route (``method="qhull"``), fewer repeats;
+* pyvoro (pyvoro-rimoli) ``compute_2d_voronoi`` radical tessellation, when importable.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+from numba import njit  # noqa: E402
+from scipy.spatial import ConvexHull  # noqa: E402
+
+from voidfabric.fabric import describe_tessellation, tessellate  # noqa: E402
+from voidfabric.fabric.lattice import cell_widths, reduce_basis  # noqa: E402
+from voidfabric.fabric.tessellation import lifted_ghosts  # noqa: E402
+
+RMIN, RMAX, PHI = 0.15e-3, 0.45e-3, 0.80
+
+
+@njit(cache=True)
+def _relax_sweep(pos, radii, side, nb, factor):
+    """One Jacobi sweep of overlap removal in a square periodic cell; returns the max overlap
+    relative to the smaller radius before the sweep."""
+    n = pos.shape[0]
+    cnt = np.zeros(nb * nb + 1, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx = int(pos[i, 0] / side * nb) % nb
+        cy = int(pos[i, 1] / side * nb) % nb
+        cell_of[i] = cy * nb + cx
+        cnt[cell_of[i] + 1] += 1
+    for c in range(nb * nb):
+        cnt[c + 1] += cnt[c]
+    order = np.empty(n, dtype=np.int64)
+    fill = cnt[:-1].copy()
+    for i in range(n):
+        order[fill[cell_of[i]]] = i
+        fill[cell_of[i]] += 1
+    disp = np.zeros((n, 2))
+    worst = 0.0
+    for i in range(n):
+        cx = cell_of[i] % nb
+        cy = cell_of[i] // nb
+        for oy in range(-1, 2):
+            for ox in range(-1, 2):
+                c = ((cy + oy) % nb) * nb + (cx + ox) % nb
+                for q in range(cnt[c], cnt[c + 1]):
+                    j = order[q]
+                    if j <= i:
+                        continue
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    dx -= side * np.rint(dx / side)
+                    dy -= side * np.rint(dy / side)
+                    d = np.sqrt(dx * dx + dy * dy)
+                    ov = radii[i] + radii[j] - d
+                    if ov > 0 and d > 0:
+                        rel = ov / min(radii[i], radii[j])
+                        if rel > worst:
+                            worst = rel
+                        sx = factor * 0.5 * ov * dx / d
+                        sy = factor * 0.5 * ov * dy / d
+                        disp[i, 0] -= sx
+                        disp[i, 1] -= sy
+                        disp[j, 0] += sx
+                        disp[j, 1] += sy
+    for i in range(n):
+        pos[i, 0] = (pos[i, 0] + disp[i, 0]) % side
+        pos[i, 1] = (pos[i, 1] + disp[i, 1]) % side
+    return worst
+
+
+def dense_packing(n: int, seed: int = 0, sweeps: int = 200):
+    """(positions, radii, cell, residual max overlap / smaller radius) of a dense packing."""
+    rng = np.random.default_rng(seed)
+    radii = rng.uniform(RMIN, RMAX, n)
+    side = float(np.sqrt(np.pi * np.sum(radii**2) / PHI))
+    ny = max(1, int(round(np.sqrt(n * np.sqrt(3) / 2))))
+    nx = int(np.ceil(n / ny))
+    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
+    sites = np.column_stack([(ix + 0.5 * (iy % 2)).ravel() / nx, iy.ravel() / ny]) * side
+    sites = sites[rng.permutation(len(sites))[:n]]
+    pos = (sites + rng.normal(0, 0.05 * side / nx, sites.shape)) % side
+    nb = max(1, int(side / (2 * RMAX)))
+    worst = np.inf
+    for _ in range(sweeps):
+        worst = _relax_sweep(pos, radii, side, nb, 1.2)
+    worst = _relax_sweep(pos, radii, side, nb, 0.0)
+    return pos, radii, np.eye(2) * side, float(worst)
+
+
+def _best(fn, repeats: int) -> float:
+    fn()  # warm-up
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
+
+
+def _lifted_points(pos, radii, cell):
+    """The lifted points of the qhull route (particles and periodic ghosts), scaled."""
+    hr, _ = reduce_basis(cell)
+    s = np.linalg.solve(hr, pos.T).T
+    s -= np.floor(s)
+    wa, wb = cell_widths(hr)
+    n = len(radii)
+    det = abs(np.linalg.det(hr))
+    margin = 3.0 * np.sqrt(det / n) + 2.0 * radii.max()
+    gs, gi, _ = lifted_ghosts(s, hr, margin / wa, margin / wb)
+    scale = np.sqrt(det / n)
+    xy = (gs @ hr.T - hr @ np.array([0.5, 0.5])) / scale
+    return np.column_stack([xy, (xy**2).sum(axis=1) - (radii[gi] / scale) ** 2])
+
+
+def _pyvoro_fn(pos, radii, side):
+    try:
+        import pyvoro  # type: ignore[import-not-found]
+    except ImportError:
+        return None
+    pts = pos.tolist()
+    rr = radii.tolist()
+
+    def run():
+        pyvoro.compute_2d_voronoi(pts, [[0.0, side], [0.0, side]], 2.0 * RMAX,
+                                  radii=rr, periodic=[True, True])
+
+    return run
+
+
+def bench_one(n: int, seed: int, repeats: int) -> dict:
+    """Timings (ms) of one packing size."""
+    pos, radii, cell, worst = dense_packing(n, seed=seed)
+    t = tessellate(pos, radii, cell)
+    row = {"n": n, "packing_fraction": PHI, "max_overlap_rel": worst,
+           "mean_vertices": float(np.diff(t.offsets).mean())}
+    row["tessellation_ms"] = _best(lambda: tessellate(pos, radii, cell), repeats)
+    row["descriptors_ms"] = _best(lambda: describe_tessellation(t), repeats)
+    row["describe_ms"] = row["tessellation_ms"] + row["descriptors_ms"]
+    lifted = _lifted_points(pos, radii, cell)
+    row["qhull_points"] = int(lifted.shape[0])
+    row["qhull_alone_ms"] = _best(lambda: ConvexHull(lifted, qhull_options="Qt Qbb Qc"),
+                                  max(1, repeats // 2))
+    row["qhull_route_ms"] = _best(lambda: tessellate(pos, radii, cell, method="qhull"),
+                                  max(1, min(3, repeats // 2)))
+    pv = _pyvoro_fn(pos, radii, cell[0, 0])
+    row["pyvoro_ms"] = _best(pv, max(1, repeats // 2)) if pv else None
+    row["qhull_alone_over_describe"] = row["qhull_alone_ms"] / row["describe_ms"]
+    row["qhull_route_over_describe"] = row["qhull_route_ms"] / row["describe_ms"]
+    row["pyvoro_over_describe"] = (row["pyvoro_ms"] / row["describe_ms"]
+                                   if row["pyvoro_ms"] else None)
+    row["us_per_particle"] = 1e3 * row["describe_ms"] / n
+    return row
+
+
+def machine() -> dict:
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
+            "numba_threads": numba.get_num_threads()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 4000, 16000, 64000])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    numba.set_num_threads(1)
+    rows = []
+    for n in args.sizes:
+        rows.append(bench_one(n, args.seed, args.repeats))
+        if not args.json:
+            print(f"  N={n}: done", file=sys.stderr)
+    info = machine()
+    if args.json:
+        print(json.dumps({"machine": info, "results": rows}, indent=1))
+        return 0
+    print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
+    print("dense packings: radii U(0.15, 0.45) mm, packing fraction 0.80, square periodic cell;"
+          " times = min of repeats after warm-up, one core, ms")
+    hdr = (f"{'N':>7} {'tess':>8} {'desc':>7} {'describe':>9} {'us/part':>8} {'qhull':>8}"
+           f" {'q/desc':>7} {'qroute':>8} {'qr/desc':>8} {'pyvoro':>8} {'ovl_max':>8}")
+    print(hdr)
+    for r in rows:
+        pv = f"{r['pyvoro_ms']:8.2f}" if r["pyvoro_ms"] else f"{'n/a':>8}"
+        print(f"{r['n']:>7} {r['tessellation_ms']:8.2f} {r['descriptors_ms']:7.2f}"
+              f" {r['describe_ms']:9.2f} {r['us_per_particle']:8.3f} {r['qhull_alone_ms']:8.2f}"
+              f" {r['qhull_alone_over_describe']:7.1f} {r['qhull_route_ms']:8.1f}"
+              f" {r['qhull_route_over_describe']:8.1f} {pv} {r['max_overlap_rel']:8.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
