@@ -36,7 +36,7 @@ def test_liquefaction_state_and_cycle(run):
     # 6 reversals before it (+,-,+,-,+,-) and tau still negative: cycle 3 (0->+->-->+ counting)
     assert liq.reversals_before == 6
     assert liq.cycle == 3
-    assert 3.0 <= liq.cycles < 3.5
+    assert 2.75 < liq.cycles < 3.25
     # the same without the events list
     ev2 = detect_events(run.series)
     assert ev2.liquefaction.index == liq.index

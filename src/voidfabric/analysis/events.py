@@ -51,6 +51,7 @@ __all__ = [
     "JammingPoint",
     "Liquefaction",
     "Reversal",
+    "continuous_cycles",
     "cycle_numbers",
     "detect_events",
     "find_jamming",
@@ -90,8 +91,8 @@ class Liquefaction:
     """Initial liquefaction: the first record with sigma'_v < threshold (Pa).
 
     ``cycle`` is the 1-based loading cycle in which it occurred (module docstring);
-    ``cycles`` the fractional number of cycles (half cycles completed / 2 plus the fraction of
-    the current half cycle's strain path, a continuous measure); ``store_cycle`` the run's own
+    ``cycles`` the continuous number of cycles N there (:func:`continuous_cycles`: reversal k
+    at N = (2k - 1) / 4, linear in time between); ``store_cycle`` the run's own
     ``cycle`` column at that record when present.
     """
 
@@ -351,6 +352,37 @@ def cycle_numbers(series: pd.DataFrame, reversals: Sequence[Reversal]) -> np.nda
     return cyc
 
 
+def continuous_cycles(series: pd.DataFrame, reversals: Sequence[Reversal]) -> np.ndarray:
+    """A continuous number of loading cycles N at every record (-).
+
+    N = 0 at the start of shearing, and reversal k (1-based) lies at N = (2k - 1) / 4 (the first
+    loading 0 -> +tau_cyc is a quarter cycle, each half cycle half a cycle); in between, N is
+    linear in time. After the last reversal it grows at the rate of the last half cycle (or of
+    the first quarter when there is only one reversal); before shearing starts (rows with
+    gamma = 0 before the first strain increment) N = 0.
+    """
+    n = len(series)
+    t = _col(series, "t")
+    if not np.isfinite(t).all():
+        t = np.arange(n, dtype=float)
+    gamma = _col(series, "gamma")
+    moved = np.flatnonzero(np.diff(gamma) != 0) if n > 1 else np.empty(0, int)
+    j0 = int(moved[0]) if moved.size else 0  # last record before shearing starts
+    knots_t = [t[j0]] + [t[r.index] for r in reversals]
+    knots_n = [0.0] + [(2 * k - 1) / 4 for k in range(1, len(reversals) + 1)]
+    kt, kn = np.asarray(knots_t), np.asarray(knots_n)
+    if kt.size >= 2 and kt[-1] > kt[-2]:
+        rate = (kn[-1] - kn[-2]) / (kt[-1] - kt[-2])
+    else:
+        span = t[-1] - t[j0] if n else 0.0
+        rate = 0.25 / span if span > 0 else 0.0
+    out = np.interp(t, kt, kn)
+    after = t > kt[-1]
+    out[after] = kn[-1] + rate * (t[after] - kt[-1])
+    out[t < kt[0]] = 0.0
+    return out
+
+
 def find_liquefaction(
     series: pd.DataFrame,
     reversals: Sequence[Reversal],
@@ -381,26 +413,15 @@ def find_liquefaction(
     if cycles is None:
         cycles = cycle_numbers(series, reversals)
     gamma = _col(series, "gamma")
-    before = [r for r in reversals if r.index < row]
-    nb = len(before)
-    # fraction of the current half cycle's strain path: distance since the last reversal over
-    # the half cycle's full length (the next reversal's distance, else the last one's length)
-    g0 = before[-1].gamma if before else 0.0
-    after = [r for r in reversals if r.index >= row]
-    if after:
-        span = abs(after[0].gamma - g0)
-    elif nb >= 2:
-        span = abs(before[-1].gamma - before[-2].gamma)
-    else:
-        span = math.nan
-    frac = abs(gamma[row] - g0) / span if span and math.isfinite(span) and span > 0 else 0.0
+    nb = sum(1 for r in reversals if r.index < row)
+    n_cont = float(continuous_cycles(series, reversals)[row])
     cols = {c: _col(series, c) for c in ("t", "tau", "p", "Z", "E_d", "A_d")}
     store_cycle = float(series["cycle"].iloc[row]) if "cycle" in series.columns else None
     return Liquefaction(
         index=row, t=float(cols["t"][row]), gamma=float(gamma[row]), tau=float(cols["tau"][row]),
         sigma_yy=float(syy[row]), p=float(cols["p"][row]), Z=float(cols["Z"][row]),
         E_d=float(cols["E_d"][row]), A_d=float(cols["A_d"][row]), cycle=int(cycles[row]),
-        cycles=(nb + min(frac, 1.0)) / 2.0, reversals_before=nb, store_cycle=store_cycle,
+        cycles=n_cont, reversals_before=nb, store_cycle=store_cycle,
         threshold=threshold,
     )
 

@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["SyntheticRun", "synthetic_run"]
+from ..snapshot import Snapshot, wrap_positions
+
+__all__ = ["SyntheticRun", "SyntheticSnapshotRef", "synthetic_run", "synthetic_snapshot"]
 
 
 @dataclass
@@ -50,6 +52,8 @@ def synthetic_run(
     seed: int = 0,
     liquefy: bool = True,
     truncate_at: int | None = None,
+    snapshots_every: int | None = None,
+    snapshot_side: int = 12,
 ) -> SyntheticRun:
     """Build a synthetic run (see the module docstring).
 
@@ -58,6 +62,8 @@ def synthetic_run(
     standard deviation of Gaussian noise added to Z (the truth is then only approximate).
     ``liquefy=False`` gives only pre-liquefaction half cycles (sigma'_v stays above 5 kPa);
     ``truncate_at`` cuts the series after that many rows (a run still going).
+    ``snapshots_every`` adds a synthetic snapshot (:func:`synthetic_snapshot` with as many
+    contacts as the record's Z asks) every that many records, like a run store's snapshots.
     """
     rng = np.random.default_rng(seed)
     rows: list[dict[str, float]] = []
@@ -110,8 +116,9 @@ def synthetic_run(
         reversal(g, sign * tau_cyc, rows[-1]["sigma_yy"])
         sign = -sign
     if not liquefy:
-        return _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=False,
-                       E_0=E_0, k=k)
+        out = _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=False,
+                      E_0=E_0, k=k)
+        return _add_snapshots(out, snapshots_every, snapshot_side, seed)
     # flow / hardening half cycles; half cycle 0 is the one in which liquefaction happens
     a_unl = [float(rng.uniform(0.15, 0.45)) for _ in range(n_post_half + 2)]
     liq_row: int | None = None
@@ -166,8 +173,88 @@ def synthetic_run(
         g = g_unl + sign * U
         reversal(g, sign * tau_cyc, rows[-1]["sigma_yy"])
         sign = -sign
-    return _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=True,
-                   E_0=E_0, k=k, liq_row=liq_row, flow_fit=flow_fit)
+    out = _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=True,
+                  E_0=E_0, k=k, liq_row=liq_row, flow_fit=flow_fit)
+    return _add_snapshots(out, snapshots_every, snapshot_side, seed)
+
+
+@dataclass
+class SyntheticSnapshotRef:
+    """A snapshot reference like the run store's SnapshotRef; ``load()`` builds it."""
+
+    label: str
+    step: int
+    t: float
+    gamma: float
+    reason: str
+    record: int
+    z: float
+    seed: int
+    side: int = 12
+
+    def load(self) -> Snapshot:
+        """The synthetic snapshot (deterministic in ``seed``)."""
+        return synthetic_snapshot(self.side, z_target=self.z, seed=self.seed,
+                                  gamma=self.gamma)
+
+
+def synthetic_snapshot(side: int = 12, *, z_target: float = 4.0, seed: int = 0,
+                       gamma: float = 0.0) -> Snapshot:
+    """A jittered hexagonal packing of ``side`` x ``side`` polydisperse disks (radii 0.15 to
+    0.45 mm) in a periodic cell sheared by ``gamma``, with contacts between overlapping
+    neighbours kept at random until Z = 2 N_c / N reaches ``z_target``, and Hertz-like forces
+    (N). Positions in m."""
+    rng = np.random.default_rng(seed)
+    a = 0.62e-3  # lattice spacing (m)
+    nx, ny = side, side if side % 2 == 0 else side + 1
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    x0 = (i + 0.5 * (j % 2)) * a
+    y0 = j * a * math.sqrt(3) / 2
+    pos = np.column_stack([x0.ravel(), y0.ravel()]) + rng.normal(0, 0.04 * a, (nx * ny, 2))
+    radii = rng.uniform(0.26e-3, 0.36e-3, nx * ny)
+    L, Hh = nx * a, ny * a * math.sqrt(3) / 2
+    cell = np.array([[L, gamma * Hh], [0.0, Hh]])
+    pos[:, 0] += gamma * pos[:, 1]
+    pos = wrap_positions(pos, cell)
+    s_frac = np.linalg.solve(cell, pos.T).T
+    n = len(radii)
+    pairs, shifts, forces = [], [], []
+    for p in range(n):
+        d = s_frac[p + 1:] - s_frac[p]
+        sh = -np.round(d)
+        dx = (d + sh) @ cell.T
+        dist = np.linalg.norm(dx, axis=1)
+        gap = dist - (radii[p] + radii[p + 1:])
+        for q in np.flatnonzero(gap < 0.35 * a):
+            qq = p + 1 + q
+            pairs.append((p, qq))
+            shifts.append(sh[q].astype(int))
+            f = 50.0 * max(0.2 * a - gap[q], 0.0) / a
+            forces.append(-f * dx[q] / dist[q])
+    m_keep = int(min(len(pairs), round(z_target * n / 2)))
+    keep = np.sort(rng.permutation(len(pairs))[:m_keep])
+    scale = rng.lognormal(0.0, 0.6, len(keep))
+    return Snapshot(cell=cell, positions=pos, radii=radii,
+                    contacts=np.array(pairs, dtype=np.int64).reshape(-1, 2)[keep],
+                    contact_shifts=np.array(shifts, dtype=np.int64).reshape(-1, 2)[keep],
+                    contact_forces=np.array(forces, dtype=float).reshape(-1, 2)[keep]
+                    * scale[:, None],
+                    source="synthetic snapshot")
+
+
+def _add_snapshots(run: SyntheticRun, every: int | None, side: int, seed: int) -> SyntheticRun:
+    if not every:
+        return run
+    s = run.series
+    recs = list(range(0, len(s), every))
+    refs = []
+    for k, r in enumerate(recs):
+        refs.append(SyntheticSnapshotRef(
+            label=f"s{k:04d}", step=int(s["step"].iloc[r]), t=float(s["t"].iloc[r]),
+            gamma=float(s["gamma"].iloc[r]), reason="spacing", record=r,
+            z=float(max(s["Z"].iloc[r], 0.0)), seed=seed * 1000 + k, side=side))
+    run.snapshots = refs
+    return run
 
 
 def rows_at_unloading(rows: list[dict], events: list[dict]) -> float:
@@ -191,8 +278,10 @@ def _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, *, liquefied, 
     if truncate_at is not None:
         series = series.iloc[:truncate_at].reset_index(drop=True)
         events = [e for e in events if e["record"] is not None and e["record"] < truncate_at]
-    config = {"tau_cyc": tau_cyc, "csr": tau_cyc / 100e3, "sample": "synthetic",
-              "sigma_v0": 100e3, "n_particles": 0}
+    config = {"name": "synthetic",
+              "sample": {"name": "synthetic", "target_dr": 0.5, "n_particles": 0},
+              "test": {"tau_cyc": tau_cyc, "csr": tau_cyc / 100e3, "sigma_v0": 100e3,
+                       "liquefaction_threshold": 500.0}}
     truth = {"E_0": E_0, "k": k, "half_cycles": truth_half, "jamming": jams,
              "liquefied": liquefied, "liquefaction_row": liq_row, "flow_fit": flow_fit}
     status = {"state": "finished" if truncate_at is None else "running",

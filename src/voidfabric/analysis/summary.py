@@ -1,0 +1,406 @@
+"""Everything the study reports for one run at once, and the table of several runs.
+
+:func:`analyze` takes anything with the run-store attributes (``series``, ``events``, ``config``,
+``status``, ``snapshots``; e.g. :func:`voidfabric.store.load_run`'s result or
+:class:`voidfabric.analysis.synthetic.SyntheticRun`) and returns a :class:`RunAnalysis`: the
+events, the HSL and its classifier, the flow-strain fits, and the fabric at chosen stages
+(snapshots described with :func:`voidfabric.fabric.describe`). It never raises on a partial
+run (still running, stopped early, never liquefied): what cannot be computed is listed in
+``RunAnalysis.missing``.
+
+Chosen stages (snapshots, when saved): the start of shearing, the last snapshot before initial
+liquefaction, the one at initial liquefaction, and after liquefaction the snapshots with the
+lowest and the highest coordination number (flow and jammed states).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .events import Events, continuous_cycles, detect_events
+from .fits import (
+    Classification,
+    FlowStrainFit,
+    GammaFitResult,
+    HSLFit,
+    RoseData,
+    classify_records,
+    fit_flow_strain,
+    fit_hsl,
+    gamma_fit_of,
+    orientation_histogram,
+)
+
+__all__ = ["UNITS", "RunAnalysis", "Stage", "analyze", "compare_table", "run_label"]
+
+#: units of the values in summaries (SI; strains are fractions, not %)
+UNITS: dict[str, str] = {
+    "t": "s", "gamma": "- (fraction; x100 for %)", "gamma_0": "- (fraction)",
+    "gamma_d": "- (fraction)", "tau": "Pa", "sigma_yy": "Pa (sigma'_v)", "p": "Pa",
+    "tau_cyc": "Pa", "Z": "-", "E_d": "-", "A_d": "-", "E_0": "-", "k": "-", "r2": "-",
+    "accuracy": "- (fraction of records)", "a": "- (gamma shape)", "b": "- (gamma scale of "
+    "e_d/E_d)", "Theta_d": "rad", "cycle": "loading cycle, 1-based", "cycles": "cycles (-)",
+    "csr": "-", "threshold": "Pa", "edges": "rad", "density": "1/rad",
+}
+
+
+def _get(d: dict[str, Any], *keys: str, default: Any = None) -> Any:
+    cur: Any = d
+    for k in keys:
+        if not isinstance(cur, dict) or k not in cur:
+            return default
+        cur = cur[k]
+    return cur
+
+
+def run_label(config: dict[str, Any], path: str | Path | None = None) -> str:
+    """A short label of a run: its case name, else its folder name."""
+    name = config.get("name") if isinstance(config, dict) else None
+    if name:
+        return str(name)
+    return Path(path).name if path is not None else "run"
+
+
+@dataclass
+class Stage:
+    """The fabric at one saved snapshot: e_d/E_d with its gamma fit, theta_d with f(theta_d)."""
+
+    label: str
+    snapshot: str
+    record: int
+    gamma: float
+    Z: float
+    cycles: float
+    E_d: float
+    A_d: float
+    x: np.ndarray
+    theta_d: np.ndarray
+    gamma_fit: GammaFitResult
+    rose: RoseData
+    description: Any = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able summary (no per-particle arrays)."""
+        d = {"stage": self.label, "snapshot": self.snapshot, "record": self.record,
+             "gamma": self.gamma, "Z": self.Z, "cycles": self.cycles, "E_d": self.E_d,
+             "A_d": self.A_d, **self.gamma_fit.to_dict()}
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in d.items()}
+
+
+@dataclass
+class RunAnalysis:
+    """Events, fits and stages of one run (see the module docstring). SI units."""
+
+    label: str
+    path: str | None
+    config: dict[str, Any]
+    status: dict[str, Any]
+    series: pd.DataFrame
+    events: Events
+    hsl: HSLFit
+    classification: Classification
+    flow_fits: dict[str, dict[int, FlowStrainFit]]
+    stages: list[Stage] = field(default_factory=list)
+    snapshots: list = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    record_offset: int = 0
+
+    def force_chain_refs(self, targets: tuple[float, ...] = (1.0, 2.0)
+                         ) -> list[tuple[float, Any, float]]:
+        """(target Z, SnapshotRef, Z) of the snapshots nearest Z = 1 and Z = 2 (post-liq.)."""
+        return force_chain_refs(self.series, self.events, self.snapshots, self.record_offset,
+                                targets)
+
+    @property
+    def csr(self) -> float:
+        """Cyclic stress ratio (-), NaN when the configuration lacks it."""
+        v = _get(self.config, "test", "csr")
+        return float(v) if v is not None else math.nan
+
+    @property
+    def tau_cyc(self) -> float:
+        """tau_cyc (Pa): from the configuration, else the largest |tau| at a reversal."""
+        v = _get(self.config, "test", "tau_cyc")
+        if v is not None:
+            return float(v)
+        taus = [abs(r.tau) for r in self.events.reversals]
+        return max(taus) if taus else math.nan
+
+    @property
+    def sample(self) -> str:
+        """Sample name (e.g. Dr62)."""
+        return str(_get(self.config, "sample", "name", default="?"))
+
+    @property
+    def target_dr(self) -> float:
+        """Nominal relative density (fraction)."""
+        v = _get(self.config, "sample", "target_dr")
+        return float(v) if v is not None else math.nan
+
+    @property
+    def shear(self) -> pd.DataFrame:
+        """The shearing records only (phase 'shear' when the series has phases)."""
+        s = self.series
+        if "phase" in s.columns:
+            m = s["phase"].astype(str).str.contains("shear")
+            if m.any():
+                return s[m]
+        return s
+
+    @property
+    def cycles_to_liquefaction(self) -> float:
+        """Continuous number of cycles N at initial liquefaction (NaN if not liquefied)."""
+        liq = self.events.liquefaction
+        return float(self.series["N"].iloc[liq.index]) if liq else math.nan
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON-able summary (``summary.json`` of ``voidfabric report``)."""
+        ev = self.events
+        liq = ev.liquefaction
+        hsl = self.hsl.to_dict()
+        hsl.update({"accuracy": self.classification.to_dict()["accuracy"],
+                    "classification": self.classification.to_dict()})
+        flows = []
+        for h in ev.half_cycles:
+            flows.append(_nan_none({
+                "half_cycle": h.number, "post_cycle": h.post_cycle, "sign": h.sign,
+                "gamma_0": h.gamma_0, "gamma_d": h.gamma_d, "A_d_at_unloading": h.A_d_at_unloading,
+                "abs_A_d_at_unloading": abs(h.A_d_at_unloading),
+                "E_d_at_unloading": h.E_d_at_unloading,
+                "jamming": None if h.jamming is None else _nan_none({
+                    "gamma": h.jamming.gamma, "tau": h.jamming.tau, "E_d": h.jamming.E_d,
+                    "A_d": h.jamming.A_d, "t": h.jamming.t}),
+                "complete": h.complete, "note": h.note,
+            }))
+        ff = {m: {("positive" if s > 0 else "negative"): f.to_dict() for s, f in fits.items()}
+              for m, fits in self.flow_fits.items()}
+        return {
+            "run": self.label,
+            "path": self.path,
+            "status": self.status,
+            "case": _nan_none({"sample": self.sample, "target_dr": self.target_dr,
+                               "csr": self.csr, "tau_cyc": self.tau_cyc,
+                               "n_particles": _get(self.config, "sample", "n_particles")}),
+            "n_records": int(len(self.series)),
+            "n_reversals": len(ev.reversals),
+            "initial_liquefaction_cycle": liq.cycle if liq else None,
+            "cycles_to_liquefaction": _nan_none({"N": self.cycles_to_liquefaction})["N"],
+            "initial_liquefaction": None if liq is None else _nan_none(
+                {k: getattr(liq, k) for k in ("index", "t", "gamma", "tau", "sigma_yy", "p", "Z",
+                                              "E_d", "A_d", "cycle", "cycles",
+                                              "reversals_before", "store_cycle", "threshold")}),
+            "post_liquefaction_cycles": (max((h.post_cycle for h in ev.half_cycles), default=0)
+                                         if liq else None),
+            "events": ev.event_list(),
+            "hsl": hsl,
+            "flow_strains": flows,
+            "flow_strain_fit": ff,
+            "gamma_fit": [s.to_dict() for s in self.stages],
+            "rose": [_nan_none({"stage": s.label, "abs_A_d": s.rose.abs_A_d,
+                                "Theta_d": s.rose.Theta_d, "n": s.rose.n,
+                                "edges": [float(e) for e in s.rose.edges],
+                                "density": [float(v) for v in s.rose.density]})
+                     for s in self.stages],
+            "event_parameters": ev.parameters,
+            "missing": self.missing,
+            "units": UNITS,
+        }
+
+    def table_row(self) -> dict[str, Any]:
+        """One row of the multi-run table (``voidfabric compare``)."""
+        ev = self.events
+        hc = ev.half_cycles_frame()
+        g0 = hc["gamma_0"].to_numpy(dtype=float) if len(hc) else np.empty(0)
+        g0 = g0[np.isfinite(g0)]
+        lin = self.flow_fits.get("linear", {})
+        return {
+            "run": self.label, "sample": self.sample, "Dr_pct": 100 * self.target_dr,
+            "CSR": self.csr, "status": self.status.get("state", "?"),
+            "records": len(self.series),
+            "liquefied": ev.liquefied,
+            "liq_cycle": ev.liquefaction.cycle if ev.liquefaction else None,
+            "N_liq": self.cycles_to_liquefaction,
+            "post_half_cycles": len(ev.half_cycles),
+            "gamma_0_mean_pct": 100 * float(g0.mean()) if g0.size else math.nan,
+            "gamma_0_max_pct": 100 * float(g0.max()) if g0.size else math.nan,
+            "E_0": self.hsl.E_0, "k": self.hsl.k, "HSL_R2": self.hsl.r2,
+            "HSL_points": self.hsl.n_points, "HSL_accuracy": self.classification.accuracy,
+            "flow_slope_pos": lin[1].params.get("c1") if 1 in lin else math.nan,
+            "flow_slope_neg": lin[-1].params.get("c1") if -1 in lin else math.nan,
+        }
+
+
+def _nan_none(d: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, (float, np.floating)):
+            v = float(v)
+            out[k] = v if math.isfinite(v) else None
+        elif isinstance(v, np.integer):
+            out[k] = int(v)
+        elif isinstance(v, np.bool_):
+            out[k] = bool(v)
+        else:
+            out[k] = v
+    return out
+
+
+def _snapshot_Z(series: pd.DataFrame, ref: Any, offset: int = 0) -> tuple[int, float]:
+    """(row in ``series``, Z there) of a snapshot; row -1 for one taken before shearing."""
+    rec = int(getattr(ref, "record", -1)) - offset
+    if not 0 <= rec < len(series):
+        return -1, math.nan
+    return rec, float(series["Z"].iloc[rec])
+
+
+def shear_records(series: pd.DataFrame) -> tuple[pd.DataFrame, int]:
+    """The shearing records (phase 'shear'), preceded by the state just before shearing (the
+    consolidated record) when there is one, re-indexed from 0; and the row offset."""
+    off = 0
+    if "phase" in series.columns and len(series):
+        m = series["phase"].astype(str).str.contains("shear").to_numpy()
+        if m.any():
+            off = max(int(np.argmax(m)) - 1, 0)
+    return series.iloc[off:].reset_index(drop=True), off
+
+
+def choose_stages(series: pd.DataFrame, events: Events, snapshots: list, offset: int = 0
+                  ) -> list[tuple[str, Any]]:
+    """(stage label, SnapshotRef) pairs for the stages of the module docstring, in time order."""
+    if not snapshots:
+        return []
+    info = [(ref, *_snapshot_Z(series, ref, offset)) for ref in snapshots]
+    info = [x for x in info if x[1] >= 0]
+    if not info:
+        return []
+    shear = info
+    if "phase" in series.columns:
+        ph = series["phase"].astype(str)
+        sh = [x for x in info if "shear" in ph.iloc[x[1]]]
+        shear = sh or info
+    chosen: list[tuple[str, Any, int]] = [("start of shearing", shear[0][0], shear[0][1])]
+    liq = events.liquefaction
+    if liq is not None:
+        pre = [x for x in info if x[1] < liq.index]
+        if pre and pre[-1][0] is not shear[0][0]:
+            chosen.append(("before liquefaction", pre[-1][0], pre[-1][1]))
+        at = min(info, key=lambda x: abs(x[1] - liq.index))
+        chosen.append(("initial liquefaction", at[0], at[1]))
+        post = [x for x in info if x[1] > liq.index]
+        if post:
+            lo = min(post, key=lambda x: x[2])
+            hi = max(post, key=lambda x: x[2])
+            chosen.append((f"post-liq. flow (Z = {lo[2]:.2f})", lo[0], lo[1]))
+            chosen.append((f"post-liq. jammed (Z = {hi[2]:.2f})", hi[0], hi[1]))
+    else:
+        chosen.append(("last snapshot", info[-1][0], info[-1][1]))
+    seen: set[int] = set()
+    out = []
+    for lab, ref, _rec in sorted(chosen, key=lambda x: x[2]):
+        if id(ref) in seen:
+            continue
+        seen.add(id(ref))
+        out.append((lab, ref))
+    return out
+
+
+def force_chain_refs(series: pd.DataFrame, events: Events, snapshots: list, offset: int = 0,
+                     targets: tuple[float, ...] = (1.0, 2.0)) -> list[tuple[float, Any, float]]:
+    """(target Z, SnapshotRef, its Z): the post-liquefaction snapshot nearest each target Z
+    (any snapshot when the run did not liquefy)."""
+    info = [(ref, *_snapshot_Z(series, ref, offset)) for ref in snapshots]
+    info = [x for x in info if x[1] >= 0 and math.isfinite(x[2])]
+    liq = events.liquefaction
+    if liq is not None:
+        post = [x for x in info if x[1] >= liq.index]
+        info = post or info
+    out = []
+    for zt in targets:
+        if info:
+            best = min(info, key=lambda x: abs(x[2] - zt))
+            out.append((zt, best[0], best[2]))
+    return out
+
+
+def analyze(run: Any, *, label: str | None = None, describe: bool = True,
+            method: str = "fast") -> RunAnalysis:
+    """Analyse one run (see the module docstring); ``describe=False`` skips the snapshots."""
+    config = getattr(run, "config", {}) or {}
+    status = dict(getattr(run, "status", {}) or {})
+    path = getattr(run, "path", None)
+    series, offset = shear_records(run.series)
+    series = series.copy()
+    run_events = []
+    for e in getattr(run, "events", None) or []:
+        rec = e.get("record")
+        if isinstance(rec, (int, np.integer)):
+            e = {**e, "record": int(rec) - offset}
+        run_events.append(e)
+    thr = _get(config, "test", "liquefaction_threshold", default=500.0)
+    missing: list[str] = []
+    if status.get("state") == "running":
+        missing.append("the run is still running: results cover the records so far")
+    elif status.get("state") == "stopped":
+        missing.append(f"the run stopped early ({status.get('reason', 'no reason given')})")
+    events = detect_events(series, run_events, liquefaction_threshold=thr)
+    missing += events.notes
+    series["N"] = continuous_cycles(series, events.reversals)
+    liq = events.liquefaction
+    series["N_post"] = series["N"] - (series["N"].iloc[liq.index] if liq else math.nan)
+    series["post_half_cycle"] = events.post_half_cycle
+    hsl = fit_hsl(events.jamming_frame())
+    if liq is not None and not hsl.valid:
+        missing.append(f"HSL needs at least 2 jamming points with distinct |A_d|"
+                       f" (found {hsl.n_points})")
+    cls = classify_records(series, hsl, events.post_mask)
+    hc = events.half_cycles_frame()
+    flow = {m: fit_flow_strain(hc, model=m) for m in ("linear", "power")}
+    if liq is not None and not flow["linear"][1].n_points + flow["linear"][-1].n_points:
+        missing.append("no post-liquefaction half cycle with a flow strain yet")
+    snaps = list(getattr(run, "snapshots", []) or [])
+    stages: list[Stage] = []
+    if not snaps:
+        missing.append("no snapshots saved: no e_d / theta_d distributions, no force chains")
+    elif describe:
+        try:
+            from ..fabric import describe as _describe
+        except ImportError:  # pragma: no cover - the fabric module is part of the package
+            _describe = None
+            missing.append("voidfabric.fabric is unavailable: no stage distributions")
+        if _describe is not None:
+            for lab, ref in choose_stages(series, events, snaps, offset):
+                try:
+                    snap = ref.load()
+                    d = _describe(snap, method=method)
+                except Exception as exc:  # a damaged snapshot must not sink the report
+                    missing.append(f"snapshot {getattr(ref, 'label', '?')}: {exc}")
+                    continue
+                rec, z = _snapshot_Z(series, ref, offset)
+                e_d = np.asarray(d.e_d, dtype=float)
+                E = float(d.E_d)
+                stages.append(Stage(
+                    label=lab, snapshot=str(getattr(ref, "label", "?")), record=rec,
+                    gamma=float(series["gamma"].iloc[rec]), Z=z,
+                    cycles=float(series["N"].iloc[rec]), E_d=E, A_d=float(d.A_d),
+                    x=e_d / E if E > 0 else e_d, theta_d=np.asarray(d.theta_d, dtype=float),
+                    gamma_fit=gamma_fit_of(d), rose=orientation_histogram(d.theta_d),
+                    description=d,
+                ))
+    return RunAnalysis(
+        label=label or run_label(config, path), path=None if path is None else str(path),
+        config=config, status=status, series=series, events=events, hsl=hsl,
+        classification=cls, flow_fits=flow, stages=stages, snapshots=snaps, missing=missing,
+        record_offset=offset,
+    )
+
+
+def compare_table(analyses: list[RunAnalysis]) -> pd.DataFrame:
+    """One row per run: case, liquefaction, flow strains, HSL (see RunAnalysis.table_row)."""
+    return pd.DataFrame([a.table_row() for a in analyses])

@@ -1,0 +1,287 @@
+"""The report of one run and the comparison of several: figures, summary.json, Markdown.
+
+:func:`write_report` draws every single-run figure family of METHOD.md section 5 from a
+:class:`voidfabric.analysis.summary.RunAnalysis`, writes ``summary.json`` (SI values and a
+``units`` object), CSV tables and ``report.md``, which embeds the figures and states the key
+numbers. :func:`write_comparison` does the multi-run figures and a table (CSV and Markdown).
+Both work on partial runs: a figure that cannot be drawn is replaced by a placeholder that says
+what is missing, and the report lists what is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from matplotlib.figure import Figure
+
+from ..analysis.summary import RunAnalysis, compare_table
+from .descriptors import (
+    plot_descriptor_evolution,
+    plot_ed_density,
+    plot_flow_strain_vs_Ad,
+    plot_hsl_comparison,
+    plot_rose,
+    plot_trajectory,
+)
+from .forcechains import plot_force_chains
+from .response import (
+    empty_figure,
+    plot_coordination,
+    plot_cycle_descriptors,
+    plot_flow_hardening_split,
+    plot_stress_strain,
+)
+from .style import save_figure
+
+__all__ = ["FIGURES", "write_comparison", "write_report"]
+
+#: single-run figures: file stem -> caption
+FIGURES: dict[str, str] = {
+    "stress_strain": "Stress–strain curve and stress path; post-liquefaction part coloured by "
+                     "the cycles counted from initial liquefaction.",
+    "flow_hardening_split": "Flow strain γ0 (unloading point to jamming point) and hardening "
+                            "strain γd (jamming point to the next reversal) of one "
+                            "post-liquefaction cycle.",
+    "descriptor_evolution": "E_d and A_d against the number of cycles, with the "
+                            "post-liquefaction part enlarged.",
+    "ed_density": "Probability density of e_d / E_d at chosen stages with gamma fits.",
+    "cycle_descriptors": "τ, E_d and A_d within one post-liquefaction cycle (flow states "
+                         "shaded).",
+    "rose": "f(θ_d) rose diagrams at the chosen stages.",
+    "coordination": "Coordination number Z against γ and against τ.",
+    "force_chains": "Force-chain networks at Z ≈ 1 and Z ≈ 2.",
+    "trajectory": "(A_d, E_d) trajectory with post-liquefaction cycle labels, jamming points "
+                  "and the hardening state line.",
+    "flow_strain_vs_Ad": "|A_d| at unloading against the following flow strain γ0.",
+    "tessellation": "The tessellated packing at a post-liquefaction jammed stage (bars along "
+                    "θ_d, width growing with e_d).",
+    "rtheta": "r(θ) of one cell with its second-harmonic approximation.",
+}
+
+
+def _fmt(v: Any, spec: str = ".4g") -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return "–" if not math.isfinite(v) else format(v, spec)
+    return str(v)
+
+
+def _safe(make: Callable[[], Figure], what: str, missing: list[str]) -> Figure:
+    try:
+        return make()
+    except Exception as exc:  # one figure must not sink the whole report
+        missing.append(f"figure {what} failed: {type(exc).__name__}: {exc}")
+        return empty_figure(f"{what}: not available\n({type(exc).__name__})")
+
+
+def _figures(a: RunAnalysis, missing: list[str]) -> dict[str, Figure]:
+    s, ev = a.series, a.events
+    figs: dict[str, Figure] = {}
+    figs["stress_strain"] = _safe(lambda: plot_stress_strain(s, ev, tau_cyc=a.tau_cyc,
+                                                             title=a.label),
+                                  "stress_strain", missing)
+    figs["flow_hardening_split"] = _safe(lambda: plot_flow_hardening_split(
+        s, ev, tau_cyc=a.tau_cyc), "flow_hardening_split", missing)
+    figs["descriptor_evolution"] = _safe(lambda: plot_descriptor_evolution([a]),
+                                         "descriptor_evolution", missing)
+    figs["ed_density"] = _safe(lambda: plot_ed_density(
+        [(st.label, st.x, st.gamma_fit) for st in a.stages]), "ed_density", missing)
+    figs["cycle_descriptors"] = _safe(lambda: plot_cycle_descriptors(s, ev),
+                                      "cycle_descriptors", missing)
+    figs["rose"] = _safe(lambda: plot_rose([(st.label, st.rose) for st in a.stages]), "rose",
+                         missing)
+    figs["coordination"] = _safe(lambda: plot_coordination(s, ev), "coordination", missing)
+
+    def chains() -> Figure:
+        panels = []
+        for zt, ref, z in a.force_chain_refs():
+            panels.append((f"target Z = {zt:g}: snapshot {ref.label}, Z = {z:.2f}",
+                           ref.load()))
+        return plot_force_chains(panels)
+
+    figs["force_chains"] = _safe(chains, "force_chains", missing)
+    figs["trajectory"] = _safe(lambda: plot_trajectory(s, ev, a.hsl), "trajectory", missing)
+    figs["flow_strain_vs_Ad"] = _safe(lambda: plot_flow_strain_vs_Ad([a]), "flow_strain_vs_Ad",
+                                      missing)
+    desc = [st for st in a.stages if st.description is not None]
+    if desc:
+        st = desc[-1]
+        try:
+            from .fabric import plot_cells, plot_rtheta
+        except ImportError:
+            missing.append("voidfabric.plots.fabric is unavailable: no tessellation figure")
+        else:
+            figs["tessellation"] = _safe(lambda: plot_cells(
+                st.description, title=f"{st.label} (snapshot {st.snapshot})"),
+                "tessellation", missing)
+            # the particle whose e_d is nearest the median: a typical cell
+            import numpy as np
+            e_d = np.asarray(st.description.e_d, float)
+            i = int(np.nanargmin(np.abs(e_d - np.nanmedian(e_d))))
+            figs["rtheta"] = _safe(lambda: plot_rtheta(st.description, i), "rtheta", missing)
+    return figs
+
+
+def _md_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join(" --- " for _ in cols) + "|"]
+    for _, row in df.iterrows():
+        lines.append("| " + " | ".join(_fmt(row[c]) if not isinstance(row[c], float)
+                                       else _fmt(row[c], ".4g") for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def write_report(a: RunAnalysis, out: str | Path, formats: Sequence[str] = ("png", "pdf"),
+                 dpi: float | None = None) -> dict[str, Any]:
+    """Write the report of one run into ``out``; return the summary dict (also summary.json).
+
+    ``formats`` of the figures; ``dpi`` of the raster ones (default 300).
+    """
+    out = Path(out)
+    figdir = out / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    missing = list(a.missing)
+    figs = _figures(a, missing)
+    written = {}
+    for stem, fig in figs.items():
+        paths = save_figure(fig, figdir / stem, formats, dpi)
+        written[stem] = [str(p.relative_to(out)) for p in paths]
+    summary = a.summary()
+    summary["missing"] = missing
+    summary["figures"] = written
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
+    hc = a.events.half_cycles_frame()
+    hc.to_csv(out / "flow_strains.csv", index=False)
+    a.events.jamming_frame().to_csv(out / "jamming_points.csv", index=False)
+    (out / "report.md").write_text(_report_md(a, summary, written))
+    return summary
+
+
+def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) -> str:
+    c = s["case"]
+    L = [f"# voidfabric report: {a.label}", ""]
+    st = a.status
+    L.append(f"Run folder: `{a.path}` — status **{st.get('state', '?')}**"
+             + (f" ({st.get('reason')})" if st.get("reason") else ""))
+    L += ["", "| sample | Dr (%) | CSR | τ_cyc (kPa) | particles | records | reversals |",
+          "| --- | --- | --- | --- | --- | --- | --- |",
+          f"| {c.get('sample')} | {_fmt((c.get('target_dr') or math.nan) * 100, '.0f')} | "
+          f"{_fmt(c.get('csr'), '.3g')} | {_fmt((c.get('tau_cyc') or math.nan) / 1e3, '.3g')} | "
+          f"{_fmt(c.get('n_particles'))} | {s['n_records']} | {s['n_reversals']} |", ""]
+    L.append("## Key numbers")
+    liq = s["initial_liquefaction"]
+    if liq:
+        L.append(f"- **Initial liquefaction** (σ'_v < {liq['threshold'] / 1e3:g} kPa) in loading "
+                 f"cycle **{liq['cycle']}** (N_L = {_fmt(liq['cycles'], '.3f')} cycles, "
+                 f"γ = {_fmt(liq['gamma'] * 100, '.3f')} %, Z = {_fmt(liq['Z'], '.2f')}).")
+        L.append(f"- Post-liquefaction cycles recorded: {s['post_liquefaction_cycles']} "
+                 f"({len(s['flow_strains'])} half cycles).")
+    else:
+        L.append("- **Not liquefied** in the records so far.")
+    h = s["hsl"]
+    if h.get("E_0") is not None:
+        conf = h["classification"]["confusion"]
+        L.append(f"- **Hardening state line**: E_d = {h['E_0']:.4f} − {h['k']:.4f} |A_d| "
+                 f"(R² = {_fmt(h['r2'], '.3f')}, {h['n_points']} jamming points).")
+        L.append(f"- HSL classifier vs Z ≥ 2 over {h['classification']['n_records']} "
+                 f"post-liquefaction records: accuracy **{_fmt(h['accuracy'], '.3f')}** "
+                 f"(hardening→hardening {conf['hardening_as_hardening']}, flow→flow "
+                 f"{conf['flow_as_flow']}, flow→hardening {conf['flow_as_hardening']}, "
+                 f"hardening→flow {conf['hardening_as_flow']}).")
+    else:
+        L.append(f"- Hardening state line: not available ({h['n_points']} jamming points).")
+    ff = s["flow_strain_fit"]["linear"]
+    fp = s["flow_strain_fit"]["power"]
+    for key, name in (("positive", "A_d > 0"), ("negative", "A_d < 0")):
+        f, p = ff[key], fp[key]
+        if f.get("c1") is not None:
+            L.append(f"- γ0 vs |A_d| at unloading ({name}, {f['n_points']} points): linear "
+                     f"γ0 = {f['c0']:.4g} + {f['c1']:.4g} |A_d| (R² = {_fmt(f['r2'], '.3f')}); "
+                     f"power γ0 = {_fmt(p.get('c'))} |A_d|^{_fmt(p.get('m'), '.3g')} "
+                     f"(R² = {_fmt(p.get('r2'), '.3f')}).")
+    L.append("")
+    if s["flow_strains"]:
+        L += ["## Flow and hardening strains per post-liquefaction half cycle", "",
+              "| half cycle | post cycle | sign | γ0 (%) | γd (%) | A_d at unloading | note |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in s["flow_strains"]:
+            g0 = r["gamma_0"] * 100 if r["gamma_0"] is not None else None
+            gd = r["gamma_d"] * 100 if r["gamma_d"] is not None else None
+            L.append(f"| {r['half_cycle']} | {r['post_cycle']} | {r['sign']:+d} | "
+                     f"{_fmt(g0, '.3f')} | {_fmt(gd, '.3f')} | "
+                     f"{_fmt(r['A_d_at_unloading'], '.4f')} | {r['note']} |")
+        L.append("")
+    if s["gamma_fit"]:
+        L += ["## Gamma fits of e_d / E_d", "",
+              "| stage | snapshot | γ (%) | Z | E_d | a | b | KS |", "| --- " * 8 + "|"]
+        for g in s["gamma_fit"]:
+            L.append(f"| {g['stage']} | {g['snapshot']} | {_fmt(g['gamma'] * 100, '.3f')} | "
+                     f"{_fmt(g['Z'], '.2f')} | {_fmt(g['E_d'], '.4f')} | {_fmt(g['a'], '.3f')} |"
+                     f" {_fmt(g['b'], '.4f')} | {_fmt(g['ks_statistic'], '.3f')} |")
+        L.append("")
+    if s["missing"]:
+        L += ["## What is missing", ""] + [f"- {m}" for m in s["missing"]] + [""]
+    L += ["## Figures", ""]
+    for stem, paths in figs.items():
+        png = next((p for p in paths if p.endswith(".png")), paths[0])
+        pdf = next((p for p in paths if p.endswith(".pdf")), None)
+        L.append(f"### {stem}")
+        L.append(f"{FIGURES.get(stem, '')}" + (f" ([PDF]({pdf}))" if pdf else ""))
+        L += ["", f"![{stem}]({png})", ""]
+    L.append("Units: stresses in kPa and strains in % in this page; summary.json is in SI "
+             "(see its `units`).")
+    return "\n".join(L) + "\n"
+
+
+def write_comparison(analyses: Sequence[RunAnalysis], out: str | Path,
+                     formats: Sequence[str] = ("png", "pdf"), dpi: float | None = None
+                     ) -> pd.DataFrame:
+    """Multi-run figures and the table (CSV + Markdown) into ``out``; return the table."""
+    out = Path(out)
+    figdir = out / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    missing: list[str] = []
+    analyses = list(analyses)
+    figs: dict[str, Figure] = {}
+    figs["descriptor_evolution_all"] = _safe(lambda: plot_descriptor_evolution(analyses),
+                                             "descriptor_evolution_all", missing)
+    samples = sorted({a.sample for a in analyses})
+    if len(samples) > 1:
+        for smp in samples:
+            group = [a for a in analyses if a.sample == smp]
+            figs[f"descriptor_evolution_{smp}"] = _safe(
+                lambda g=group: plot_descriptor_evolution(g), f"descriptor_evolution_{smp}",
+                missing)
+    figs["hsl_comparison"] = _safe(lambda: plot_hsl_comparison(analyses), "hsl_comparison",
+                                   missing)
+    figs["flow_strain_vs_Ad"] = _safe(lambda: plot_flow_strain_vs_Ad(analyses),
+                                      "flow_strain_vs_Ad", missing)
+    for which, title in (("start of shearing", "at the start of shearing"),
+                         ("post-liq. flow", "post-liquefaction flow state")):
+        st = [(a.label, s.x, s.gamma_fit) for a in analyses for s in a.stages
+              if s.label.startswith(which)]
+        stem = "ed_density_" + ("start" if which.startswith("start") else "flow")
+        figs[stem] = _safe(lambda st=st, t=title: plot_ed_density(st, title=t), stem, missing)
+    written = {}
+    for stem, fig in figs.items():
+        written[stem] = [str(p.relative_to(out))
+                         for p in save_figure(fig, figdir / stem, formats, dpi)]
+    table = compare_table(analyses)
+    table.to_csv(out / "comparison.csv", index=False)
+    md = ["# voidfabric comparison", "", f"{len(analyses)} runs.", "", _md_table(table), ""]
+    notes = [(a.label, m) for a in analyses for m in a.missing] + [("figures", m)
+                                                                    for m in missing]
+    if notes:
+        md += ["## What is missing", ""] + [f"- **{lab}**: {m}" for lab, m in notes] + [""]
+    md += ["## Figures", ""]
+    for stem, paths in written.items():
+        png = next((p for p in paths if p.endswith(".png")), paths[0])
+        md += [f"### {stem}", "", f"![{stem}]({png})", ""]
+    (out / "comparison.md").write_text("\n".join(md) + "\n")
+    return table
