@@ -195,7 +195,6 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
     cj = np.empty(cand_cap, dtype=np.int64)
     cw0 = np.empty(cand_cap, dtype=np.int64)
     cw1 = np.empty(cand_cap, dtype=np.int64)
-    order = np.empty(cand_cap, dtype=np.int64)
     total = 0
     max_rings = 4 * (nbx + nby) + 64
     for i in range(n):
@@ -235,21 +234,30 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
                     err[0] = ERR_CAND_BUFFER
                     err[1] = i
                     return total
-            # insertion sort of the batch by distance
-            for a in range(m):
-                order[a] = a
-            for a in range(1, m):
-                key = order[a]
-                kd = cd2[key]
-                b = a - 1
-                while b >= 0 and cd2[order[b]] > kd:
-                    order[b + 1] = order[b]
-                    b -= 1
-                order[b + 1] = key
             dk = r_hi * wmin  # every image not gathered yet lies farther than this
+            # nearest first: selection of the nearest remaining candidate (most cells stop
+            # after ~7 of ~25, so this beats a full sort)
             for a in range(m):
-                q = order[a]
-                d2 = cd2[q]
+                q = a
+                dq = cd2[a]
+                for b in range(a + 1, m):
+                    if cd2[b] < dq:
+                        dq = cd2[b]
+                        q = b
+                if q != a:
+                    cd2[q] = cd2[a]
+                    cd2[a] = dq
+                    tj = cj[q]
+                    cj[q] = cj[a]
+                    cj[a] = tj
+                    tj = cw0[q]
+                    cw0[q] = cw0[a]
+                    cw0[a] = tj
+                    tj = cw1[q]
+                    cw1[q] = cw1[a]
+                    cw1[a] = tj
+                q = a
+                d2 = dq
                 dist = np.sqrt(d2)
                 dlow = dist if dist < dk else dk
                 if _bound(dlow, ri2, rmax2) >= rho * (1.0 + 1e-12):

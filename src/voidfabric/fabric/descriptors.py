@@ -89,17 +89,23 @@ def packing_orientation(theta_d: np.ndarray) -> tuple[float, float, float, np.nd
     """(A_d, |A_d|, Theta_d, F, a) from per-particle orientations (rad, NaN = undefined)."""
     th = np.asarray(theta_d, dtype=float)
     th = th[np.isfinite(th)]
-    if th.size == 0:
+    return _orientation(np.cos(2 * th), np.sin(2 * th))
+
+
+def _orientation(c2: np.ndarray, s2: np.ndarray):
+    """(A_d, |A_d|, Theta_d, F, a) from cos 2 theta_d and sin 2 theta_d of the particles with a
+    defined orientation: n n^T = [[1 + c2, s2], [s2, 1 - c2]] / 2, no trigonometry needed."""
+    if c2.size == 0:
         # no defined orientation: isotropic by convention (A_d = 0)
         return 0.0, 0.0, math.nan, 0.5 * np.eye(2), np.zeros((2, 2))
-    nx, ny = np.cos(th), np.sin(th)
-    f = np.array([[np.mean(nx * nx), np.mean(nx * ny)], [np.mean(nx * ny), np.mean(ny * ny)]])
+    mc = float(np.mean(c2))
+    ms = float(np.mean(s2))
+    f = 0.5 * np.array([[1.0 + mc, ms], [ms, 1.0 - mc]])
     a = 4.0 * (f - 0.5 * np.eye(2))
-    m = complex(np.mean(np.cos(2 * th)), np.mean(np.sin(2 * th)))
-    abs_a = 2.0 * abs(m)
+    abs_a = 2.0 * math.hypot(mc, ms)
     if abs_a == 0.0:
         return 0.0, 0.0, math.nan, f, a
-    theta = 0.5 * math.atan2(m.imag, m.real)
+    theta = 0.5 * math.atan2(ms, mc)
     if theta < 0:
         theta += math.pi
     signed, theta = _signed(abs_a, theta)
@@ -220,7 +226,8 @@ def describe_tessellation(t: Tessellation) -> Description:
     theta[theta >= np.pi] = 0.0
     disk = np.pi * t.radii**2
     e_l = area / disk - 1.0
-    a_d, abs_a, big_theta, f, a = packing_orientation(theta)
+    unit = s2[defined] / abs_s2[defined]  # e^{2i theta_d}
+    a_d, abs_a, big_theta, f, a = _orientation(unit.real, unit.imag)
     cell_area = float(np.linalg.det(t.cell))
     solid = float(disk.sum())
     dt = time.perf_counter() - t0
