@@ -1,0 +1,354 @@
+"""Compiled kernels of the engine: the step loop, pair forces, the integrator.
+
+Everything here works on plain arrays (SI units). Conventions used throughout:
+
+* pair k joins particles ``pi[k]`` and ``pj[k]`` with integer image shift ``psh[k]`` in the
+  *reduced* cell ``Hr``: the branch vector is ``l = x[pj] + Hr @ psh - x[pi]`` (from i to j),
+  the unit normal ``n = l / |l|`` and the tangent ``t = (-n_y, n_x)``.
+* ``ft[k]`` is the tangential (Mindlin) spring of the pair as a scalar along ``t``: the
+  tangential force on j from i. In 2D the contact plane has one direction, so storing the spring
+  along ``t`` rotates it rigidly with the contact normal (magnitude kept), exactly.
+* ``pfx, pfy`` hold the total force on j from i (the force on i is the opposite);
+  ``pti, ptj`` the torques on i and on j (N m).
+* ``u`` is the *fluctuating* velocity: the particle velocity is ``u + L x``.
+
+Determinism: pair work is split in fixed chunks (``pcb``) and particle work in fixed chunks
+(``qcb``) that depend only on the state, never on the thread count; each chunk is computed
+serially and chunk partial sums are combined serially in chunk order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# indices into the parameter vector ``par``
+P_DT, P_ESTAR, P_GSTAR, P_MU, P_ALPHA, P_BETA, P_SKIN, P_TWORMAX, P_THICK = range(9)
+NPAR = 9
+# indices into the accumulator vector ``acc``
+(A_TIME, A_WORK, A_FRIC, A_VISC, A_LOCAL, A_SXX, A_SXY, A_SYX, A_SYY, A_STEP,
+ A_LXX, A_LXY, A_LYX, A_LYY) = range(14)
+NACC = 14
+# status codes returned by run_steps
+ST_DONE, ST_REBUILD, ST_STOP = 0, 1, 2
+# columns of the chunk scratch arrays
+NCP = 6  # pair chunks: Sxx Sxy Syx Syy e_fric e_visc
+NCQ = 3  # particle chunks: e_local work_kinetic max_disp2
+
+
+@njit(cache=True, fastmath=False)
+def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj,
+                h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, estar, gstar, mu, beta, cp):
+    """Forces of the pairs of chunk ``c``; partial sums into ``cp[c]``."""
+    sxx = 0.0
+    sxy = 0.0
+    syx = 0.0
+    syy = 0.0
+    efric = 0.0
+    evisc = 0.0
+    for k in range(pcb[c], pcb[c + 1]):
+        i = pi[k]
+        j = pj[k]
+        n0 = psh[k, 0]
+        n1 = psh[k, 1]
+        lx = x[j, 0] + h00 * n0 + h01 * n1 - x[i, 0]
+        ly = x[j, 1] + h10 * n0 + h11 * n1 - x[i, 1]
+        d2 = lx * lx + ly * ly
+        ri = rad[i]
+        rj = rad[j]
+        rs = ri + rj
+        if d2 >= rs * rs:
+            ft[k] = 0.0
+            pfx[k] = 0.0
+            pfy[k] = 0.0
+            pti[k] = 0.0
+            ptj[k] = 0.0
+            continue
+        d = math.sqrt(d2)
+        nx = lx / d
+        ny = ly / d
+        delta = rs - d
+        s = math.sqrt(ri * rj / rs * delta)  # sqrt(R* delta)
+        fn = (4.0 / 3.0) * estar * delta * s
+        kt = 8.0 * gstar * s
+        ai = ri - 0.5 * delta
+        aj = rj - 0.5 * delta
+        # velocity of j's contact point relative to i's (image mean field L (x_j + H n))
+        vx = u[j, 0] - u[i, 0] + l00 * lx + l01 * ly
+        vy = u[j, 1] - u[i, 1] + l10 * lx + l11 * ly
+        vt = -vx * ny + vy * nx - (w[i] * ai + w[j] * aj)
+        f_t = ft[k] - kt * vt * dt_incr
+        fcap = mu * fn
+        sliding = False
+        if abs(f_t) > fcap:
+            efric += (abs(f_t) - fcap) * fcap / kt
+            f_t = math.copysign(fcap, f_t)
+            sliding = True
+        ft[k] = f_t
+        fnt = fn
+        ftt = f_t
+        if beta > 0.0:
+            meff = 1.0 / (inv_m[i] + inv_m[j])
+            vn = vx * nx + vy * ny
+            fnt = fn - 2.0 * beta * math.sqrt(meff * 2.0 * estar * s) * vn
+            if fnt < 0.0:
+                fnt = 0.0
+            evisc -= (fnt - fn) * vn * dt_incr
+            if not sliding:
+                fd = -2.0 * beta * math.sqrt(meff * kt) * vt
+                ftt = f_t + fd
+                evisc -= fd * vt * dt_incr
+        fx = fnt * nx - ftt * ny
+        fy = fnt * ny + ftt * nx
+        pfx[k] = fx
+        pfy[k] = fy
+        pti[k] = -ai * ftt
+        ptj[k] = -aj * ftt
+        sxx += fx * lx
+        sxy += fx * ly
+        syx += fy * lx
+        syy += fy * ly
+    cp[c, 0] = sxx
+    cp[c, 1] = sxy
+    cp[c, 2] = syx
+    cp[c, 3] = syy
+    cp[c, 4] = efric
+    cp[c, 5] = evisc
+
+
+@njit(cache=True, fastmath=False)
+def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pfx, pfy, pti, ptj,
+                     first_ptr, sec_ptr, sec_idx, dt, alpha,
+                     l00, l01, l10, l11, f00, f01, f10, f11, cq):
+    """Leapfrog update of the particles of chunk ``c``; partial sums into ``cq[c]``."""
+    eloc = 0.0
+    wkin = 0.0
+    md2 = 0.0
+    for i in range(qcb[c], qcb[c + 1]):
+        fx = 0.0
+        fy = 0.0
+        tq = 0.0
+        for k in range(first_ptr[i], first_ptr[i + 1]):
+            fx -= pfx[k]
+            fy -= pfy[k]
+            tq += pti[k]
+        for q in range(sec_ptr[i], sec_ptr[i + 1]):
+            k = sec_idx[q]
+            fx += pfx[k]
+            fy += pfy[k]
+            tq += ptj[k]
+        ux = u[i, 0]
+        uy = u[i, 1]
+        wi = w[i]
+        dfx = 0.0
+        dfy = 0.0
+        dtq = 0.0
+        if alpha > 0.0:
+            dfx = -alpha * abs(fx) * np.sign(ux)
+            dfy = -alpha * abs(fy) * np.sign(uy)
+            dtq = -alpha * abs(tq) * np.sign(wi)
+        im = inv_m[i]
+        aux = l00 * ux + l01 * uy
+        auy = l10 * ux + l11 * uy
+        nux = ux + dt * ((fx + dfx) * im - aux)
+        nuy = uy + dt * ((fy + dfy) * im - auy)
+        nw = wi + dt * (tq + dtq) * inv_I[i]
+        mx = 0.5 * (ux + nux)
+        my = 0.5 * (uy + nuy)
+        if alpha > 0.0:
+            eloc -= dt * (dfx * mx + dfy * my + dtq * 0.5 * (wi + nw))
+        wkin -= dt * mass[i] * (mx * aux + my * auy)
+        px = x[i, 0]
+        py = x[i, 1]
+        qx = px + dt * (nux + l00 * px + l01 * py)
+        qy = py + dt * (nuy + l10 * px + l11 * py)
+        x[i, 0] = qx
+        x[i, 1] = qy
+        u[i, 0] = nux
+        u[i, 1] = nuy
+        w[i] = nw
+        ddx = qx - (f00 * x0[i, 0] + f01 * x0[i, 1])
+        ddy = qy - (f10 * x0[i, 0] + f11 * x0[i, 1])
+        d2 = ddx * ddx + ddy * ddy
+        if d2 > md2:
+            md2 = d2
+    cq[c, 0] = eloc
+    cq[c, 1] = wkin
+    cq[c, 2] = md2
+
+
+@njit(cache=True)
+def sigma_min_2x2(a00, a01, a10, a11):
+    """Smallest singular value of a 2x2 matrix."""
+    s1 = a00 * a00 + a01 * a01 + a10 * a10 + a11 * a11
+    det = abs(a00 * a11 - a01 * a10)
+    disc = s1 * s1 - 4.0 * det * det
+    if disc < 0.0:
+        disc = 0.0
+    lo = 0.5 * (s1 - math.sqrt(disc))
+    if lo < 0.0:
+        lo = 0.0
+    return math.sqrt(lo)
+
+
+@njit(cache=True, parallel=True)
+def compute_forces(x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr, lg,
+                   dt_incr, par, pcb, cp):
+    """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
+
+    ``dt_incr`` scales the tangential spring increment (0 for a pure evaluation).
+    """
+    ncp = pcb.shape[0] - 1
+    for c in prange(ncp):
+        _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj,
+                    hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
+                    lg[0, 0], lg[0, 1], lg[1, 0], lg[1, 1],
+                    dt_incr, par[P_ESTAR], par[P_GSTAR], par[P_MU], par[P_BETA], cp)
+    s = np.zeros(4)
+    for c in range(ncp):
+        for q in range(4):
+            s[q] += cp[c, q]
+    return s
+
+
+@njit(cache=True, parallel=True)
+def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
+              pi, pj, psh, ft, pfx, pfy, pti, ptj, first_ptr, sec_ptr, sec_idx,
+              h, m, href_inv, lg, par, servo, stop, acc, pcb, qcb, cp, cq):
+    """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
+
+    Order of work in one step (forces are always those of the current positions):
+
+    1. gather the pair forces into net forces and torques per particle; Cundall local damping
+       on the fluctuating velocity; ``u += dt (F/m - L u)`` (the SLLOD term keeps the
+       fluctuating-velocity equations objective and the energy balance exact),
+       ``omega += dt T / I``; ``x += dt (u + L x)``; ``H += dt L H``.
+    2. if the Verlet-skin criterion fails, return ``ST_REBUILD`` with the step half done;
+       the caller rebuilds the list and calls again with ``phase = 1``.
+    3. pair forces at the new positions, the spring increment ``-k_t v_t dt``;
+       contact stress; work on the cell (trapezoid in the contact stress, exact discrete
+       SLLOD term for the kinetic part); time and step counters.
+    4. stress servo on the diagonal of L (used by the next step), stop test on tau.
+    """
+    dt = par[P_DT]
+    alpha = par[P_ALPHA]
+    skin = par[P_SKIN]
+    tworm = par[P_TWORMAX]
+    thick = par[P_THICK]
+    estar = par[P_ESTAR]
+    gstar = par[P_GSTAR]
+    mu = par[P_MU]
+    beta = par[P_BETA]
+    ncp = pcb.shape[0] - 1
+    ncq = qcb.shape[0] - 1
+    done = 0
+    while done < nsteps:
+        l00 = lg[0, 0]
+        l01 = lg[0, 1]
+        l10 = lg[1, 0]
+        l11 = lg[1, 1]
+        if phase == 0:
+            # --- cell update first (particles need the new H only for the skin test)
+            h00 = h[0, 0] + dt * (l00 * h[0, 0] + l01 * h[1, 0])
+            h01 = h[0, 1] + dt * (l00 * h[0, 1] + l01 * h[1, 1])
+            h10 = h[1, 0] + dt * (l10 * h[0, 0] + l11 * h[1, 0])
+            h11 = h[1, 1] + dt * (l10 * h[0, 1] + l11 * h[1, 1])
+            f00 = h00 * href_inv[0, 0] + h01 * href_inv[1, 0]
+            f01 = h00 * href_inv[0, 1] + h01 * href_inv[1, 1]
+            f10 = h10 * href_inv[0, 0] + h11 * href_inv[1, 0]
+            f11 = h10 * href_inv[0, 1] + h11 * href_inv[1, 1]
+            for c in prange(ncq):
+                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pfx, pfy, pti, ptj,
+                                 first_ptr, sec_ptr, sec_idx, dt, alpha,
+                                 l00, l01, l10, l11, f00, f01, f10, f11, cq)
+            h[0, 0] = h00
+            h[0, 1] = h01
+            h[1, 0] = h10
+            h[1, 1] = h11
+            md2 = 0.0
+            eloc = 0.0
+            wkin = 0.0
+            for c in range(ncq):
+                eloc += cq[c, 0]
+                wkin += cq[c, 1]
+                if cq[c, 2] > md2:
+                    md2 = cq[c, 2]
+            acc[A_LOCAL] += eloc
+            acc[A_WORK] += wkin
+            acc[A_LXX] = l00
+            acc[A_LXY] = l01
+            acc[A_LYX] = l10
+            acc[A_LYY] = l11
+            smin = sigma_min_2x2(f00, f01, f10, f11)
+            if smin > 1.0:
+                smin = 1.0
+            if 2.0 * math.sqrt(md2) >= smin * skin - (1.0 - smin) * tworm:
+                return done, ST_REBUILD
+        # --- forces at the new positions
+        hr00 = h[0, 0] * m[0, 0] + h[0, 1] * m[1, 0]
+        hr01 = h[0, 0] * m[0, 1] + h[0, 1] * m[1, 1]
+        hr10 = h[1, 0] * m[0, 0] + h[1, 1] * m[1, 0]
+        hr11 = h[1, 0] * m[0, 1] + h[1, 1] * m[1, 1]
+        for c in prange(ncp):
+            _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj,
+                        hr00, hr01, hr10, hr11, l00, l01, l10, l11,
+                        dt, estar, gstar, mu, beta, cp)
+        sxx = 0.0
+        sxy = 0.0
+        syx = 0.0
+        syy = 0.0
+        efr = 0.0
+        evi = 0.0
+        for c in range(ncp):
+            sxx += cp[c, 0]
+            sxy += cp[c, 1]
+            syx += cp[c, 2]
+            syy += cp[c, 3]
+            efr += cp[c, 4]
+            evi += cp[c, 5]
+        acc[A_FRIC] += efr
+        acc[A_VISC] += evi
+        # work on the cell by the contact stress, trapezoid over the step (L of the step)
+        q00 = acc[A_LXX]
+        q01 = acc[A_LXY]
+        q10 = acc[A_LYX]
+        q11 = acc[A_LYY]
+        acc[A_WORK] -= 0.5 * dt * ((acc[A_SXX] + sxx) * q00 + (acc[A_SXY] + sxy) * q01
+                                   + (acc[A_SYX] + syx) * q10 + (acc[A_SYY] + syy) * q11)
+        acc[A_SXX] = sxx
+        acc[A_SXY] = sxy
+        acc[A_SYX] = syx
+        acc[A_SYY] = syy
+        acc[A_TIME] += dt
+        acc[A_STEP] += 1.0
+        done += 1
+        phase = 0
+        vol = abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]) * thick
+        # --- stress servo (diagonal of L), soil sign: compression positive
+        if servo[0] > 0.0:
+            pt = 0.5 * (abs(servo[1]) + abs(servo[2]))
+            gain = servo[3]
+            rmax = servo[4]
+            ex = gain * (sxx / vol - servo[1]) / pt
+            ey = gain * (syy / vol - servo[2]) / pt
+            if ex > rmax:
+                ex = rmax
+            elif ex < -rmax:
+                ex = -rmax
+            if ey > rmax:
+                ey = rmax
+            elif ey < -rmax:
+                ey = -rmax
+            lg[0, 0] = ex
+            lg[1, 1] = ey
+        # --- stop test on tau = sigma_xy (soil convention: tau = -S_xy / V)
+        if stop[0] > 0.0:
+            tau = -sxy / vol
+            if stop[2] > 0.0:
+                if tau >= stop[1]:
+                    return done, ST_STOP
+            elif tau <= stop[1]:
+                return done, ST_STOP
+    return done, ST_DONE

@@ -1,0 +1,279 @@
+"""Periodic neighbour search in a sheared parallelogram cell.
+
+The candidate list holds every pair (i, j, n) whose centres, with j's image ``x_j + Hr n``,
+are closer than ``R_i + R_j + skin`` (m). Each unordered pair-with-image appears once, in
+canonical orientation: ``i < j``, or ``i == j`` with ``n`` lexicographically positive.
+
+Binning works in fractional coordinates of the reduced cell ``Hr``: the cell is cut into
+``nb1 x nb2`` parallelogram bins whose perpendicular widths are at least the cut-off
+``2 R_max + skin``, so the 3 x 3 bin stencil around a particle covers the disk of radius
+cut-off around it, at any shear. With fewer than 3 bins along a direction the search falls back
+to all pairs and all images within reach (small cells only).
+
+Cell re-mapping ("flip"): :func:`reduce_basis` returns an integer unimodular matrix M such that
+``H M`` is the Lagrange–Gauss reduced (least skewed) basis of the same lattice; positions and
+physics are unchanged, only the image labels ``n`` of the pairs change (``n' = M^-1 n``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["build_pairs", "brute_force_pairs", "reduce_basis", "bin_counts", "transfer_springs",
+           "second_index"]
+
+
+def bin_counts(hr: np.ndarray, rcut: float) -> tuple[int, int]:
+    """Number of bins along the two lattice directions of ``hr`` for cut-off ``rcut`` (m)."""
+    area = abs(float(np.linalg.det(hr)))
+    w1 = area / float(np.hypot(*hr[:, 1]))  # width across the first direction
+    w2 = area / float(np.hypot(*hr[:, 0]))
+    return int(w1 // rcut), int(w2 // rcut)
+
+
+def reduce_basis(h: np.ndarray, threshold: float = 0.5) -> np.ndarray:
+    """Integer unimodular M with ``h @ M`` Gauss-reduced (right-handedness kept).
+
+    Reduction runs only while ``|a1.a2| > threshold |a_k|^2`` for the shorter column a_k; with
+    the default 0.5 the result satisfies the Gauss condition. Returns an int64 (2, 2) array.
+    """
+    m = np.eye(2, dtype=np.int64)
+    for _ in range(200):
+        b = h @ m
+        a1 = b[:, 0]
+        a2 = b[:, 1]
+        n1 = a1 @ a1
+        n2 = a2 @ a2
+        dot = a1 @ a2
+        if n1 <= n2:
+            if abs(dot) <= threshold * n1:
+                break
+            k = int(np.rint(dot / n1))
+            m[:, 1] -= k * m[:, 0]
+        else:
+            if abs(dot) <= threshold * n2:
+                break
+            k = int(np.rint(dot / n2))
+            m[:, 0] -= k * m[:, 1]
+    return m
+
+
+@njit(cache=True)
+def _canonical(i, j, n0, n1):
+    return j > i or (j == i and (n0 > 0 or (n0 == 0 and n1 > 0)))
+
+
+@njit(cache=True)
+def _bin_pairs(x, rad, hr, skin, nb1, nb2, fill, pi, pj, psh):
+    n = x.shape[0]
+    hinv00 = hr[1, 1]
+    hinv01 = -hr[0, 1]
+    hinv10 = -hr[1, 0]
+    hinv11 = hr[0, 0]
+    det = hr[0, 0] * hr[1, 1] - hr[0, 1] * hr[1, 0]
+    nbin = nb1 * nb2
+    b = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        s1 = (hinv00 * x[i, 0] + hinv01 * x[i, 1]) / det
+        s2 = (hinv10 * x[i, 0] + hinv11 * x[i, 1]) / det
+        c1 = int(math.floor(s1 * nb1))
+        c2 = int(math.floor(s2 * nb2))
+        c1 = min(max(c1, 0), nb1 - 1)  # positions are wrapped; guard rounding
+        c2 = min(max(c2, 0), nb2 - 1)
+        b[i] = c1 * nb2 + c2
+    start = np.zeros(nbin + 1, dtype=np.int64)
+    for i in range(n):
+        start[b[i] + 1] += 1
+    for q in range(nbin):
+        start[q + 1] += start[q]
+    pos = start[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        members[pos[b[i]]] = i
+        pos[b[i]] += 1
+    cnt = 0
+    for i in range(n):
+        c1 = b[i] // nb2
+        c2 = b[i] % nb2
+        xi = x[i, 0]
+        yi = x[i, 1]
+        for d1 in range(-1, 2):
+            e1 = c1 + d1
+            s0 = 0
+            if e1 < 0:
+                e1 += nb1
+                s0 = -1
+            elif e1 >= nb1:
+                e1 -= nb1
+                s0 = 1
+            for d2 in range(-1, 2):
+                e2 = c2 + d2
+                s1 = 0
+                if e2 < 0:
+                    e2 += nb2
+                    s1 = -1
+                elif e2 >= nb2:
+                    e2 -= nb2
+                    s1 = 1
+                q = e1 * nb2 + e2
+                ox = hr[0, 0] * s0 + hr[0, 1] * s1 - xi
+                oy = hr[1, 0] * s0 + hr[1, 1] * s1 - yi
+                for t in range(start[q], start[q + 1]):
+                    j = members[t]
+                    if not _canonical(i, j, s0, s1):
+                        continue
+                    lx = x[j, 0] + ox
+                    ly = x[j, 1] + oy
+                    rc = rad[i] + rad[j] + skin
+                    if lx * lx + ly * ly < rc * rc:
+                        if fill:
+                            pi[cnt] = i
+                            pj[cnt] = j
+                            psh[cnt, 0] = s0
+                            psh[cnt, 1] = s1
+                        cnt += 1
+    return cnt
+
+
+@njit(cache=True)
+def _brute_pairs(x, rad, hr, skin, kmax, fill, pi, pj, psh):
+    n = x.shape[0]
+    cnt = 0
+    for i in range(n):
+        for j in range(i, n):
+            rc = rad[i] + rad[j] + skin
+            for s0 in range(-kmax, kmax + 1):
+                for s1 in range(-kmax, kmax + 1):
+                    if not _canonical(i, j, s0, s1):
+                        continue
+                    lx = x[j, 0] + hr[0, 0] * s0 + hr[0, 1] * s1 - x[i, 0]
+                    ly = x[j, 1] + hr[1, 0] * s0 + hr[1, 1] * s1 - x[i, 1]
+                    if lx * lx + ly * ly < rc * rc:
+                        if fill:
+                            pi[cnt] = i
+                            pj[cnt] = j
+                            psh[cnt, 0] = s0
+                            psh[cnt, 1] = s1
+                        cnt += 1
+    return cnt
+
+
+def _empty(p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (np.empty(p, dtype=np.int32), np.empty(p, dtype=np.int32),
+            np.empty((p, 2), dtype=np.int32))
+
+
+def brute_force_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float):
+    """Reference search over all pairs and all images in reach (O(N^2)); same output order
+    convention as :func:`build_pairs` up to sorting. Returns ``(pi, pj, psh)``."""
+    x = np.ascontiguousarray(x, dtype=float)
+    rad = np.ascontiguousarray(rad, dtype=float)
+    hr = np.ascontiguousarray(hr, dtype=float)
+    rcut = 2.0 * float(rad.max()) + skin
+    area = abs(float(np.linalg.det(hr)))
+    wmin = min(area / float(np.hypot(*hr[:, 0])), area / float(np.hypot(*hr[:, 1])))
+    # fractional coordinates in [0,1): |s_k| of any point within rcut is < rcut / w_k + 1
+    kmax = int(math.ceil(rcut / wmin)) + 1
+    a, b, c = _empty(0)
+    p = _brute_pairs(x, rad, hr, skin, kmax, False, a, b, c)
+    a, b, c = _empty(p)
+    _brute_pairs(x, rad, hr, skin, kmax, True, a, b, c)
+    return a, b, c
+
+
+def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float):
+    """All candidate pairs within ``R_i + R_j + skin`` (m); positions must be wrapped into
+    ``hr``. Pairs come sorted by their first particle. Returns ``(pi, pj, psh)`` (int32)."""
+    rcut = 2.0 * float(rad.max()) + skin
+    nb1, nb2 = bin_counts(hr, rcut)
+    if nb1 < 3 or nb2 < 3:
+        pi, pj, psh = brute_force_pairs(x, rad, hr, skin)
+        order = np.argsort(pi, kind="stable")
+        return pi[order], pj[order], psh[order]
+    a, b, c = _empty(0)
+    p = _bin_pairs(x, rad, hr, skin, nb1, nb2, False, a, b, c)
+    a, b, c = _empty(p)
+    _bin_pairs(x, rad, hr, skin, nb1, nb2, True, a, b, c)
+    return a, b, c
+
+
+def bin_index(x: np.ndarray, hr: np.ndarray, rcut: float) -> np.ndarray:
+    """Bin number of each (wrapped) particle, for spatial sorting; a serpentine order keeps
+    consecutive bins adjacent."""
+    nb1, nb2 = bin_counts(hr, rcut)
+    nb1 = max(nb1, 1)
+    nb2 = max(nb2, 1)
+    s = np.linalg.solve(hr, x.T).T
+    c1 = np.clip(np.floor(s[:, 0] * nb1).astype(np.int64), 0, nb1 - 1)
+    c2 = np.clip(np.floor(s[:, 1] * nb2).astype(np.int64), 0, nb2 - 1)
+    c1 = np.where(c2 % 2 == 1, nb1 - 1 - c1, c1)
+    return c2 * nb1 + c1
+
+
+@njit(cache=True)
+def transfer_springs(n, old_i, old_j, old_sh, old_ft, new_i, new_j, new_sh, new_ft):
+    """Copy the springs ``old_ft`` of old pairs onto the matching new pairs.
+
+    Old pairs must already be expressed in the new particle numbering, new image convention and
+    canonical orientation. New pairs must be sorted by ``new_i``. Returns the number of nonzero
+    old springs that found no partner (must be 0: a lost contact).
+    """
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for k in range(old_i.shape[0]):
+        if old_ft[k] != 0.0:
+            ptr[old_i[k] + 1] += 1
+    for q in range(n):
+        ptr[q + 1] += ptr[q]
+    fill = ptr[:-1].copy()
+    idx = np.empty(ptr[n], dtype=np.int64)
+    for k in range(old_i.shape[0]):
+        if old_ft[k] != 0.0:
+            idx[fill[old_i[k]]] = k
+            fill[old_i[k]] += 1
+    used = np.zeros(ptr[n], dtype=np.bool_)
+    for k in range(new_i.shape[0]):
+        new_ft[k] = 0.0
+        i = new_i[k]
+        for q in range(ptr[i], ptr[i + 1]):
+            o = idx[q]
+            if (old_j[o] == new_j[k] and old_sh[o, 0] == new_sh[k, 0]
+                    and old_sh[o, 1] == new_sh[k, 1]):
+                new_ft[k] = old_ft[o]
+                used[q] = True
+                break
+    lost = 0
+    for q in range(ptr[n]):
+        if not used[q]:
+            lost += 1
+    return lost
+
+
+@njit(cache=True)
+def second_index(n, pj):
+    """CSR of the pairs in which each particle is the second member: ``(ptr, idx)``; within a
+    particle the pairs are in increasing pair order (fixed gather order)."""
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for k in range(pj.shape[0]):
+        ptr[pj[k] + 1] += 1
+    for q in range(n):
+        ptr[q + 1] += ptr[q]
+    fill = ptr[:-1].copy()
+    idx = np.empty(pj.shape[0], dtype=np.int32)
+    for k in range(pj.shape[0]):
+        idx[fill[pj[k]]] = k
+        fill[pj[k]] += 1
+    return ptr, idx
+
+
+@njit(cache=True)
+def first_index(n, pi):
+    """CSR start pointers of pairs sorted by first member."""
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for k in range(pi.shape[0]):
+        ptr[pi[k] + 1] += 1
+    for q in range(n):
+        ptr[q + 1] += ptr[q]
+    return ptr

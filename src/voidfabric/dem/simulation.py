@@ -1,0 +1,770 @@
+"""The engine's Python face: :class:`Simulation` owns the state arrays and calls the kernels.
+
+Units are SI throughout (m, kg, s, N, Pa, J).
+
+Physics (METHOD.md section 1): spheres confined to the plane (mass ``4/3 pi R^3 rho``, moment of
+inertia ``2/5 m R^2``), Hertz–Mindlin contacts with Coulomb friction, a periodic cell H (columns
+are the lattice vectors) deformed by a velocity gradient L: ``dH/dt = L H``.
+
+Kinematics (as in the SLLOD / Yade "homothetic" periodic engines): each particle stores its
+*fluctuating* velocity u; its velocity is ``u + L x``. Positions advance with ``u + L x``, the
+fluctuating velocity with ``du/dt = F/m - L u``; the cell with ``H <- (I + dt L) H`` (the same
+operator as the positions', so a particle without fluctuation keeps its fractional coordinates;
+for simple shear this is the exact solution). Across the periodic boundary the image
+``x_j + H n`` carries the mean-field velocity ``L (x_j + H n)``.
+
+Stress sign convention (soil mechanics, METHOD.md): with the contact sum
+``S = sum_c f_c (x) l_c`` (``f_c`` the force on j from i, ``l_c`` the branch vector from i to j),
+the compression-positive Cauchy tensor is ``sigma = S / V`` (``= -sigma_physics``). The matrix
+reported as :attr:`Measurement.stress` and used by ``stop_when`` keeps this diagonal
+(``sigma_xx``, ``sigma_yy`` compression positive) and **flips the sign of the off-diagonal**:
+``tau = stress[0, 1] = -S_xy / V = +sigma_physics_xy``, so that tau is positive when the sample
+resists a positive shear rate ``L_xy > 0`` (tau and gamma have the same sign in loading from
+rest). The unflipped tensor is :attr:`Measurement.stress_tensor`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from ..snapshot import Snapshot
+from . import _kernels as K
+from ._measure import contact_measures, rattler_free, stiffness_rates
+from .material import Material
+from .neighbors import (
+    bin_index,
+    build_pairs,
+    first_index,
+    reduce_basis,
+    second_index,
+    transfer_springs,
+)
+
+__all__ = ["Simulation", "StressServo", "Measurement", "STATE_VERSION"]
+
+STATE_VERSION = 1
+PAIR_CHUNK = 256
+PARTICLE_CHUNK = 128
+MAX_INITIAL_OVERLAP = 0.5  # of the smaller radius
+REFERENCE_OVERLAP = 1e-3  # of R_min, floor of the critical-timestep estimate
+
+
+@dataclass(frozen=True)
+class StressServo:
+    """Stress servo on the diagonal of L (isotropic or anisotropic consolidation).
+
+    Every step ``L_xx = clip(gain (sigma_xx - target_xx) / p_t, -max_rate, max_rate)`` and the
+    same for yy, with ``p_t = (|target_xx| + |target_yy|) / 2`` and sigma the contact stress
+    (compression positive). A too-high stress expands the cell. Off-diagonal L is untouched.
+
+    target_xx, target_yy : Pa. max_rate : bound on |L_ii| (1/s). gain : 1/s per unit relative
+    stress error; default ``10 max_rate`` (full rate at 10 % error).
+    """
+
+    target_xx: float
+    target_yy: float
+    max_rate: float = 1.0
+    gain: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("target_xx", "target_yy", "max_rate"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ConfigError(f"StressServo: {name} = {v!r} must be finite")
+        if self.target_xx <= 0 and self.target_yy <= 0:
+            raise ConfigError("StressServo: at least one target stress must be > 0 (Pa)")
+        if self.max_rate <= 0:
+            raise ConfigError(f"StressServo: max_rate = {self.max_rate!r} must be > 0 (1/s)")
+        if self.gain is not None and not (math.isfinite(self.gain) and self.gain > 0):
+            raise ConfigError(f"StressServo: gain = {self.gain!r} must be > 0 (1/s)")
+
+    def as_array(self) -> np.ndarray:
+        gain = 10.0 * self.max_rate if self.gain is None else float(self.gain)
+        return np.array([1.0, self.target_xx, self.target_yy, gain, self.max_rate])
+
+
+@dataclass
+class Measurement:
+    """Measurements at one state (SI units; see the module docstring for the stress signs).
+
+    stress : 2x2 reported contact stress (Pa): diagonal compression positive, off-diagonal
+        ``tau`` positive when resisting a positive shear rate.
+    stress_tensor : 2x2 compression-positive Cauchy contact stress ``S / V`` (Pa).
+    kinetic_stress : 2x2 ``sum m u (x) u / V`` of the fluctuating velocities (Pa), same
+        flip as ``stress``.
+    Z : ``2 N_c / N_p``; Z_no_rattlers : the same after iteratively removing particles with
+        fewer than 2 contacts. unbalanced_force : mean |net force| / mean |contact force|.
+    kinetic_energy : translational (fluctuating) + rotational (J). elastic_energy : Hertz normal
+        ``8/15 E* sqrt(R*) delta^(5/2)`` + tangential spring ``ft^2 / (2 k_t)`` (J).
+    dissipated_friction, dissipated_damping (viscous + local), work_on_cell
+        ``int -V sigma:L dt`` (contact + kinetic stress, compression positive) (J), all
+        accumulated since the simulation was created.
+    energy_residual : ``work_on_cell - (E_el + E_kin - E_0) - dissipated`` (J), E_0 the
+        initial energy.
+    """
+
+    time: float
+    step: int
+    cell: np.ndarray
+    stress: np.ndarray
+    stress_tensor: np.ndarray
+    kinetic_stress: np.ndarray
+    pressure: float
+    tau: float
+    gamma_total: float
+    Z: float
+    Z_no_rattlers: float
+    n_contacts: int
+    n_rattlers: int
+    unbalanced_force: float
+    kinetic_energy: float
+    elastic_energy: float
+    elastic_normal: float
+    elastic_tangential: float
+    dissipated_friction: float
+    dissipated_damping: float
+    work_on_cell: float
+    energy_residual: float
+    void_ratio: float
+    volume: float
+    thickness: float
+    max_overlap: float
+    inertial_number: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def sigma_xx(self) -> float:
+        return float(self.stress[0, 0])
+
+    @property
+    def sigma_yy(self) -> float:
+        return float(self.stress[1, 1])
+
+    @property
+    def sigma_xy(self) -> float:
+        return float(self.stress[0, 1])
+
+    def to_dict(self) -> dict:
+        out = {}
+        for k, v in self.__dict__.items():
+            out[k] = v.tolist() if isinstance(v, np.ndarray) else v
+        return out
+
+
+def _flip_offdiag(a: np.ndarray) -> np.ndarray:
+    b = a.copy()
+    b[0, 1] = -b[0, 1]
+    b[1, 0] = -b[1, 0]
+    return b
+
+
+def _imat_inverse(m: np.ndarray) -> np.ndarray:
+    """Inverse of an integer unimodular 2x2 matrix (exact)."""
+    det = int(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])
+    if det not in (1, -1):
+        raise ValueError("matrix is not unimodular")
+    return det * np.array([[m[1, 1], -m[0, 1]], [-m[1, 0], m[0, 0]]], dtype=np.int64)
+
+
+class Simulation:
+    """2D disks in a deforming periodic cell (see the module docstring).
+
+    Parameters
+    ----------
+    snapshot : initial packing; its velocities (if any) are taken as fluctuating velocities
+        (L is zero at start), its contact forces (if any) seed the tangential springs.
+    material : :class:`Material`.
+    thickness : out-of-plane thickness t (m) for V = area x t; default the snapshot's, else
+        the mean particle diameter.
+    dt : fixed timestep (s); ``None`` chooses it automatically, ``dt_safety`` times
+        :meth:`critical_timestep`, recomputed at each neighbour-list rebuild.
+    dt_safety : safety factor of the automatic timestep.
+    threads : numba threads for the kernels (default: numba's current setting). Results do
+        not depend on it.
+    skin : Verlet skin (m); default 0.1 x mean diameter.
+    flip_threshold : re-map the cell when ``|a1.a2| > flip_threshold |a_short|^2``.
+    """
+
+    def __init__(self, snapshot: Snapshot, material: Material | None = None, *,
+                 thickness: float | None = None, dt: float | None = None,
+                 dt_safety: float = 0.3, threads: int | None = None,
+                 skin: float | None = None, flip_threshold: float = 0.55) -> None:
+        if not isinstance(snapshot, Snapshot):
+            raise DataError(f"Simulation: expected a Snapshot, got {type(snapshot).__name__}")
+        material = Material() if material is None else material
+        if not isinstance(material, Material):
+            raise ConfigError("Simulation: material must be a voidfabric.dem.Material")
+        src = snapshot.source
+        self.material = material
+        self.threads = threads
+        self._check_threads()
+        rad = np.ascontiguousarray(snapshot.radii, dtype=float)
+        n = rad.shape[0]
+        if thickness is None:
+            thickness = snapshot.thickness if snapshot.thickness is not None else 2 * rad.mean()
+        if not (math.isfinite(thickness) and thickness > 0):
+            raise ConfigError(f"Simulation: thickness = {thickness!r} must be > 0 (m)")
+        if not (math.isfinite(dt_safety) and 0 < dt_safety <= 1):
+            raise ConfigError(f"Simulation: dt_safety = {dt_safety!r} must lie in (0, 1]")
+        if dt is not None and not (math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"Simulation: dt = {dt!r} must be > 0 (s)")
+        if skin is None:
+            skin = 0.2 * rad.mean()
+        if not (math.isfinite(skin) and skin > 0):
+            raise ConfigError(f"Simulation: skin = {skin!r} must be > 0 (m)")
+        self.dt_safety = float(dt_safety)
+        self.flip_threshold = float(flip_threshold)
+        self._auto_dt = dt is None
+        # per-particle arrays (internal order; self._order[k] = original index of particle k)
+        self._order = np.arange(n, dtype=np.int64)
+        self._x = np.ascontiguousarray(snapshot.positions, dtype=float).copy()
+        self._rad = rad.copy()
+        self._mass = 4.0 / 3.0 * math.pi * rad**3 * material.density
+        self._inertia = 0.4 * self._mass * rad**2
+        self._u = (np.zeros((n, 2)) if snapshot.velocities is None
+                   else np.array(snapshot.velocities, dtype=float))
+        self._w = (np.zeros(n) if snapshot.angular_velocities is None
+                   else np.array(snapshot.angular_velocities, dtype=float))
+        self._h = np.array(snapshot.cell, dtype=float)
+        self._m = np.eye(2, dtype=np.int64)
+        self._lg = np.zeros((2, 2))
+        self._par = np.zeros(K.NPAR)
+        self._par[K.P_ESTAR] = material.e_star
+        self._par[K.P_GSTAR] = material.g_star
+        self._par[K.P_MU] = material.friction
+        self._par[K.P_ALPHA] = material.local_damping
+        self._par[K.P_BETA] = material.viscous_damping
+        self._par[K.P_SKIN] = skin
+        self._par[K.P_TWORMAX] = 2.0 * rad.max()
+        self._par[K.P_THICK] = thickness
+        self._par[K.P_DT] = 1.0 if dt is None else dt  # placeholder until the first rebuild
+        self._acc = np.zeros(K.NACC)
+        self.n_rebuilds = 0
+        self.n_flips = 0
+        self.lost_springs = 0
+        self._phase = 0
+        # empty pair list, then the first build
+        self._set_pairs(np.empty(0, np.int32), np.empty(0, np.int32),
+                        np.empty((0, 2), np.int32), np.empty(0))
+        self._rebuild(initial=True)
+        if snapshot.contacts is not None and snapshot.contact_forces is not None:
+            self._seed_springs(snapshot)
+        self._check_overlaps(src)
+        if dt is not None:
+            self._par[K.P_DT] = dt
+        s = self._eval_forces(0.0)
+        self._acc[K.A_SXX:K.A_SYY + 1] = s
+        self._e0 = 0.0
+        m0 = self.measure()
+        self._e0 = m0.elastic_energy + m0.kinetic_energy
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n(self) -> int:
+        """Number of particles."""
+        return int(self._x.shape[0])
+
+    @property
+    def H(self) -> np.ndarray:
+        """Physical cell matrix (m), integrated from dH/dt = L H without re-mapping (a copy).
+        Shear strain: ``H[0,1]/H[1,1]`` changes exactly as the imposed shear."""
+        return self._h.copy()
+
+    @property
+    def H_reduced(self) -> np.ndarray:
+        """The equivalent, least skewed cell used internally (``H @ M``, M integer)."""
+        return self._h @ self._m
+
+    @property
+    def L(self) -> np.ndarray:
+        """Velocity gradient (1/s), a copy; set it with ``sim.L = ...``."""
+        return self._lg.copy()
+
+    @L.setter
+    def L(self, value) -> None:
+        a = np.array(value, dtype=float)
+        if a.shape != (2, 2) or not np.all(np.isfinite(a)):
+            raise ConfigError(f"Simulation: L must be a finite 2x2 matrix, got {value!r}")
+        self._lg[:] = a
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+        return float(self._acc[K.A_TIME])
+
+    @property
+    def step_count(self) -> int:
+        """Number of steps done."""
+        return int(self._acc[K.A_STEP])
+
+    @property
+    def dt(self) -> float:
+        """Timestep (s). Setting it fixes the timestep (no more automatic choice)."""
+        return float(self._par[K.P_DT])
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"Simulation: dt = {value!r} must be > 0 (s)")
+        self._par[K.P_DT] = float(value)
+        self._auto_dt = False
+
+    @property
+    def auto_dt(self) -> bool:
+        """True while the timestep is chosen automatically."""
+        return self._auto_dt
+
+    def use_auto_dt(self, safety: float | None = None) -> float:
+        """Switch to the automatic timestep; returns the timestep now in use (s)."""
+        if safety is not None:
+            self.dt_safety = float(safety)
+        self._auto_dt = True
+        self._par[K.P_DT] = self._auto_timestep()
+        return self.dt
+
+    @property
+    def thickness(self) -> float:
+        """Out-of-plane thickness t (m)."""
+        return float(self._par[K.P_THICK])
+
+    @property
+    def friction(self) -> float:
+        return float(self._par[K.P_MU])
+
+    @property
+    def skin(self) -> float:
+        return float(self._par[K.P_SKIN])
+
+    @property
+    def n_pairs(self) -> int:
+        """Candidate pairs in the Verlet list."""
+        return int(self._pi.shape[0])
+
+    @property
+    def volume(self) -> float:
+        """V = det H x t (m^3)."""
+        return abs(float(np.linalg.det(self._h))) * self.thickness
+
+    def set_friction(self, mu: float) -> None:
+        """Change the friction coefficient; springs above the new limit slide on the next step."""
+        if not (math.isfinite(mu) and mu >= 0):
+            raise ConfigError(f"Simulation: friction = {mu!r} must be >= 0")
+        self._par[K.P_MU] = float(mu)
+        self.material = self.material.replace(friction=float(mu))
+
+    def set_damping(self, local: float | None = None, viscous: float | None = None) -> None:
+        """Change the local (Cundall) and/or viscous damping coefficients."""
+        ch = {}
+        if local is not None:
+            ch["local_damping"] = float(local)
+        if viscous is not None:
+            ch["viscous_damping"] = float(viscous)
+        self.material = self.material.replace(**ch)
+        self._par[K.P_ALPHA] = self.material.local_damping
+        self._par[K.P_BETA] = self.material.viscous_damping
+
+    # ------------------------------------------------------------------ running
+    def _check_threads(self) -> None:
+        if self.threads is not None:
+            t = int(self.threads)
+            if t < 1 or t > numba.config.NUMBA_NUM_THREADS:
+                raise ConfigError(f"Simulation: threads = {self.threads!r} must lie in 1.."
+                                  f"{numba.config.NUMBA_NUM_THREADS}")
+            self.threads = t
+
+    def _with_threads(self, fn, *args):
+        if self.threads is None:
+            return fn(*args)
+        old = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            return fn(*args)
+        finally:
+            numba.set_num_threads(old)
+
+    def run(self, nsteps: int, stop_when: tuple | None = None,
+            servo: StressServo | None = None) -> int:
+        """Advance ``nsteps`` steps (see :func:`voidfabric.dem._kernels.run_steps` for the
+        order of work in a step); returns the number of steps done.
+
+        stop_when : ``("xy", threshold, +1 | -1)`` stops after the first step at which
+            ``tau = stress[0, 1]`` (Pa, see the module docstring) is ``>= threshold`` (+1) or
+            ``<= threshold`` (-1). Checked after every step.
+        servo : a :class:`StressServo` controlling the diagonal of L every step.
+        """
+        nsteps = int(nsteps)
+        if nsteps < 0:
+            raise ConfigError(f"Simulation.run: nsteps = {nsteps} must be >= 0")
+        stop = np.zeros(3)
+        if stop_when is not None:
+            try:
+                comp, thr, direction = stop_when
+            except (TypeError, ValueError):
+                raise ConfigError(f"Simulation.run: stop_when = {stop_when!r} must be "
+                                  "(\"xy\", threshold, +1|-1)") from None
+            if comp != "xy" or direction not in (1, -1) or not math.isfinite(thr):
+                raise ConfigError(f"Simulation.run: stop_when = {stop_when!r} must be "
+                                  "(\"xy\", threshold, +1|-1)")
+            stop[:] = (1.0, float(thr), float(direction))
+        sv = np.zeros(5) if servo is None else servo.as_array()
+        done = 0
+        while done < nsteps:
+            k, status = self._with_threads(self._run_kernel, nsteps - done, sv, stop)
+            done += k
+            if status == K.ST_REBUILD:
+                self._rebuild()
+                self._phase = 1
+                continue
+            self._phase = 0
+            if status == K.ST_STOP:
+                break
+        return done
+
+    def _run_kernel(self, nsteps, sv, stop):
+        return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad,
+                           self._mass, self._inv_m, self._inv_I, self._x0,
+                           self._pi, self._pj, self._psh, self._ft, self._pfx, self._pfy,
+                           self._pti, self._ptj, self._first, self._sec_ptr, self._sec_idx,
+                           self._h, self._mf, self._href_inv, self._lg, self._par, sv, stop,
+                           self._acc, self._pcb, self._qcb, self._cp, self._cq)
+
+    def _eval_forces(self, dt_incr: float) -> np.ndarray:
+        hr = np.ascontiguousarray(self._h @ self._mf)
+        return self._with_threads(
+            K.compute_forces, self._x, self._u, self._w, self._rad, self._inv_m, self._pi,
+            self._pj, self._psh, self._ft, self._pfx, self._pfy, self._pti, self._ptj, hr,
+            self._lg, dt_incr, self._par, self._pcb, self._cp)
+
+    # ------------------------------------------------------------------ neighbour list
+    def _set_pairs(self, pi, pj, psh, ft) -> None:
+        n = self.n
+        self._pi = np.ascontiguousarray(pi, dtype=np.int32)
+        self._pj = np.ascontiguousarray(pj, dtype=np.int32)
+        self._psh = np.ascontiguousarray(psh, dtype=np.int32)
+        self._ft = np.ascontiguousarray(ft, dtype=float)
+        p = self._pi.shape[0]
+        self._pfx = np.zeros(p)
+        self._pfy = np.zeros(p)
+        self._pti = np.zeros(p)
+        self._ptj = np.zeros(p)
+        self._first = first_index(n, self._pi)
+        self._sec_ptr, self._sec_idx = second_index(n, self._pj)
+        self._pcb = np.unique(np.r_[np.arange(0, p, PAIR_CHUNK), p]).astype(np.int64)
+        if self._pcb.shape[0] < 2:
+            self._pcb = np.array([0, p], dtype=np.int64)
+        self._qcb = np.unique(np.r_[np.arange(0, n, PARTICLE_CHUNK), n]).astype(np.int64)
+        self._cp = np.zeros((self._pcb.shape[0] - 1, K.NCP))
+        self._cq = np.zeros((self._qcb.shape[0] - 1, K.NCQ))
+        self._inv_m = 1.0 / self._mass
+        self._inv_I = 1.0 / self._inertia
+        self._mf = self._m.astype(float)
+
+    def _rebuild(self, initial: bool = False) -> None:
+        """Re-map the cell if too skewed, wrap, sort spatially, rebuild the Verlet list and
+        carry every tangential spring over (no physics is changed)."""
+        n = self.n
+        pi = self._pi.astype(np.int64)
+        pj = self._pj.astype(np.int64)
+        sh = self._psh.astype(np.int64)
+        ft = self._ft
+        # 1. flip to a less skewed basis of the same lattice
+        red = reduce_basis(self._h @ self._m, self.flip_threshold)
+        if not np.array_equal(red, np.eye(2, dtype=np.int64)):
+            self._m = self._m @ red
+            sh = sh @ _imat_inverse(red).T
+            if not initial:
+                self.n_flips += 1
+        hr = self._h @ self._m
+        # 2. wrap into the reduced cell; image labels follow
+        s = np.linalg.solve(hr, self._x.T).T
+        a = np.floor(s)
+        s -= a
+        over = s >= 1.0
+        a[over] += 1.0
+        s[over] -= 1.0
+        self._x = np.ascontiguousarray(s @ hr.T)
+        ai = a.astype(np.int64)
+        sh = sh + ai[pj] - ai[pi]
+        # 3. spatial sort (serpentine bin order)
+        rcut = 2.0 * self._rad.max() + self.skin
+        perm = np.argsort(bin_index(self._x, hr, rcut), kind="stable")
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        for name in ("_x", "_u", "_w", "_rad", "_mass", "_inertia", "_order"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
+        oi = inv[pi]
+        oj = inv[pj]
+        swap = (oj < oi) | ((oj == oi) & ((sh[:, 0] < 0) | ((sh[:, 0] == 0) & (sh[:, 1] < 0))))
+        oi, oj = np.where(swap, oj, oi), np.where(swap, oi, oj)
+        sh = np.where(swap[:, None], -sh, sh)
+        # 4. new list, springs carried over
+        npi, npj, npsh = build_pairs(self._x, self._rad, np.ascontiguousarray(hr), self.skin)
+        nft = np.zeros(npi.shape[0])
+        lost = transfer_springs(n, oi, oj, sh, ft, npi, npj, npsh, nft)
+        self.lost_springs += int(lost)
+        self._set_pairs(npi, npj, npsh, nft)
+        self._x0 = self._x.copy()
+        self._href_inv = np.linalg.inv(self._h)
+        if not initial:
+            self.n_rebuilds += 1
+        if self._auto_dt:
+            self._par[K.P_DT] = self._auto_timestep()
+
+    # ------------------------------------------------------------------ timestep
+    def critical_timestep(self) -> float:
+        """Critical timestep estimate (s) from the current contacts: ``2 / sqrt(lambda_max)``
+        with lambda the per-particle sum of contact ``omega^2`` (normal Hertz tangent stiffness
+        on the translations, Mindlin stiffness on translations and rotations), floored by a
+        contact of the two smallest particles at ``REFERENCE_OVERLAP x R_min`` overlap (about
+        the largest overlaps at 100 kPa for METHOD.md's material)."""
+        hr = np.ascontiguousarray(self._h @ self._mf)
+        lam = stiffness_rates(self._x, self._rad, self._mass, self._inertia, self._pi, self._pj,
+                              self._psh, hr, self._par[K.P_ESTAR], self._par[K.P_GSTAR])
+        return 2.0 / math.sqrt(max(lam, self._reference_rate()))
+
+    def _reference_rate(self) -> float:
+        """omega^2 bound (1/s^2) of a contact between the two smallest particles at the
+        reference overlap ``REFERENCE_OVERLAP x R_min``: the floor of the estimate, which
+        keeps a gas (few or no contacts) from taking steps its first collisions cannot."""
+        r = float(self._rad.min())
+        rho = self.material.density
+        m = 4.0 / 3.0 * math.pi * r**3 * rho
+        inertia = 0.4 * m * r * r
+        delta = REFERENCE_OVERLAP * r
+        s = math.sqrt(0.5 * r * delta)
+        kn = 2.0 * self.material.e_star * s
+        kt = 8.0 * self.material.g_star * s
+        a = r - 0.5 * delta
+        return kn * 2.0 / m + kt * (2.0 / m + 2.0 * a * a / inertia)
+
+    def pwave_timestep(self) -> float:
+        """The usual fixed estimate ``R_min sqrt(rho / E)`` (s) (Yade's PWaveTimeStep);
+        with a safety factor 0.5 it gives 1.46e-8 s for METHOD.md's material."""
+        return float(self._rad.min() * math.sqrt(self.material.density / self.material.young))
+
+    def _auto_timestep(self) -> float:
+        return self.dt_safety * self.critical_timestep()
+
+    # ------------------------------------------------------------------ seeding / checks
+    def _seed_springs(self, snap: Snapshot) -> None:
+        inv = np.empty(self.n, dtype=np.int64)
+        inv[self._order] = np.arange(self.n)
+        hr = self._h @ self._m
+        hri = np.linalg.inv(hr)
+        xs = np.asarray(snap.positions)
+        key = {}
+        for k in range(self._pi.shape[0]):
+            key[(int(self._pi[k]), int(self._pj[k]), int(self._psh[k, 0]),
+                 int(self._psh[k, 1]))] = k
+        for c in range(snap.contacts.shape[0]):
+            i0, j0 = (int(v) for v in snap.contacts[c])
+            branch = xs[j0] + snap.cell @ snap.contact_shifts[c] - xs[i0]
+            i, j = int(inv[i0]), int(inv[j0])
+            nn = np.rint(hri @ (branch - (self._x[j] - self._x[i]))).astype(np.int64)
+            f_on_j = -np.asarray(snap.contact_forces[c], dtype=float)
+            if (j < i) or (j == i and (nn[0] < 0 or (nn[0] == 0 and nn[1] < 0))):
+                i, j, nn, branch, f_on_j = j, i, -nn, -branch, -f_on_j
+            k = key.get((i, j, int(nn[0]), int(nn[1])))
+            if k is None:
+                continue
+            d = float(np.hypot(*branch))
+            if d <= 0:
+                continue
+            t = np.array([-branch[1], branch[0]]) / d
+            self._ft[k] = float(f_on_j @ t)
+
+    def _check_overlaps(self, src: str) -> None:
+        hr = np.ascontiguousarray(self._h @ self._mf)
+        *_, maxrel = contact_measures(self._x, self._rad, self._pi, self._pj, self._psh,
+                                      self._ft, self._pfx, self._pfy, self._pti, self._ptj, hr,
+                                      self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._first,
+                                      self._sec_ptr, self._sec_idx)
+        if maxrel > MAX_INITIAL_OVERLAP:
+            raise DataError(f"{src}: two particles overlap by {maxrel:.3g} of the smaller "
+                            f"radius (limit {MAX_INITIAL_OVERLAP}); the packing is not a "
+                            "valid DEM state")
+
+    # ------------------------------------------------------------------ measurements
+    def measure(self, rate: float | None = None) -> Measurement:
+        """Measure the current state (cheap: one pass over the pairs and particles).
+
+        rate : shear rate (1/s) for the inertial number ``I = rate d50 sqrt(rho / p)``;
+            default ``|L_xy - L_yx|`` ... the current ``|L_xy|`` (simple shear).
+        """
+        hr = np.ascontiguousarray(self._h @ self._mf)
+        ncont, count, en, et, mean_cf, mean_net, maxrel = contact_measures(
+            self._x, self._rad, self._pi, self._pj, self._psh, self._ft, self._pfx, self._pfy,
+            self._pti, self._ptj, hr, self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._first,
+            self._sec_ptr, self._sec_idx)
+        nk, ck = rattler_free(self._x, self._rad, self._pi, self._pj, self._psh, hr, count, 2)
+        vol = self.volume
+        s = self._acc[K.A_SXX:K.A_SYY + 1].reshape(2, 2)
+        sig = s / vol
+        mu_ = self._mass[:, None, None] * self._u[:, :, None] * self._u[:, None, :]
+        sk = mu_.sum(axis=0) / vol
+        ke = 0.5 * float(np.sum(self._mass * np.sum(self._u**2, axis=1)))
+        ke += 0.5 * float(np.sum(self._inertia * self._w**2))
+        eel = en + et
+        fr = float(self._acc[K.A_FRIC])
+        dd = float(self._acc[K.A_VISC] + self._acc[K.A_LOCAL])
+        work = float(self._acc[K.A_WORK])
+        stress = _flip_offdiag(sig)
+        p = 0.5 * (stress[0, 0] + stress[1, 1])
+        if rate is None:
+            rate = abs(float(self._lg[0, 1]))
+        inertial = self.inertial_number(rate, p)
+        area = abs(float(np.linalg.det(self._h)))
+        solid = float(np.pi * np.sum(self._rad**2))
+        return Measurement(
+            time=self.time, step=self.step_count, cell=self.H, stress=stress,
+            stress_tensor=sig.copy(), kinetic_stress=_flip_offdiag(sk), pressure=float(p),
+            tau=float(stress[0, 1]), gamma_total=float(self._h[0, 1] / self._h[1, 1]),
+            Z=2.0 * ncont / self.n, Z_no_rattlers=(2.0 * ck / nk if nk > 0 else 0.0),
+            n_contacts=int(ncont), n_rattlers=int(self.n - nk),
+            unbalanced_force=(mean_net / mean_cf if mean_cf > 0 else 0.0),
+            kinetic_energy=ke, elastic_energy=eel, elastic_normal=en, elastic_tangential=et,
+            dissipated_friction=fr, dissipated_damping=dd, work_on_cell=work,
+            energy_residual=work - (eel + ke - self._e0) - fr - dd,
+            void_ratio=(area - solid) / solid, volume=vol, thickness=self.thickness,
+            max_overlap=float(maxrel), inertial_number=inertial,
+            extra={"dt": self.dt, "n_pairs": self.n_pairs, "n_rebuilds": self.n_rebuilds,
+                   "n_flips": self.n_flips, "kinetic_stress_tensor": sk})
+
+    def inertial_number(self, rate: float, pressure: float | None = None) -> float:
+        """``I = rate d50 sqrt(rho / p)`` with d50 the median diameter (m), rate (1/s) and
+        p (Pa) the mean contact stress (current one by default); inf when p <= 0."""
+        if pressure is None:
+            sig = self._acc[K.A_SXX:K.A_SYY + 1].reshape(2, 2) / self.volume
+            pressure = 0.5 * float(sig[0, 0] + sig[1, 1])
+        if pressure <= 0:
+            return math.inf if rate != 0 else 0.0
+        d50 = 2.0 * float(np.median(self._rad))
+        return float(abs(rate) * d50 * math.sqrt(self.material.density / pressure))
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Positions (N, 2) in input order (m), wrapped into the reduced cell at the last
+        rebuild (not necessarily inside it now)."""
+        out = np.empty_like(self._x)
+        out[self._order] = self._x
+        return out
+
+    @property
+    def radii(self) -> np.ndarray:
+        out = np.empty_like(self._rad)
+        out[self._order] = self._rad
+        return out
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Fluctuating velocities u (N, 2) in input order (m/s)."""
+        out = np.empty_like(self._u)
+        out[self._order] = self._u
+        return out
+
+    @property
+    def angular_velocities(self) -> np.ndarray:
+        out = np.empty_like(self._w)
+        out[self._order] = self._w
+        return out
+
+    def net_forces(self) -> np.ndarray:
+        """Net contact force on each particle (N, 2) in input order (N)."""
+        f = np.zeros((self.n, 2))
+        np.add.at(f, self._pi, -np.c_[self._pfx, self._pfy])
+        np.add.at(f, self._pj, np.c_[self._pfx, self._pfy])
+        out = np.empty_like(f)
+        out[self._order] = f
+        return out
+
+    # ------------------------------------------------------------------ snapshot & state
+    def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Current contacts in input numbering and the *reduced* cell's image labels:
+        ``(pairs (M,2), shifts (M,2), forces on i from j (M,2) in N, overlaps (M,) in m)``."""
+        hr = self._h @ self._mf
+        br = (self._x[self._pj] + self._psh @ hr.T - self._x[self._pi])
+        d = np.hypot(br[:, 0], br[:, 1])
+        ov = self._rad[self._pi] + self._rad[self._pj] - d
+        sel = ov > 0
+        pairs = np.c_[self._order[self._pi[sel]], self._order[self._pj[sel]]]
+        forces = -np.c_[self._pfx[sel], self._pfy[sel]]
+        return pairs, self._psh[sel].astype(np.int64), forces, ov[sel]
+
+    def to_snapshot(self, reduced: bool = False, source: str = "voidfabric.dem") -> Snapshot:
+        """The current state as a :class:`Snapshot` in input order.
+
+        The cell is the physical H (``reduced=False``) or the re-mapped one. Velocities are
+        the full velocities ``u + L x`` at the wrapped positions (m/s); contacts, their image
+        shifts (for the returned cell) and forces on i from j (N) are included.
+        """
+        mm = self._m if reduced else np.eye(2, dtype=np.int64)
+        cell = self._h @ mm
+        hr = self._h @ self._m
+        x = self.positions
+        s = np.linalg.solve(cell, x.T).T
+        a = np.floor(s)
+        s -= a
+        over = s >= 1.0
+        a[over] += 1.0
+        s[over] -= 1.0
+        xw = s @ cell.T
+        pairs, sh_red, forces, _ = self.contacts()
+        # branch = x_j + hr n - x_i = xw_j + cell (n_c) - xw_i with n_c = (mm^-1 M) n + a_j - a_i
+        conv = _imat_inverse(mm) @ self._m
+        ai = a.astype(np.int64)
+        sh = sh_red @ conv.T + ai[pairs[:, 1]] - ai[pairs[:, 0]]
+        del hr
+        v = self.velocities + xw @ self._lg.T
+        meta = {"time": self.time, "step": self.step_count, "L": self._lg.tolist(),
+                "material": self.material.to_dict(), "dt": self.dt,
+                "gamma_total": float(self._h[0, 1] / self._h[1, 1])}
+        return Snapshot(cell, xw, self.radii, velocities=v, angular_velocities=self.
+                        angular_velocities, contacts=pairs, contact_shifts=sh,
+                        contact_forces=forces, thickness=self.thickness, metadata=meta,
+                        source=source, wrap=False)
+
+    _STATE_ARRAYS = ("_order", "_x", "_rad", "_mass", "_inertia", "_u", "_w", "_h", "_m",
+                     "_lg", "_par", "_acc", "_x0", "_href_inv", "_pi", "_pj", "_psh", "_ft",
+                     "_pfx", "_pfy", "_pti", "_ptj")
+
+    def get_state(self) -> dict:
+        """Everything needed for a bit-exact continuation, as a dict of numpy arrays and
+        plain values (picklable; ``np.savez`` can store it)."""
+        st = {name.lstrip("_"): getattr(self, name).copy() for name in self._STATE_ARRAYS}
+        st.update(version=STATE_VERSION, material=self.material.to_dict(),
+                  auto_dt=self._auto_dt, dt_safety=self.dt_safety,
+                  flip_threshold=self.flip_threshold, n_rebuilds=self.n_rebuilds,
+                  n_flips=self.n_flips, lost_springs=self.lost_springs, e0=self._e0,
+                  phase=self._phase)
+        return st
+
+    @classmethod
+    def from_state(cls, state: dict, threads: int | None = None) -> Simulation:
+        """Rebuild a simulation from :meth:`get_state` output; continues bit for bit."""
+        if int(state.get("version", -1)) != STATE_VERSION:
+            raise DataError(f"Simulation.from_state: state version {state.get('version')!r} "
+                            f"is not {STATE_VERSION}")
+        self = cls.__new__(cls)
+        self.material = Material(**state["material"])
+        self.threads = threads
+        self._check_threads()
+        for name in cls._STATE_ARRAYS:
+            setattr(self, name, np.array(state[name.lstrip("_")]).copy())
+        self._auto_dt = bool(state["auto_dt"])
+        self.dt_safety = float(state["dt_safety"])
+        self.flip_threshold = float(state["flip_threshold"])
+        self.n_rebuilds = int(state["n_rebuilds"])
+        self.n_flips = int(state["n_flips"])
+        self.lost_springs = int(state["lost_springs"])
+        self._e0 = float(state["e0"])
+        self._phase = int(state["phase"])
+        saved = {k: getattr(self, k) for k in ("_pfx", "_pfy", "_pti", "_ptj")}
+        self._set_pairs(self._pi, self._pj, self._psh, self._ft)
+        for k, v in saved.items():
+            setattr(self, k, v)
+        return self

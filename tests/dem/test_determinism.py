@@ -1,0 +1,78 @@
+"""Bit-exact results: any thread count, any chunking of run(), restarts from get_state."""
+
+from __future__ import annotations
+
+import pickle
+
+import numba
+import numpy as np
+import pytest
+
+from voidfabric.dem import Material, Simulation, StressServo
+
+from .conftest import load_dense200
+
+MAT = Material(friction=0.5, local_damping=0.05, viscous_damping=0.02)
+
+
+def _sim(threads):
+    sim = Simulation(load_dense200(), MAT, dt=2e-8, threads=threads, skin=2e-5)
+    sim.L = [[0.0, 300.0], [0.0, 0.0]]
+    return sim
+
+
+def _fingerprint(sim):
+    st = sim.get_state()
+    return {k: v for k, v in st.items() if isinstance(v, np.ndarray)}
+
+
+def _same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].shape == b[k].shape, k
+        assert np.array_equal(a[k], b[k]), k
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_identical_bits_with_one_and_two_threads():
+    s1 = _sim(1)
+    s2 = _sim(2)
+    s1.run(6000)
+    s2.run(6000)
+    assert s1.n_rebuilds > 0
+    _same(_fingerprint(s1), _fingerprint(s2))
+
+
+def test_chunked_runs_and_restarts_are_bit_identical():
+    a = _sim(None)
+    a.run(5000)
+    b = _sim(None)
+    for k in (1, 999, 1, 1500, 2499):
+        b.run(k)
+    _same(_fingerprint(a), _fingerprint(b))
+    # restart from a saved state (through pickle) and continue with a servo and a stop
+    state = pickle.loads(pickle.dumps(a.get_state()))
+    c = Simulation.from_state(state, threads=1)
+    servo = StressServo(110e3, 90e3, max_rate=50.0)
+    na = a.run(3000, servo=servo)
+    nc = c.run(3000, servo=servo)
+    assert na == nc
+    _same(_fingerprint(a), _fingerprint(c))
+    ma, mc = a.measure(), c.measure()
+    assert np.array_equal(ma.stress, mc.stress)
+    assert ma.work_on_cell == mc.work_on_cell
+
+
+def test_snapshot_round_trip_keeps_forces():
+    mat = MAT.replace(viscous_damping=0.0)  # contact forces are then elastic + friction
+    a = Simulation(load_dense200(), mat, dt=2e-8, skin=2e-5)
+    a.L = [[0.0, 300.0], [0.0, 0.0]]
+    a.run(3000)
+    snap = a.to_snapshot()
+    b = Simulation(snap, mat, dt=2e-8, skin=2e-5)
+    ma, mb = a.measure(), b.measure()
+    assert ma.n_contacts == mb.n_contacts
+    assert np.allclose(mb.stress, ma.stress, rtol=1e-8, atol=1e-6)
+    assert np.isclose(mb.elastic_tangential, ma.elastic_tangential, rtol=1e-8)
+    # snapshot velocities are full velocities (u + L x); the new simulation has L = 0
+    assert np.allclose(snap.velocities, a.velocities + snap.positions @ a.L.T)

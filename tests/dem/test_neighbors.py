@@ -1,0 +1,88 @@
+"""The Verlet list never misses a pair: cell lists against brute force at random shears,
+through cell re-mapping ("flips") and inside running simulations."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from voidfabric.dem import Material, Simulation
+from voidfabric.dem.neighbors import brute_force_pairs, build_pairs, reduce_basis
+from voidfabric.snapshot import wrap_positions
+
+from .conftest import load_dense200
+
+
+def _keyset(pi, pj, psh):
+    return {(int(a), int(b), int(c), int(d)) for a, b, (c, d) in zip(pi, pj, psh, strict=True)}
+
+
+def _contacts_brute(x, rad, hr):
+    pi, pj, psh = brute_force_pairs(x, rad, hr, 0.0)
+    return _keyset(pi, pj, psh)
+
+
+@settings(max_examples=25, deadline=None)
+@given(shear=st.floats(-3.0, 3.0), stretch=st.floats(0.6, 1.6), skin=st.floats(1e-5, 4e-4),
+       seed=st.integers(0, 2**16))
+def test_cell_lists_equal_brute_force_at_random_shear(shear, stretch, skin, seed):
+    base = load_dense200()
+    rng = np.random.default_rng(seed)
+    h = base.cell @ np.array([[stretch, shear], [0.0, 1.0 / stretch]])
+    h = h @ np.array([[1.0, 0.0], [rng.uniform(-0.3, 0.3), 1.0]])
+    # positions: the packing mapped affinely, then jittered
+    s = np.linalg.solve(base.cell, base.positions.T).T
+    x = s @ h.T + rng.normal(scale=1e-5, size=s.shape)
+    # reference: brute force in the sheared basis as it is
+    x_w = wrap_positions(x, h)
+    ref = _keyset(*brute_force_pairs(x_w, base.radii, h, skin))
+    # cell lists work in the reduced basis: compare as physical pairs (labels re-expressed)
+    m = reduce_basis(h)
+    hr = h @ m
+    xr = wrap_positions(x_w, hr)
+    got_r = build_pairs(xr, base.radii, hr, skin)
+    # convert the reduced-basis labels back to h and to the x_w positions
+    a = np.rint(np.linalg.solve(hr, (xr - x_w).T).T).astype(np.int64)  # xr = x_w + hr a
+    pi, pj, psh = got_r
+    n_h = (psh.astype(np.int64) + a[pj] - a[pi]) @ m.T
+    canon = (pj > pi) | ((pj == pi) & ((n_h[:, 0] > 0) | ((n_h[:, 0] == 0) & (n_h[:, 1] > 0))))
+    assert np.all(canon)  # i<j orientation is basis independent for i != j
+    got = _keyset(pi, pj, n_h)
+    assert got == ref
+    assert len(got) == len(pi)  # no duplicates
+
+
+def test_reduce_basis_is_unimodular_and_less_skewed():
+    h = np.array([[1.0, 7.3], [0.0, 1.0]])
+    m = reduce_basis(h)
+    assert round(abs(np.linalg.det(m))) == 1 and np.linalg.det(m) > 0
+    hr = h @ m
+    a1, a2 = hr[:, 0], hr[:, 1]
+    assert abs(a1 @ a2) <= 0.5 * min(a1 @ a1, a2 @ a2) + 1e-12
+
+
+def test_running_simulation_never_misses_a_contact_through_flips():
+    snap = load_dense200()
+    sim = Simulation(snap, Material(friction=0.5, local_damping=0.1), dt=1.5e-8, threads=1,
+                     skin=2e-5)
+    sim.L = [[0.0, 400.0], [0.0, 0.0]]
+    flips_seen = 0
+    for _ in range(14):
+        sim.run(20_000)  # +0.12 shear strain per chunk
+        hr = sim.H_reduced
+        x = wrap_positions(sim._x, hr)
+        a = np.rint(np.linalg.solve(hr, (x - sim._x).T).T).astype(np.int64)
+        ref = _contacts_brute(x, sim._rad, hr)
+        # the engine's contacts, expressed at the wrapped positions
+        pairs, shifts, _, _ = sim.contacts()
+        inv = np.empty(sim.n, dtype=np.int64)
+        inv[sim._order] = np.arange(sim.n)
+        i, j = inv[pairs[:, 0]], inv[pairs[:, 1]]
+        n = shifts + a[i] - a[j]  # x = x_w - hr a  => x_j + hr n - x_i in wrapped labels
+        got = _keyset(i, j, n)
+        assert got == ref
+        flips_seen = sim.n_flips
+    assert sim.lost_springs == 0
+    assert flips_seen >= 1
+    assert sim.measure().gamma_total > 1.5
