@@ -140,7 +140,8 @@ def test_strong_polydispersity_stopping_radius(gamma):
 
 
 @pytest.mark.parametrize("method", ["fast", "qhull"])
-@pytest.mark.parametrize("shape", [(2, 1.0, 0.0), (3, 20.0, 0.3), (5, 0.05, 1.9)])
+@pytest.mark.parametrize("shape", [(2, 1.0, 0.0), (3, 20.0, 0.3), (5, 0.05, 1.9), (1, 1000.0, 0.3),
+                                   (2, 1e-3, 0.3)])
 def test_few_particles_and_thin_cells(method, shape):
     # few particles in thin or tilted cells: neighbours are images several cells away
     n, aspect, gamma = shape
@@ -150,6 +151,8 @@ def test_few_particles_and_thin_cells(method, shape):
     pos = cell @ rng.random((2, n))
     r = np.full(n, 0.1 * min(aspect * h, h))
     t = tessellate(pos.T, r, cell, method=method)
-    assert t.areas.sum() == pytest.approx(np.linalg.det(cell), rel=1e-12)
+    # (qhull loses digits on cells a thousand times longer than wide)
+    rtol = 1e-12 if method == "fast" else 1e-9
+    assert t.areas.sum() == pytest.approx(np.linalg.det(cell), rel=rtol)
     if method == "fast":
-        assert_same_cells(t, tessellate(pos.T, r, cell, method="qhull"))
+        assert_same_cells(t, tessellate(pos.T, r, cell, method="qhull"), rtol=1e-9)

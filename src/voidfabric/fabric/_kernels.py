@@ -34,7 +34,7 @@ ERR_OPEN_CELL = 4  # polygon still has an edge of the starting box (should not h
 ERR_RINGS = 5  # too many rings without certification (should not happen)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _clip(n, vx, vy, lab, a, sv, eps, lj, l0, l1):
     """Clip polygon ``a`` of the double buffers (n vertices, CCW, edge k = vertex k -> k+1
     labelled lab[a, k, :] = (neighbour, shift0, shift1)) by the half-plane y.d <= c, given
@@ -133,50 +133,76 @@ def _bound(dist, ri2, rmax2):
 
 
 @njit(cache=True, error_model="numpy")
-def _gather_ring(r, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj, cw0, cw1, m):
-    """Append the images in Chebyshev ring r of bins around (bx, by) to the candidate buffer.
-    Returns the new count, or -1 when the buffer is full."""
+def _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj, cw0, cw1,
+                m):
+    """Append the images in bin (bx + ox, by + oy) (periodic, with its image shift)."""
     cap = cd2.shape[0]
-    xi = pos[i, 0]
-    yi = pos[i, 1]
-    for oy in range(-r, r + 1):
-        gy = by + oy
-        wy = gy // nby
-        iy = gy - wy * nby
-        edge_y = oy == -r or oy == r
-        for ox in range(-r, r + 1):
-            if not edge_y and ox != -r and ox != r:
-                continue
-            gx = bx + ox
-            wx = gx // nbx
-            ix = gx - wx * nbx
-            sx = wx * hr[0, 0] + wy * hr[0, 1]
-            sy = wx * hr[1, 0] + wy * hr[1, 1]
-            b = iy * nbx + ix
-            for q in range(bin_start[b], bin_start[b + 1]):
-                j = bin_items[q]
-                if j == i and wx == 0 and wy == 0:
-                    continue
-                if m >= cap:
-                    return -1
-                ddx = pos[j, 0] + sx - xi
-                ddy = pos[j, 1] + sy - yi
-                cd2[m] = ddx * ddx + ddy * ddy
-                cj[m] = j
-                cw0[m] = wx
-                cw1[m] = wy
-                m += 1
+    gy = by + oy
+    wy = gy // nby
+    iy = gy - wy * nby
+    gx = bx + ox
+    wx = gx // nbx
+    ix = gx - wx * nbx
+    sx = wx * hr[0, 0] + wy * hr[0, 1] - pos[i, 0]
+    sy = wx * hr[1, 0] + wy * hr[1, 1] - pos[i, 1]
+    b = iy * nbx + ix
+    for q in range(bin_start[b], bin_start[b + 1]):
+        j = bin_items[q]
+        if j == i and wx == 0 and wy == 0:
+            continue
+        if m >= cap:
+            return -1
+        ddx = pos[j, 0] + sx
+        ddy = pos[j, 1] + sy
+        cd2[m] = ddx * ddx + ddy * ddy
+        cj[m] = j
+        cw0[m] = wx
+        cw1[m] = wy
+        m += 1
     return m
 
 
 @njit(cache=True, error_model="numpy")
-def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_items, pbin,
-                      rmax, wmin, box, rtol, first_rings, cand_cap, poly_cap,
+def _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
+                 cd2, cj, cw0, cw1, m):
+    """Append the images in ring r of bins around (bx, by): the bins with |ox| <= r stx and
+    |oy| <= r sty that are not in ring r - 1 (stx, sty >= 1 make the rings about square in
+    space when the bins are not). Returns the new count, or -1 when the buffer is full."""
+    ax = r * stx
+    ay = r * sty
+    inx = (r - 1) * stx  # inner rectangle, already gathered (none for r = 0)
+    iny = (r - 1) * sty
+    for oy in range(-ay, ay + 1):
+        if oy > iny or oy < -iny or r == 0:
+            for ox in range(-ax, ax + 1):
+                m = _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
+                                cd2, cj, cw0, cw1, m)
+                if m < 0:
+                    return m
+        else:
+            for ox in range(-ax, -inx):
+                m = _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
+                                cd2, cj, cw0, cw1, m)
+                if m < 0:
+                    return m
+            for ox in range(inx + 1, ax + 1):
+                m = _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
+                                cd2, cj, cw0, cw1, m)
+                if m < 0:
+                    return m
+    return m
+
+
+@njit(cache=True, error_model="numpy")
+def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_start, bin_items, pbin,
+                      rmax, wmin, box, rtol, first_rings, max_rings, cand_cap, poly_cap,
                       xorig, out_xy, out_abs, out_nb, out_sh, offsets, areas, err):
     """Power cells of all particles (see the module docstring).
 
-    pos (N,2): positions wrapped into the reduced cell hr; kshift (N,2): integer k_i with
-    pos_i = x_i - hr k_i, x_i the position in the user's cell; umat: hr = H umat.
+    pos (N,2): positions wrapped into the reduced cell hr; rings step by stx, sty bins;
+    kshift (N,2): integer k_i with pos_i = x_i - hr k_i, x_i the position in the user's cell;
+    umat: hr = H umat.
+    max_rings: rings after which the stopping test must have passed (a bug check).
     xorig (N,2): the positions wrapped into the user's cell. Outputs: out_xy (cap,2) vertices
     relative to the particle centre (CCW), out_abs (cap,2) the same absolute (xorig + out_xy),
     out_nb (cap,) the particle across edge k -> k+1, out_sh (cap,2) its image shift in the
@@ -196,7 +222,6 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
     cw0 = np.empty(cand_cap, dtype=np.int64)
     cw1 = np.empty(cand_cap, dtype=np.int64)
     total = 0
-    max_rings = 4 * (nbx + nby) + 64
     for i in range(n):
         offsets[i] = total
         ri2 = radii[i] * radii[i]
@@ -228,8 +253,8 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, bin_start, bin_ite
                 return total
             m = 0
             for r in range(r_lo, r_hi + 1):
-                m = _gather_ring(r, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
-                                 cd2, cj, cw0, cw1, m)
+                m = _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr,
+                                 i, cd2, cj, cw0, cw1, m)
                 if m < 0:
                     err[0] = ERR_CAND_BUFFER
                     err[1] = i

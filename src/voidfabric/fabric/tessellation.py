@@ -174,9 +174,17 @@ def _fast(x, r, h, source):
     items = np.argsort(code, kind="stable").astype(np.int64)
     bin_start = np.searchsorted(code[items], np.arange(nbx * nby + 1)).astype(np.int64)
     pbin = np.column_stack([ib, jb]).astype(np.int64)
-    wmin = min(wa / nbx, wb / nby)
+    # ring steps: several bins along a direction where bins are much thinner than across
+    # (only when the cell is narrower than about one disk spacing)
+    bwx, bwy = wa / nbx, wb / nby
+    stx = max(1, int(bwy / bwx))
+    sty = max(1, int(bwx / bwy))
+    wmin = min(stx * bwx, sty * bwy)
     box = float(np.hypot(*hr[:, 0]) + np.hypot(*hr[:, 1]))
     rmax = float(r.max())
+    # rho never exceeds box sqrt(2): beyond this many rings every cell has stopped
+    rho0 = box * np.sqrt(2.0)
+    max_rings = int(np.ceil((rho0 + np.sqrt(rho0**2 + rmax**2)) / wmin)) + 2
     cap = 8 * n + 64
     cand_cap = 512
     poly_cap = 128
@@ -188,8 +196,8 @@ def _fast(x, r, h, source):
         off = np.empty(n + 1, dtype=np.int64)
         areas = np.empty(n)
         err = np.zeros(3, dtype=np.int64)
-        total = K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, bin_start, items, pbin,
-                                    rmax, wmin, box, RTOL, 2, cand_cap, poly_cap,
+        total = K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, stx, sty, bin_start, items,
+                                    pbin, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
                                     x, out_xy, out_abs, out_nb, out_sh, off, areas, err)
         if err[0] == K.ERR_CENTRE_OUTSIDE:
             raise _outside_error(source, int(err[1]), int(err[2]), x, r)
@@ -211,7 +219,7 @@ def _fast(x, r, h, source):
 # ---------------------------------------------------------------------------- qhull route
 
 def _qhull(x, r, h, source):
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
     n = x.shape[0]
     hr, u, s, _, kshift = _reduced_frame(x, h)
@@ -227,10 +235,17 @@ def _qhull(x, r, h, source):
         xy_s = xy / scale
         w = (r[gi] / scale) ** 2
         pts = np.column_stack([xy_s, (xy_s**2).sum(axis=1) - w])
-        hull = ConvexHull(pts, qhull_options="Qt Qbb Qc")
+        try:
+            hull = ConvexHull(pts, qhull_options="Qt Qbb Qc")
+        except QhullError:  # too few ghosts: flat (e.g. one disk in a very thin cell)
+            margin *= 2.0
+            continue
         lower = hull.equations[:, 2] < -1e-12
         tri = hull.simplices[lower]
         out = _fans(tri, xy, r[gi], n)
+        if out[0] is None and out[1] < 0:
+            margin *= 2.0
+            continue
         if out[0] is None:
             i = out[1]
             d2 = ((xy - xy[i]) ** 2).sum(axis=1) + r[i] ** 2 - r[gi] ** 2
@@ -264,19 +279,22 @@ def lifted_ghosts(s: np.ndarray, hr: np.ndarray, fa: float, fb: float):
     n = s.shape[0]
     ma = int(np.ceil(fa)) + 1
     mb = int(np.ceil(fb)) + 1
+    ga, gb = np.meshgrid(np.arange(-ma, ma + 1), np.arange(-mb, mb + 1), indexing="ij")
+    shifts = np.column_stack([ga.ravel(), gb.ravel()]).astype(np.int64)
+    shifts = shifts[np.any(shifts != 0, axis=1)]
     pts = [s]
     idx = [np.arange(n)]
     shf = [np.zeros((n, 2), dtype=np.int64)]
-    for a in range(-ma, ma + 1):
-        for b in range(-mb, mb + 1):
-            if a == 0 and b == 0:
-                continue
-            t = s + np.array([a, b])
-            keep = (t[:, 0] >= -fa) & (t[:, 0] <= 1 + fa) & (t[:, 1] >= -fb) & (t[:, 1] <= 1 + fb)
-            if np.any(keep):
-                pts.append(t[keep])
-                idx.append(np.nonzero(keep)[0])
-                shf.append(np.tile(np.array([a, b], dtype=np.int64), (int(keep.sum()), 1)))
+    step = max(1, 4_000_000 // max(n, 1))  # bound the temporary arrays
+    for k in range(0, len(shifts), step):
+        sh = shifts[k:k + step]
+        t = s[None, :, :] + sh[:, None, :]  # (S, N, 2)
+        keep = ((t[..., 0] >= -fa) & (t[..., 0] <= 1 + fa)
+                & (t[..., 1] >= -fb) & (t[..., 1] <= 1 + fb))
+        si, pi = np.nonzero(keep)
+        pts.append(t[si, pi])
+        idx.append(pi)
+        shf.append(sh[si])
     return np.concatenate(pts), np.concatenate(idx), np.concatenate(shf)
 
 
@@ -284,7 +302,8 @@ def _fans(tri: np.ndarray, xy: np.ndarray, w_r: np.ndarray, n: int):
     """Cells of points 0..n-1 from the triangles of the regular triangulation: CCW fan walk.
 
     Returns (local vertices, ghost index of the neighbour across each edge, offsets), or
-    (None, i, None) when particle i is not a vertex of the triangulation.
+    (None, i, None) when particle i is not a vertex of the triangulation, or (None, -1, None)
+    when a fan is open (the ghost layer is too thin).
     """
     a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
     cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
@@ -316,6 +335,8 @@ def _fans(tri: np.ndarray, xy: np.ndarray, w_r: np.ndarray, n: int):
         vs = []
         ls = []
         for _ in range(10_000):
+            if (i, u_) not in nxt:  # the fan reaches the edge of the ghost layer
+                return (None, -1, None)
             t, v_ = nxt[(i, u_)]
             vs.append(cen[t] - xy[i])
             ls.append(v_)
