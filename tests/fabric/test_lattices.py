@@ -151,3 +151,20 @@ def test_tessellation_contract_fields():
     assert t.shifts.dtype.kind == "i" and t.neighbors.dtype.kind == "i"
     np.testing.assert_allclose(t.polygon(3), t.vertices[t.offsets[3]:t.offsets[4]])
     np.testing.assert_allclose(t.polygon(3) - t.positions[3], t.local_polygon(3), atol=1e-18)
+
+
+@pytest.mark.parametrize("which", ["square", "hex", "rect", "rect_sheared"])
+def test_routes_agree_on_degenerate_lattices(which):
+    if which == "square":
+        pos, cell = square_lattice(4, A)
+    elif which == "hex":
+        pos, cell = hex_lattice(3, A)
+    else:
+        pos, cell = rect_lattice(3, 4, 2 * A, A)
+        if which == "rect_sheared":
+            cell = cell @ np.array([[1, -2], [0, 1]])  # gamma = -2 * 2a / b... same lattice
+    r = np.full(len(pos), 0.25 * A)
+    tf = tessellate(pos, r, cell)
+    tq = tessellate(pos, r, cell, method="qhull")
+    assert_same_cells(tf, tq, rtol=1e-12)
+    np.testing.assert_array_equal(tf.offsets, tq.offsets)

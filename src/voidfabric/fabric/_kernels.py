@@ -133,16 +133,26 @@ def _bound(dist, ri2, rmax2):
 
 
 @njit(cache=True, error_model="numpy")
+def _wrap(g, nb):
+    """(g mod nb, g floor-div nb), without an integer division in the common cases."""
+    if g >= 0:
+        if g < nb:
+            return g, 0
+        if g < 2 * nb:
+            return g - nb, 1
+    elif g >= -nb:
+        return g + nb, -1
+    w = g // nb
+    return g - w * nb, w
+
+
+@njit(cache=True, error_model="numpy")
 def _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj, cw0, cw1,
                 m):
     """Append the images in bin (bx + ox, by + oy) (periodic, with its image shift)."""
     cap = cd2.shape[0]
-    gy = by + oy
-    wy = gy // nby
-    iy = gy - wy * nby
-    gx = bx + ox
-    wx = gx // nbx
-    ix = gx - wx * nbx
+    iy, wy = _wrap(by + oy, nby)
+    ix, wx = _wrap(bx + ox, nbx)
     sx = wx * hr[0, 0] + wy * hr[0, 1] - pos[i, 0]
     sy = wx * hr[1, 0] + wy * hr[1, 1] - pos[i, 1]
     b = iy * nbx + ix
