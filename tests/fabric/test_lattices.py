@@ -162,7 +162,7 @@ def test_routes_agree_on_degenerate_lattices(which):
     else:
         pos, cell = rect_lattice(3, 4, 2 * A, A)
         if which == "rect_sheared":
-            cell = cell @ np.array([[1, -2], [0, 1]])  # gamma = -2 * 2a / b... same lattice
+            cell = cell @ np.array([[1, -2], [0, 1]])  # gamma = -3, the same lattice
     r = np.full(len(pos), 0.25 * A)
     tf = tessellate(pos, r, cell)
     tq = tessellate(pos, r, cell, method="qhull")
