@@ -94,3 +94,16 @@ def test_error_message_starts_with_the_source():
     snap = Snapshot(CELL, [[1e-3, 1e-3], [1.05e-3, 1e-3]], [0.4e-3, 0.1e-3], source="pack.json")
     with pytest.raises(DataError, match=r"^pack.json: particle 1 "):
         describe(snap)
+
+
+def test_both_routes_name_the_same_first_particle():
+    # particles 3 and 1 both sit inside larger disks: the lowest index is named, with the
+    # nearest offending disk
+    pos = [[1e-3, 1e-3], [1.1e-3, 1e-3], [3e-3, 3e-3], [3.05e-3, 3e-3]]
+    r = [0.4e-3, 0.1e-3, 0.4e-3, 0.1e-3]
+    msgs = []
+    for method in METHODS:
+        with pytest.raises(DataError) as exc:
+            tessellate(pos, r, CELL, method=method)
+        msgs.append(str(exc.value))
+    assert msgs[0] == msgs[1] and "particle 1 " in msgs[0] and "particle 0 " in msgs[0]

@@ -231,6 +231,7 @@ def _qhull(x, r, h, source):
     for _ in range(30):
         gs, gi, gn = lifted_ghosts(s, hr, margin / wa, margin / wb)
         xy = gs @ hr.T - centre
+        _check_centres(xy, r[gi], gi, n, rmax, source, x, r)
         scale = np.sqrt(det / n)
         xy_s = xy / scale
         w = (r[gi] / scale) ** 2
@@ -270,6 +271,22 @@ def _qhull(x, r, h, source):
             raise _outside_error(source, int(owner[e]), int(nb[e]), x, r)
         return local, nb.astype(np.int64), sh.astype(np.int64), off
     raise RuntimeError("qhull tessellation: ghost margin did not converge")  # pragma: no cover
+
+
+def _check_centres(xy, rg, gi, n, rmax, source, x, r) -> None:
+    """Raise for the first particle i (input order) whose centre lies inside a larger disk j,
+    |P_i - P_j|^2 < R_j^2 - R_i^2, over the ghost points xy (particles first), naming the
+    nearest such j. Only pairs closer than R_max can qualify (k-d tree search)."""
+    from scipy.spatial import cKDTree
+
+    dm = cKDTree(xy[:n]).sparse_distance_matrix(cKDTree(xy), rmax, output_type="ndarray")
+    i, j, d = dm["i"], dm["j"], dm["v"]
+    bad = (i != j) & (d * d + r[i] ** 2 - rg[j] ** 2 < 0)
+    if np.any(bad):
+        i, j, d = i[bad], j[bad], d[bad]
+        first = i == i.min()
+        k = int(np.argmin(np.where(first, d, np.inf)))
+        raise _outside_error(source, int(i[k]), int(gi[j[k]]), x, r)
 
 
 def lifted_ghosts(s: np.ndarray, hr: np.ndarray, fa: float, fb: float):
