@@ -92,7 +92,7 @@ class SampleConfig:
     thickness: float | None = None  #: out-of-plane thickness t (m); auto = mean diameter
     target_dr: float = 0.62  #: nominal relative density Dr (fraction, 0..1)
     name: str = "Dr62"  #: label of the sample (preset name or "custom")
-    cloud_fraction: float = 0.30  #: solid area fraction of the initial loose cloud (-)
+    cloud_fraction: float = 0.45  #: solid area fraction of the initial loose cloud (-)
     consolidation_stress: float | None = None  #: isotropic stress (Pa); auto = test.sigma_v0
     stress_tolerance: float = 0.005  #: |sigma_ii/target - 1| allowed at consolidation (-)
     unbalanced_tolerance: float = 1e-3  #: unbalanced-force ratio for equilibrium (-)
@@ -100,7 +100,7 @@ class SampleConfig:
     emax_friction: float = 1.0  #: "very high" friction of the e_max compaction (-)
     emin_friction: float = 0.0  #: friction of the e_min compaction (-)
     prep_local_damping: float = 0.3  #: local damping during preparation only (-)
-    prep_strain_rate: float | None = None  #: servo strain-rate cap (1/s); auto from I = 1e-3
+    prep_strain_rate: float | None = None  #: servo strain-rate cap (1/s); auto from I = 1e-2
     max_search_iterations: int = 14  #: friction evaluations of the density search
 
 
@@ -136,7 +136,7 @@ class NumericsConfig:
     """Time integration and compute settings."""
 
     dt: float | None = None  #: fixed timestep (s); None = automatic from contact stiffness
-    dt_safety: float = 0.2  #: fraction of the critical timestep used when automatic (-)
+    dt_safety: float = 0.3  #: fraction of the critical timestep used when automatic (-)
     chunk_steps: int = 2000  #: most steps per engine call between checks (-)
     threads: int | None = None  #: numba threads; None = engine default
 
@@ -162,7 +162,7 @@ CASES: dict[str, tuple[float, ...]] = {
 QUICK: dict[str, Any] = {
     "name": "quick",
     "sample.name": "quick",
-    "sample.n_particles": 400,
+    "sample.n_particles": 300,
     "sample.target_dr": 0.30,
     "sample.seed": 7,
     "sample.unbalanced_tolerance": 5e-3,
@@ -546,7 +546,7 @@ class RunConfig:
         s = self.sample.prep_strain_rate
         if s is not None:
             return s
-        return 1e-3 / (self.d50 * math.sqrt(self.material.density / self.consolidation_stress))
+        return 1e-2 / (self.d50 * math.sqrt(self.material.density / self.consolidation_stress))
 
     @property
     def tau_cyc(self) -> float:

@@ -66,7 +66,7 @@ SERIES_COLUMNS: list[tuple[str, str, str]] = [
     ("tau", "f8", "shear stress (Pa), positive when resisting positive gamma_dot"),
     ("sigma_xx", "f8", "horizontal effective stress (Pa), compression positive"),
     ("sigma_yy", "f8", "vertical effective stress sigma'_v (Pa), compression positive"),
-    ("sigma_xy", "f8", "engine contact stress xy component (Pa), compression positive"),
+    ("sigma_xy", "f8", "Cauchy contact stress xy (Pa), compression positive (= -tau)"),
     ("p", "f8", "mean stress (sigma_xx + sigma_yy)/2 (Pa)"),
     ("Z", "f8", "coordination number 2 N_c / N_p (-)"),
     ("Z_no_rattlers", "f8", "coordination number without rattlers (-)"),
@@ -103,6 +103,15 @@ _INDEX_DTYPE = np.dtype([
 # --------------------------------------------------------------------------------------------
 # atomic files
 # --------------------------------------------------------------------------------------------
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
+
+
 def _fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -120,6 +129,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.chmod(tmp, _FILE_MODE)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -179,6 +189,7 @@ def write_snapshot_h5(path: str | Path, snap: Snapshot, attrs: dict[str, Any] | 
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, _FILE_MODE)
     try:
         with h5py.File(tmp, "w") as f:
             for name in _SNAP_ARRAYS:
@@ -339,6 +350,7 @@ class RunWriter:
         path = self.path / "series.h5"
         fd, tmp = tempfile.mkstemp(prefix=".series.h5.", suffix=".tmp", dir=self.path)
         os.close(fd)
+        os.chmod(tmp, _FILE_MODE)
         try:
             with h5py.File(tmp, "w") as f:
                 ds = f.create_dataset("series", data=arr, maxshape=(None,), chunks=(256,))
@@ -383,6 +395,7 @@ class RunWriter:
         path = self.path / "snapshots.h5"
         fd, tmp = tempfile.mkstemp(prefix=".snapshots.h5.", suffix=".tmp", dir=self.path)
         os.close(fd)
+        os.chmod(tmp, _FILE_MODE)
         try:
             idx = np.array(self._snap_index, dtype=_INDEX_DTYPE)
             with h5py.File(tmp, "w") as f:

@@ -1,0 +1,187 @@
+"""The run store: layout, appendable series, snapshots, checkpoints, restore, damage errors."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+
+from voidfabric import Snapshot
+from voidfabric.errors import RunStoreError
+from voidfabric.store import RunWriter, load_run, read_snapshot_h5, write_snapshot_h5
+
+
+def _snap(n: int = 6, seed: int = 0) -> Snapshot:
+    rng = np.random.default_rng(seed)
+    cell = np.array([[1e-2, 2e-3], [0.0, 1e-2]])
+    return Snapshot(cell, rng.uniform(0, 1e-2, (n, 2)), rng.uniform(4e-4, 6e-4, n),
+                    velocities=rng.normal(size=(n, 2)), angular_velocities=rng.normal(size=n),
+                    contacts=np.array([[0, 1], [2, 3]]), contact_shifts=np.array([[0, 0],
+                                                                                  [1, -1]]),
+                    contact_forces=np.array([[1.0, 2.0], [-3.0, 0.5]]), thickness=6e-4,
+                    metadata={"step": 3})
+
+
+def _row(k: int) -> dict:
+    return {"t": 0.1 * k, "step": 10 * k, "phase": "shear", "gamma": 1e-3 * k, "tau": 5.0 * k,
+            "sigma_xx": 1e5, "sigma_yy": 9e4, "p": 9.5e4, "Z": 4.0, "Z_no_rattlers": 4.1,
+            "E_d": 0.3, "A_d": 0.01, "cycle": 1, "post_cycle": -1, "half_cycle": 0,
+            "direction": 1, "liquefied": 0, "reason": "spacing"}
+
+
+def _make(tmp_path, n_rows=5):
+    w = RunWriter.create(tmp_path / "run", {"name": "x", "test": {"csr": 0.2}})
+    w.append_records([_row(k) for k in range(n_rows)])
+    w.add_snapshot(_snap(), step=20, t=0.2, gamma=2e-3, reason="reversal", record=2)
+    w.add_event({"kind": "reversal", "step": 20, "record": 2})
+    w.set_status("finished", "post_cycles")
+    return w
+
+
+def test_layout_and_load(tmp_path):
+    w = _make(tmp_path)
+    names = {p.name for p in w.path.iterdir()}
+    assert {"config.json", "series.h5", "snapshots.h5", "events.json", "status.json",
+            "snapshots"} <= names
+    cfg = json.loads((w.path / "config.json").read_text())
+    assert {"voidfabric", "numpy", "numba"} <= set(cfg["versions"])
+    run = load_run(w.path)
+    assert isinstance(run.series, pd.DataFrame) and len(run.series) == 5
+    for col in ("t", "step", "phase", "gamma", "tau", "sigma_xx", "sigma_yy", "p", "Z",
+                "Z_no_rattlers", "E_d", "A_d", "Theta_d", "void_ratio", "inertial_number",
+                "unbalanced_force", "cycle", "post_cycle", "half_cycle", "direction",
+                "liquefied"):
+        assert col in run.series.columns, col
+    assert run.series["phase"].iloc[0] == "shear"
+    assert run.series["liquefied"].dtype == bool
+    assert np.isnan(run.series["Theta_d"].iloc[0])  # missing float -> NaN
+    assert run.status["state"] == "finished" and run.status["reason"] == "post_cycles"
+    assert run.events == [{"kind": "reversal", "step": 20, "record": 2}]
+    ref = run.snapshots[0]
+    assert (ref.label, ref.step, ref.reason, ref.record) == ("snap_00000", 20, "reversal", 2)
+    s = ref.load()
+    orig = _snap()
+    for name in ("cell", "positions", "radii", "velocities", "contacts", "contact_shifts",
+                 "contact_forces"):
+        np.testing.assert_array_equal(getattr(s, name), getattr(orig, name))
+    assert s.thickness == orig.thickness and s.metadata == {"step": 3}
+
+
+def test_series_readable_by_h5py_and_pandas(tmp_path):
+    w = _make(tmp_path)
+    with h5py.File(w.path / "series.h5", "r") as f:
+        df = pd.DataFrame(f["series"][()])
+    assert len(df) == 5 and df["tau"].iloc[3] == 15.0
+    with h5py.File(w.path / "snapshots.h5", "r") as f:
+        assert "positions" in f["snapshots/snap_00000"]  # external link resolves
+
+
+def test_create_refuses_to_overwrite(tmp_path):
+    _make(tmp_path)
+    with pytest.raises(RunStoreError, match="not empty"):
+        RunWriter.create(tmp_path / "run", {})
+
+
+def test_checkpoint_restore_truncates(tmp_path):
+    w = _make(tmp_path, n_rows=3)
+    w.write_checkpoint({"engine": {"x": np.arange(3)}, "shear": {"k": 1}})
+    w.append_records([_row(k) for k in range(3, 7)])
+    w.add_snapshot(_snap(seed=1), step=60, t=0.6, gamma=6e-3, reason="reversal", record=5)
+    w.add_event({"kind": "reversal", "step": 60, "record": 5})
+    assert len(load_run(w.path).series) == 7
+    w2 = RunWriter.reopen(w.path)
+    ck = w2.read_checkpoint()
+    np.testing.assert_array_equal(ck["engine"]["x"], np.arange(3))
+    w2.restore(ck)
+    run = load_run(w.path)
+    assert len(run.series) == 3 and len(run.snapshots) == 1 and len(run.events) == 1
+    assert not (w.path / "snapshots" / "snap_00001.h5").exists()
+
+
+def test_restore_rebuilds_a_damaged_series(tmp_path):
+    w = _make(tmp_path, n_rows=4)
+    w.write_checkpoint({"engine": None, "shear": None})
+    (w.path / "series.h5").write_bytes(b"garbage")
+    with pytest.raises(RunStoreError, match="series.h5"):
+        load_run(w.path)
+    w2 = RunWriter.reopen(w.path)
+    w2.restore(w2.read_checkpoint())
+    assert len(load_run(w.path).series) == 4
+
+
+# ---- damaged folders: a clear error naming the file ------------------------------------
+def test_missing_folder(tmp_path):
+    with pytest.raises(RunStoreError, match="no such run folder"):
+        load_run(tmp_path / "nothing")
+
+
+@pytest.mark.parametrize("name", ["config.json", "status.json", "events.json", "series.h5",
+                                  "snapshots.h5"])
+def test_missing_file(tmp_path, name):
+    w = _make(tmp_path)
+    (w.path / name).unlink()
+    with pytest.raises(RunStoreError, match=name.replace(".", r"\.")):
+        load_run(w.path)
+
+
+@pytest.mark.parametrize("name", ["config.json", "status.json", "events.json", "series.h5",
+                                  "snapshots.h5"])
+def test_truncated_file(tmp_path, name):
+    w = _make(tmp_path)
+    p = w.path / name
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RunStoreError, match=name.replace(".", r"\.")) as info:
+        load_run(w.path)
+    assert "\n" not in str(info.value)
+
+
+def test_truncated_snapshot_file(tmp_path):
+    w = _make(tmp_path)
+    p = w.path / "snapshots" / "snap_00000.h5"
+    data = p.read_bytes()
+    p.write_bytes(data[:100])
+    with pytest.raises(RunStoreError, match="snap_00000.h5"):
+        load_run(w.path)
+
+
+def test_missing_snapshot_file(tmp_path):
+    w = _make(tmp_path)
+    (w.path / "snapshots" / "snap_00000.h5").unlink()
+    with pytest.raises(RunStoreError, match="snap_00000.h5"):
+        load_run(w.path)
+
+
+def test_series_shorter_than_events(tmp_path):
+    w = _make(tmp_path, n_rows=5)
+    with h5py.File(w.path / "series.h5", "a") as f:
+        f["series"].resize((2,))
+    with pytest.raises(RunStoreError, match="series.h5.*truncated"):
+        load_run(w.path)
+
+
+def test_bad_status(tmp_path):
+    w = _make(tmp_path)
+    (w.path / "status.json").write_text('{"state": "exploded"}')
+    with pytest.raises(RunStoreError, match="status.json"):
+        load_run(w.path)
+
+
+def test_corrupt_checkpoint(tmp_path):
+    w = _make(tmp_path)
+    w.write_checkpoint({"engine": None})
+    p = w.path / "checkpoint.pkl"
+    p.write_bytes(p.read_bytes()[:50])
+    with pytest.raises(RunStoreError, match="checkpoint.pkl"):
+        RunWriter.reopen(w.path).read_checkpoint()
+
+
+def test_snapshot_file_roundtrip(tmp_path):
+    s = _snap(20, seed=4)
+    write_snapshot_h5(tmp_path / "s.h5", s)
+    back = read_snapshot_h5(tmp_path / "s.h5")
+    np.testing.assert_array_equal(back.positions, s.positions)
+    assert not list(tmp_path.glob(".*.tmp"))
