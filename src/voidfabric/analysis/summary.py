@@ -60,11 +60,11 @@ def _get(d: dict[str, Any], *keys: str, default: Any = None) -> Any:
 
 
 def run_label(config: dict[str, Any], path: str | Path | None = None) -> str:
-    """A short label of a run: its case name, else its folder name."""
+    """A short label of a run: its folder name (unique among runs), else its case name."""
+    if path is not None:
+        return Path(path).name
     name = config.get("name") if isinstance(config, dict) else None
-    if name:
-        return str(name)
-    return Path(path).name if path is not None else "run"
+    return str(name) if name else "run"
 
 
 @dataclass

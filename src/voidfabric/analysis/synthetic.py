@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,13 @@ import pandas as pd
 
 from ..snapshot import Snapshot, wrap_positions
 
-__all__ = ["SyntheticRun", "SyntheticSnapshotRef", "synthetic_run", "synthetic_snapshot"]
+__all__ = [
+    "SyntheticRun",
+    "SyntheticSnapshotRef",
+    "synthetic_run",
+    "synthetic_snapshot",
+    "write_synthetic_run",
+]
 
 
 @dataclass
@@ -287,3 +294,21 @@ def _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, *, liquefied, 
     status = {"state": "finished" if truncate_at is None else "running",
               "reason": "synthetic"}
     return SyntheticRun(series=series, events=events, config=config, truth=truth, status=status)
+
+
+def write_synthetic_run(path: str | Path, run: SyntheticRun | None = None, **kwargs: Any
+                        ) -> Path:
+    """Write a synthetic run (``run``, else ``synthetic_run(**kwargs)``) as a run-store folder
+    (``voidfabric.store`` layout: config, series, events, snapshots, status). The path."""
+    from ..store import RunWriter
+
+    run = run if run is not None else synthetic_run(**kwargs)
+    w = RunWriter.create(path, run.config)
+    w.append_records(run.series.to_dict("records"))
+    for e in run.events:
+        w.add_event(e)
+    for ref in run.snapshots:
+        w.add_snapshot(ref.load(), step=ref.step, t=ref.t, gamma=ref.gamma, reason=ref.reason,
+                       record=ref.record)
+    w.set_status(run.status.get("state", "finished"), run.status.get("reason", "synthetic"))
+    return Path(path)

@@ -38,7 +38,7 @@ from .response import (
 )
 from .style import save_figure
 
-__all__ = ["FIGURES", "write_comparison", "write_report"]
+__all__ = ["FIGURES", "compare_folders", "write_comparison", "write_report"]
 
 #: single-run figures: file stem -> caption
 FIGURES: dict[str, str] = {
@@ -285,3 +285,28 @@ def write_comparison(analyses: Sequence[RunAnalysis], out: str | Path,
         md += [f"### {stem}", "", f"![{stem}]({png})", ""]
     (out / "comparison.md").write_text("\n".join(md) + "\n")
     return table
+
+
+def compare_folders(paths: Sequence[str | Path], out: str | Path, *,
+                    formats: Sequence[str] = ("png", "pdf"), dpi: float | None = None,
+                    describe: bool = True,
+                    warn: Callable[[str], None] | None = None) -> pd.DataFrame:
+    """Load and analyse run folders and write their comparison into ``out``; the table.
+
+    A folder that cannot be read is reported through ``warn`` (one line) and left out; it is
+    an error (RunStoreError) only when none can be read.
+    """
+    from ..analysis.summary import analyze
+    from ..errors import RunStoreError
+    from ..store import load_run
+
+    analyses = []
+    for p in paths:
+        try:
+            analyses.append(analyze(load_run(p), describe=describe))
+        except RunStoreError as exc:
+            if warn is not None:
+                warn(f"skipping {p}: {exc}")
+    if not analyses:
+        raise RunStoreError(f"none of the {len(paths)} run folder(s) could be read")
+    return write_comparison(analyses, out, formats=formats, dpi=dpi)

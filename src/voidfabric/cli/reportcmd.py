@@ -1,0 +1,106 @@
+"""``voidfabric report RUN`` and ``voidfabric compare RUN RUN ...``.
+
+``report`` analyses one run folder (events, flow / hardening strains, the HSL and its
+classifier, gamma fits at chosen stages) and writes its figures (PNG + PDF), ``summary.json``,
+CSV tables and ``report.md`` into ``--out`` (default ``RUN/report``). ``compare`` does the
+multi-run figures and a table (``comparison.csv``, ``comparison.md``) into ``--out`` (default
+``comparison``). Both work on runs still running, stopped early or never liquefied, and say
+what is missing.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+__all__ = ["compare", "report"]
+
+
+def _formats(no_pdf: bool) -> tuple[str, ...]:
+    return ("png",) if no_pdf else ("png", "pdf")
+
+
+def _fmt(v: object, spec: str = ".4g") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return format(v, spec) if isinstance(v, (int, float)) else str(v)
+
+
+def _analyze(path: str, describe: bool):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ..analysis.summary import analyze
+    from ..store import load_run
+
+    return analyze(load_run(path), describe=describe)
+
+
+@click.command("report")
+@click.argument("run", type=click.Path(file_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Output folder (default RUN/report).")
+@click.option("--no-pdf", is_flag=True, help="PNG figures only (faster).")
+@click.option("--dpi", type=click.IntRange(30, 1200), default=300, show_default=True,
+              help="Resolution of the PNG figures.")
+@click.option("--no-snapshots", is_flag=True,
+              help="Skip the snapshot-based figures (e_d densities, roses, force chains).")
+def report(run: str, out: str | None, no_pdf: bool, dpi: int, no_snapshots: bool) -> None:
+    """Events, fits, figures, summary.json and report.md of one RUN folder."""
+    from ..plots.report import write_report
+
+    a = _analyze(run, describe=not no_snapshots)
+    dest = Path(out) if out else Path(run) / "report"
+    s = write_report(a, dest, formats=_formats(no_pdf), dpi=dpi)
+    liq = s["initial_liquefaction"]
+    click.echo(f"{a.label}: {s['n_records']} records, status {a.status.get('state', '?')}")
+    if liq:
+        click.echo(f"  initial liquefaction in cycle {liq['cycle']} (N_L = "
+                   f"{_fmt(liq['cycles'], '.3f')}), {len(s['flow_strains'])} post-liquefaction "
+                   "half cycles")
+    else:
+        click.echo("  not liquefied")
+    h = s["hsl"]
+    click.echo(f"  HSL: E_0 = {_fmt(h['E_0'])}, k = {_fmt(h['k'])}, R^2 = {_fmt(h['r2'], '.3f')},"
+               f" {h['n_points']} points, accuracy {_fmt(h['accuracy'], '.3f')}")
+    for m in s["missing"]:
+        click.echo(f"  missing: {m}")
+    click.echo(f"  wrote {dest / 'report.md'}, {dest / 'summary.json'} and "
+               f"{sum(len(v) for v in s['figures'].values())} figure files")
+
+
+@click.command("compare")
+@click.argument("runs", nargs=-1, required=True, type=click.Path(file_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), default="comparison",
+              show_default=True, help="Output folder.")
+@click.option("--no-pdf", is_flag=True, help="PNG figures only (faster).")
+@click.option("--dpi", type=click.IntRange(30, 1200), default=300, show_default=True,
+              help="Resolution of the PNG figures.")
+@click.option("--no-snapshots", is_flag=True, help="Skip the e_d density figures.")
+def compare(runs: tuple[str, ...], out: str, no_pdf: bool, dpi: int, no_snapshots: bool
+            ) -> None:
+    """Multi-run figures and a table (CSV + Markdown) of several RUN folders."""
+    table = compare_runs(list(runs), out, formats=_formats(no_pdf), dpi=dpi,
+                         describe=not no_snapshots)
+    cols = ["run", "status", "liq_cycle", "post_half_cycles", "E_0", "k", "HSL_accuracy"]
+    click.echo("  ".join(f"{c:>16}" if i else f"{c:<28}" for i, c in enumerate(cols)))
+    for _, row in table.iterrows():
+        click.echo("  ".join((f"{_fmt(row[c]):>16}" if i else f"{str(row[c]):<28}")
+                             for i, c in enumerate(cols)))
+    click.echo(f"wrote {Path(out) / 'comparison.md'} and {Path(out) / 'comparison.csv'}")
+
+
+def compare_runs(runs: list[str], out: str | Path, *, formats: tuple[str, ...] = ("png", "pdf"),
+                 dpi: int | None = None, describe: bool = True):
+    """Analyse every run folder and write the comparison; return the table (see
+    :func:`voidfabric.plots.report.compare_folders`; unreadable folders are skipped with a
+    line on stderr)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ..plots.report import compare_folders
+
+    return compare_folders(runs, out, formats=formats, dpi=dpi, describe=describe,
+                           warn=lambda m: click.echo(f"voidfabric: {m}", err=True))

@@ -1,0 +1,71 @@
+"""``voidfabric sweep``: many cases on Dask distributed (default: the nine of Table 1).
+
+Exit status: 0 when every case finished (or was already finished), 1 when a case failed (the
+others still ran), 2 for a user error (bad --cases, dask missing, unreachable scheduler),
+130 when interrupted (the unfinished cases resume on the next sweep over the same --out).
+"""
+
+from __future__ import annotations
+
+import click
+
+__all__ = ["sweep"]
+
+
+@click.command("sweep")
+@click.option("--cases", "cases", multiple=True, metavar="SPEC",
+              help="Cases: 'Dr62:0.25', 'Dr46' (its three CSRs) or 'all'; comma-separated or "
+                   "repeated. Default: the nine cases of Table 1.")
+@click.option("--seeds", type=click.IntRange(1, 100), default=1, show_default=True,
+              help="Sample seeds per case (1, 2, ...).")
+@click.option("--workers", type=click.IntRange(1, 512), default=None,
+              help="Local worker processes (1 thread each); default min(cases, cores).")
+@click.option("--scheduler", metavar="ADDRESS", default=None,
+              help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead of a local "
+                   "cluster; the run folders must be on a shared file system.")
+@click.option("--out", type=click.Path(file_okay=False), default="runs/sweep",
+              show_default=True, help="Folder of the case folders and the comparison.")
+@click.option("--particles", type=click.IntRange(10, 10_000_000), default=None,
+              help="Particles per sample (default: the preset's).")
+@click.option("--post-cycles", type=click.IntRange(0, 10_000), default=None,
+              help="Stop after this many post-liquefaction cycles.")
+@click.option("--quick", is_flag=True, help="Small, fast cases (the --quick run settings).")
+@click.option("--no-progress", is_flag=True, help="No live table (one line per case).")
+@click.option("--no-compare", is_flag=True, help="Skip the final comparison.")
+def sweep(cases: tuple[str, ...], seeds: int, workers: int | None, scheduler: str | None,
+          out: str, particles: int | None, post_cycles: int | None, quick: bool,
+          no_progress: bool, no_compare: bool) -> None:
+    """Run a set of cases on Dask; resume unfinished ones, skip finished ones, then compare."""
+    from ..sweep import parse_cases, run_sweep
+
+    selected = parse_cases(list(cases) or None, seeds=seeds)
+    overrides: dict = {}
+    if particles is not None:
+        overrides["particles"] = particles
+    if post_cycles is not None:
+        overrides["post_cycles"] = post_cycles
+    if quick:
+        overrides["quick"] = True
+
+    def line(r: dict) -> None:
+        if no_progress:
+            click.echo(f"{r['case']}: {r['state']} ({r.get('action', '?')}) {r.get('reason', '')}"
+                       f" [{r.get('wall_s', float('nan')):.0f} s]")
+
+    click.echo(f"sweep: {len(selected)} case(s) into {out}"
+               + (f" on {scheduler}" if scheduler else ""))
+    res = run_sweep(selected, out, workers=workers, scheduler=scheduler, overrides=overrides,
+                    progress=not no_progress, compare=not no_compare, on_result=line)
+    counts: dict[str, int] = {}
+    for r in res.results:
+        counts[r["state"]] = counts.get(r["state"], 0) + 1
+    click.echo(f"sweep: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))} in "
+               f"{res.wall_s:.1f} s on {res.workers} worker(s)")
+    for r in res.failed:
+        click.echo(f"  failed: {r['case']}: {r.get('reason', '')}", err=True)
+    if res.comparison is not None:
+        click.echo(f"  comparison: {res.comparison / 'comparison.md'}")
+    elif res.comparison_error and not no_compare:
+        click.echo(f"  no comparison: {res.comparison_error}", err=True)
+    if res.failed:
+        raise click.exceptions.Exit(1)

@@ -1,0 +1,463 @@
+"""Many runs at once on Dask distributed: by default the study's nine cases (METHOD.md Table 1).
+
+```python
+from voidfabric.sweep import default_cases, run_sweep
+result = run_sweep(default_cases(seeds=1), "runs/sweep", workers=2, overrides={"particles": 400})
+```
+
+* Every case is an ordinary run folder ``OUT/<sample>_CSR<csr>_s<seed>`` made by
+  :func:`voidfabric.protocols.run_test`, so it can be reported, compared or resumed on its own.
+* Re-running a sweep over the same ``OUT`` skips finished cases (``status.json`` state
+  ``finished``) and resumes the others from their last checkpoint (``run_test(resume=True)``);
+  a folder without ``config.json`` (killed while being created) is renamed aside and the case
+  starts again.
+* A failed case is reported (its state ``failed`` and the error) and does not stop the others.
+* The cases run on a :class:`distributed.LocalCluster` of worker processes with one thread each
+  (``workers``; default min(cases, CPU cores)), or on an existing cluster (``scheduler``
+  address). Run folders must then be on a file system that the workers and this process share.
+  Each case runs its engine with one numba thread unless ``overrides`` say otherwise.
+* Workers send progress through a Dask queue; :func:`run_sweep` shows every case in a rich
+  table (state, phase, cycle, gamma, sigma'_v, tau, Z, time) and ends with
+  ``voidfabric compare`` over every case folder that can be read (``OUT/comparison``) and a
+  ``sweep.json`` summary.
+
+dask[distributed] is an optional extra (``pip install 'voidfabric[sweep]'``); without it
+:func:`run_sweep` raises a one-line :class:`voidfabric.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+__all__ = [
+    "Case",
+    "SweepResult",
+    "default_cases",
+    "parse_cases",
+    "run_case",
+    "run_sweep",
+]
+
+#: the study's nine loading cases (METHOD.md Table 1): sample -> CSRs
+TABLE1: dict[str, tuple[float, ...]] = {
+    "Dr46": (0.16, 0.18, 0.20),
+    "Dr62": (0.22, 0.25, 0.28),
+    "Dr74": (0.30, 0.35, 0.40),
+}
+
+_DASK_MISSING = ("voidfabric sweep needs dask[distributed], which is not installed: "
+                 "pip install 'voidfabric[sweep]'")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One loading case: sample preset, CSR (-) and sample seed."""
+
+    sample: str
+    csr: float
+    seed: int = 1
+
+    @property
+    def name(self) -> str:
+        """Folder name of the case, e.g. ``Dr62_CSR0.25_s1``."""
+        return f"{self.sample}_CSR{self.csr:g}_s{self.seed}"
+
+
+def default_cases(seeds: int = 1, first_seed: int = 1) -> list[Case]:
+    """The nine cases of Table 1, each with ``seeds`` sample seeds (first_seed, +1, ...)."""
+    return [Case(s, c, first_seed + k) for s, csrs in TABLE1.items() for c in csrs
+            for k in range(seeds)]
+
+
+def parse_cases(spec: str | Sequence[str] | None, seeds: int = 1, first_seed: int = 1
+                ) -> list[Case]:
+    """Cases from a text spec: comma- or space-separated items ``Dr62:0.25`` (one case),
+    ``Dr46`` (its three CSRs of Table 1), or ``all`` (the nine); None = all.
+
+    Every case gets ``seeds`` seeds. Raises ConfigError naming a bad item.
+    """
+    if spec is None:
+        return default_cases(seeds, first_seed)
+    items: list[str] = []
+    for part in ([spec] if isinstance(spec, str) else list(spec)):
+        items += [x for x in part.replace(",", " ").split() if x]
+    if not items:
+        return default_cases(seeds, first_seed)
+    pairs: list[tuple[str, float]] = []
+    for it in items:
+        if it.lower() == "all":
+            pairs += [(s, c) for s, csrs in TABLE1.items() for c in csrs]
+            continue
+        sample, _, csr = it.partition(":")
+        if sample not in TABLE1:
+            raise ConfigError(f"--cases: {it!r}: unknown sample {sample!r}; choose one of "
+                              f"{', '.join(TABLE1)} (as Dr62 or Dr62:0.25)")
+        if not csr:
+            pairs += [(sample, c) for c in TABLE1[sample]]
+            continue
+        try:
+            value = float(csr)
+        except ValueError:
+            raise ConfigError(f"--cases: {it!r}: CSR {csr!r} is not a number") from None
+        if not 0 < value < 1:
+            raise ConfigError(f"--cases: {it!r}: CSR {value:g} must be in (0, 1)")
+        pairs.append((sample, value))
+    seen: set[tuple[str, float]] = set()
+    out = []
+    for s, c in pairs:
+        if (s, c) in seen:
+            continue
+        seen.add((s, c))
+        out += [Case(s, c, first_seed + k) for k in range(seeds)]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the work of one case (runs on a worker)
+# --------------------------------------------------------------------------------------------
+def _state_of(folder: Path) -> str:
+    """'new', 'finished', 'partial' or 'broken' (no config.json) for a case folder."""
+    if not folder.exists() or not any(folder.iterdir()):
+        return "new"
+    if not (folder / "config.json").is_file():
+        return "broken"
+    try:
+        st = json.loads((folder / "status.json").read_text())
+    except (OSError, ValueError):
+        return "partial"
+    return "finished" if st.get("state") == "finished" else "partial"
+
+
+def _publisher(queue_name: str | None, case: str, period: float = 1.0
+               ) -> Callable[[dict[str, Any]], None] | None:
+    if not queue_name:
+        return None
+    try:
+        from distributed import Queue
+        q = Queue(queue_name)
+    except Exception:  # not on a worker (direct call) or no dask: no progress
+        return None
+    last = [0.0]
+
+    def send(info: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if now - last[0] < period and info.get("phase") != "finished":
+            return
+        last[0] = now
+        keep = {k: v for k, v in info.items()
+                if isinstance(v, (int, float, str, bool)) or v is None}
+        try:
+            q.put({"case": case, **keep}, timeout=5)
+        except Exception:  # progress is best effort
+            pass
+
+    return send
+
+
+def run_case(case: dict[str, Any], out: str, overrides: dict[str, Any] | None = None,
+             queue_name: str | None = None, runner: Callable[..., Any] | None = None
+             ) -> dict[str, Any]:
+    """Run, resume or skip one case in ``out/<case name>``; never raises for a failed run.
+
+    ``runner`` replaces :func:`voidfabric.protocols.run_test` (same call signature; tests).
+    Returns ``{"case", "path", "state": finished|skipped|failed|interrupted, "action":
+    new|resumed|skipped|restarted, "reason", "wall_s", "error"}``.
+    """
+    c = Case(**case)
+    folder = Path(out) / c.name
+    t0 = time.monotonic()
+    res: dict[str, Any] = {"case": c.name, "path": str(folder), "reason": "", "error": None}
+    state = _state_of(folder)
+    if state == "finished":
+        res.update(state="skipped", action="skipped", reason="already finished",
+                   wall_s=0.0)
+        return res
+    send = _publisher(queue_name, c.name)
+    try:
+        if runner is None:
+            from .protocols import run_test
+        else:
+            run_test = runner
+        if state == "partial":
+            res["action"] = "resumed"
+            run = run_test(None, out=folder, resume=True, progress=send or False)
+        else:
+            if state == "broken":
+                aside = folder.with_name(f"{folder.name}.broken-{int(time.time())}")
+                folder.rename(aside)
+                res["action"] = "restarted"
+                res["reason"] = f"unusable folder moved to {aside.name}"
+            else:
+                res["action"] = "new"
+            from .config import RunConfig
+
+            ov = {"threads": 1, "name": c.name, **(overrides or {})}
+            quick = bool(ov.pop("quick", False))
+            ov["seed"] = c.seed
+            cfg = RunConfig.from_preset(c.sample, c.csr, quick=quick, **ov)
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            run = run_test(cfg, out=folder, progress=send or False)
+        st = run.status
+        res.update(state="finished" if st.get("state") == "finished" else "failed",
+                   reason=str(st.get("reason", "")))
+    except KeyboardInterrupt:
+        res.update(state="interrupted", reason="interrupted")
+    except Exception as exc:  # a failed case is reported, the others go on
+        res.update(state="failed", reason=f"{type(exc).__name__}: {exc}"[:300],
+                   error=traceback.format_exc(limit=8))
+    res["wall_s"] = time.monotonic() - t0
+    if send is not None:
+        send({"phase": "finished" if res["state"] == "finished" else res["state"]})
+    return res
+
+
+# --------------------------------------------------------------------------------------------
+# the sweep (runs here)
+# --------------------------------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    """What a sweep did: one result dict per case (see :func:`run_case`), the wall time (s),
+    the comparison folder (None if nothing could be compared) and the comparison error."""
+
+    out: Path
+    results: list[dict[str, Any]]
+    wall_s: float
+    comparison: Path | None = None
+    comparison_error: str | None = None
+    interrupted: bool = False
+    scheduler: str = ""
+    workers: int = 0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        """The failed cases."""
+        return [r for r in self.results if r.get("state") == "failed"]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able summary (``sweep.json``)."""
+        d = asdict(self)
+        d["out"] = str(self.out)
+        d["comparison"] = None if self.comparison is None else str(self.comparison)
+        return d
+
+
+def _require_dask() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise ConfigError(_DASK_MISSING) from None
+    return distributed
+
+
+class _Display:
+    """A rich live table with one row per case (or nothing when not shown)."""
+
+    COLS = ("case", "state", "phase", "cycle", "post", "gamma (%)", "sigma'_v (kPa)",
+            "tau (kPa)", "Z", "time (s)")
+
+    def __init__(self, cases: Sequence[Case], show: bool) -> None:
+        self.rows: dict[str, dict[str, Any]] = {c.name: {"state": "queued"} for c in cases}
+        self.t0 = time.monotonic()
+        self.live = None
+        if show:
+            from rich.live import Live
+
+            self.live = Live(self.table(), refresh_per_second=2, transient=False)
+            self.live.__enter__()
+
+    def table(self) -> Any:
+        from rich.table import Table
+
+        t = Table(title=f"voidfabric sweep — {time.monotonic() - self.t0:.0f} s",
+                  title_justify="left")
+        for c in self.COLS:
+            t.add_column(c, justify="left" if c in ("case", "state", "phase") else "right")
+        style = {"finished": "green", "skipped": "green", "failed": "red", "running": "cyan",
+                 "interrupted": "yellow"}
+        def num(r: dict[str, Any], key: str, f: float = 1.0, spec: str = ".3g") -> str:
+            v = r.get(key)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            return format(v * f, spec) if ok else ""
+
+        for name, r in self.rows.items():
+            st = r.get("state", "")
+            t.add_row(name, f"[{style.get(st, 'white')}]{st}[/]", str(r.get("phase", "")),
+                      str(r.get("cycle", "")), str(r.get("post_cycle", "")),
+                      num(r, "gamma", 100.0), num(r, "sigma_yy", 1e-3), num(r, "tau", 1e-3),
+                      num(r, "Z", 1.0, ".2f"), num(r, "elapsed", 1.0, ".0f"))
+        return t
+
+    def update(self, name: str, info: dict[str, Any]) -> None:
+        row = self.rows.setdefault(name, {})
+        row.update(info)
+        if self.live is not None:
+            self.live.update(self.table())
+
+    def close(self) -> None:
+        if self.live is not None:
+            self.live.update(self.table())
+            self.live.__exit__(None, None, None)
+            self.live = None
+
+
+def run_sweep(
+    cases: Sequence[Case],
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overrides: dict[str, Any] | None = None,
+    progress: bool = True,
+    compare: bool = True,
+    compare_formats: tuple[str, ...] = ("png", "pdf"),
+    case_fn: Callable[..., dict[str, Any]] | None = None,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
+) -> SweepResult:
+    """Run ``cases`` into ``out`` on Dask (see the module docstring); return a SweepResult.
+
+    ``case_fn`` replaces :func:`run_case` (same signature; for tests and custom protocols).
+    ``on_result`` is called with each case's result as it completes. KeyboardInterrupt cancels
+    the running cases (their folders keep their last checkpoint, so the next sweep resumes
+    them), writes ``sweep.json`` and is raised again.
+    """
+    distributed = _require_dask()
+    if not cases:
+        raise ConfigError("sweep: no cases to run")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fn = case_fn or run_case
+    t0 = time.monotonic()
+    cluster = None
+    if scheduler:
+        try:
+            client = distributed.Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    else:
+        n = workers or min(len(cases), os.cpu_count() or 1)
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=40)
+        client = distributed.Client(cluster)
+    n_workers = len(client.scheduler_info().get("workers", {}))
+    qname = f"voidfabric-sweep-{uuid.uuid4().hex[:8]}"
+    queue = distributed.Queue(qname, client=client)
+    display = _Display(cases, progress)
+    results: dict[str, dict[str, Any]] = {}
+    interrupted = False
+    try:
+        futs = {}
+        for c in cases:
+            f = client.submit(fn, asdict(c), str(out), dict(overrides or {}), qname,
+                              key=f"vf-case-{c.name}-{uuid.uuid4().hex[:6]}", pure=False)
+            futs[f] = c
+        pending = set(futs)
+        while pending:
+            try:
+                done, pending_now = distributed.wait(list(pending), timeout=0.5,
+                                                     return_when="FIRST_COMPLETED")
+                pending = set(pending_now)
+            except TimeoutError:  # nothing completed in this poll
+                done = set()
+            try:
+                items = queue.get(batch=True)
+            except Exception:
+                items = []
+            for it in items or []:
+                name = it.pop("case", None)
+                if name and results.get(name) is None:
+                    display.update(name, {"state": "running", **it})
+            for f in done:
+                c = futs[f]
+                try:
+                    r = f.result()
+                except Exception as exc:  # the worker died or the function raised
+                    r = {"case": c.name, "path": str(out / c.name), "state": "failed",
+                         "action": "?", "reason": f"{type(exc).__name__}: {exc}"[:300],
+                         "wall_s": math.nan, "error": None}
+                results[c.name] = r
+                display.update(c.name, {"state": r["state"], "phase": r.get("reason", "")[:40]})
+                if on_result is not None:
+                    on_result(r)
+    except KeyboardInterrupt:
+        interrupted = True
+        _stop_now(client, list(futs), cluster is not None)
+    finally:
+        display.close()
+        try:
+            client.close(timeout=10)
+        finally:
+            if cluster is not None:
+                cluster.close(timeout=10)
+    ordered = [results.get(c.name, {"case": c.name, "path": str(out / c.name),
+                                    "state": "interrupted" if interrupted else "failed",
+                                    "reason": "not completed", "wall_s": math.nan})
+               for c in cases]
+    res = SweepResult(out=out, results=ordered, wall_s=time.monotonic() - t0,
+                      interrupted=interrupted, scheduler=scheduler or "local",
+                      workers=n_workers, meta={"overrides": dict(overrides or {})})
+    if compare and not interrupted:
+        _compare(res, cases, compare_formats)
+    (out / "sweep.json").write_text(json.dumps(res.to_dict(), indent=1, default=str))
+    if interrupted:
+        raise KeyboardInterrupt
+    return res
+
+
+def _stop_now(client: Any, futures: list, local: bool) -> None:
+    """On interruption: on our own local cluster, kill the worker processes at once (a
+    graceful close lets the running cases go on for seconds), then cancel the cases. Their
+    folders keep their last checkpoint; the next sweep resumes them. On an existing cluster
+    the cases are only cancelled."""
+    if local:
+        import signal
+
+        try:
+            pids = client.run(os.getpid, nanny=False)
+        except Exception:
+            pids = {}
+        for pid in pids.values():
+            if pid != os.getpid():
+                try:
+                    os.kill(int(pid), signal.SIGKILL)
+                except (OSError, ValueError):
+                    pass
+    try:
+        client.cancel(futures, force=True)
+    except Exception:
+        pass
+
+
+def _compare(res: SweepResult, cases: Sequence[Case], formats: tuple[str, ...]) -> None:
+    folders = [str(res.out / c.name) for c in cases
+               if (res.out / c.name / "config.json").is_file()]
+    if not folders:
+        res.comparison_error = "no case folder to compare"
+        return
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plots.report import compare_folders
+
+        compare_folders(folders, res.out / "comparison", formats=formats)
+        res.comparison = res.out / "comparison"
+    except Exception as exc:  # the sweep's results stand without the comparison
+        res.comparison_error = f"{type(exc).__name__}: {exc}"[:300]
+
+
+def remove_case(out: str | Path, case: Case) -> None:
+    """Delete one case folder (to re-run it from scratch)."""
+    shutil.rmtree(Path(out) / case.name, ignore_errors=True)

@@ -1,0 +1,173 @@
+"""The sweep: case parsing, and a local Dask cluster run of stub cases that is interrupted,
+resumed (finished cases skipped, partial ones continued) and survives a failing case."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from voidfabric.errors import ConfigError
+from voidfabric.sweep import Case, default_cases, parse_cases, run_case
+
+distributed = pytest.importorskip("distributed")
+
+
+def test_default_cases_are_table1():
+    cases = default_cases()
+    assert len(cases) == 9
+    assert {(c.sample, c.csr) for c in cases} >= {("Dr46", 0.16), ("Dr62", 0.25), ("Dr74", 0.4)}
+    assert len(default_cases(seeds=2)) == 18
+    assert Case("Dr62", 0.25, 3).name == "Dr62_CSR0.25_s3"
+
+
+def test_parse_cases():
+    assert parse_cases(None) == default_cases()
+    assert [c.csr for c in parse_cases("Dr46")] == [0.16, 0.18, 0.20]
+    assert parse_cases(["Dr62:0.25, Dr74:0.3", "Dr62:0.25"], seeds=2) == [
+        Case("Dr62", 0.25, 1), Case("Dr62", 0.25, 2), Case("Dr74", 0.3, 1), Case("Dr74", 0.3, 2)]
+    assert len(parse_cases("all")) == 9
+    for bad in ("Dr50:0.2", "Dr62:x", "Dr62:1.5"):
+        with pytest.raises(ConfigError, match="--cases"):
+            parse_cases(bad)
+
+
+# ------------------------------------------------------------------ a stub protocol
+class _StubRun:
+    def __init__(self, status):
+        self.status = status
+
+
+def stub_run_test(config=None, out=None, *, resume=False, progress=False, **kw):
+    """Mimics run_test: a folder with config.json/status.json and resumable 'work' steps.
+
+    Case names with CSR 0.4 fail; the number of steps is in work.json ('target')."""
+    folder = Path(out)
+    name = folder.name
+    if "CSR0.4" in name:
+        raise RuntimeError("stub failure")
+    work = folder / "work.json"
+    if not resume:
+        folder.mkdir(parents=True, exist_ok=False)
+        (folder / "config.json").write_text(json.dumps({"name": name}))
+        target = 2 if "CSR0.16" in name else 10
+        work.write_text(json.dumps({"done": 0, "target": target, "starts": []}))
+    w = json.loads(work.read_text())
+    w["starts"].append(w["done"])
+    work.write_text(json.dumps(w))
+    (folder / "status.json").write_text(json.dumps({"state": "running", "reason": ""}))
+    while w["done"] < w["target"]:
+        time.sleep(0.3)
+        w["done"] += 1
+        work.write_text(json.dumps(w))
+        if progress:
+            progress({"phase": "stub", "cycle": w["done"], "gamma": 0.01 * w["done"]})
+    st = {"state": "finished", "reason": "stub done"}
+    (folder / "status.json").write_text(json.dumps(st))
+    return _StubRun(st)
+
+
+@pytest.fixture()
+def by_value():
+    import cloudpickle
+
+    mod = sys.modules[__name__]
+    cloudpickle.register_pickle_by_value(mod)
+    yield
+    cloudpickle.unregister_pickle_by_value(mod)
+
+
+def test_run_case_skip_resume_restart(tmp_path):
+    fn = functools.partial(run_case, runner=stub_run_test)
+    c = {"sample": "Dr62", "csr": 0.25, "seed": 1}
+    r = fn(c, str(tmp_path))
+    assert (r["state"], r["action"]) == ("finished", "new")
+    assert fn(c, str(tmp_path))["state"] == "skipped"
+    # a partial folder resumes where it stopped
+    d = tmp_path / "Dr62_CSR0.25_s1"
+    w = json.loads((d / "work.json").read_text())
+    w["done"] = 4
+    (d / "work.json").write_text(json.dumps(w))
+    (d / "status.json").write_text(json.dumps({"state": "running"}))
+    r = fn(c, str(tmp_path))
+    assert (r["state"], r["action"]) == ("finished", "resumed")
+    assert json.loads((d / "work.json").read_text())["starts"] == [0, 4]
+    # a folder without config.json is moved aside and the case restarts
+    b = tmp_path / "Dr46_CSR0.18_s1"
+    b.mkdir()
+    (b / "junk").write_text("x")
+    r = fn({"sample": "Dr46", "csr": 0.18, "seed": 1}, str(tmp_path))
+    assert r["action"] == "restarted" and r["state"] == "finished"
+    assert list(tmp_path.glob("Dr46_CSR0.18_s1.broken-*"))
+    r = fn({"sample": "Dr74", "csr": 0.4, "seed": 1}, str(tmp_path))
+    assert r["state"] == "failed" and "stub failure" in r["reason"] and r["error"]
+
+
+def test_sweep_interrupted_then_resumed(tmp_path, by_value):
+    from voidfabric.sweep import run_sweep
+
+    cases = [Case("Dr46", 0.16), Case("Dr46", 0.18), Case("Dr62", 0.25), Case("Dr74", 0.4)]
+    fn = functools.partial(run_case, runner=stub_run_test)
+
+    def interrupt(result):
+        raise KeyboardInterrupt  # Ctrl-C as soon as the first case completes
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(cases, tmp_path, workers=2, progress=False, compare=False, case_fn=fn,
+                  on_result=interrupt)
+    first = json.loads((tmp_path / "sweep.json").read_text())
+    assert first["interrupted"] is True
+
+    def snapshot():
+        out = {}
+        for c in cases[:3]:
+            d = tmp_path / c.name
+            if (d / "work.json").exists():
+                st = json.loads((d / "status.json").read_text())["state"]
+                out[c.name] = (st, json.loads((d / "work.json").read_text())["done"])
+        return out
+
+    before = snapshot()
+    time.sleep(1.5)  # 5 stub steps: the interrupted cases must really have stopped
+    assert snapshot() == before
+    assert any(st == "running" and 0 < n for st, n in before.values()), before
+    assert any(st == "finished" for st, _ in before.values()), before
+
+    res = run_sweep(cases, tmp_path, workers=2, progress=False, compare=False, case_fn=fn)
+    states = {r["case"]: (r["state"], r.get("action")) for r in res.results}
+    assert states["Dr74_CSR0.4_s1"][0] == "failed"  # reported, the others still ran
+    for c in cases[:3]:
+        w = json.loads((tmp_path / c.name / "work.json").read_text())
+        assert w["done"] == w["target"]
+        st, action = states[c.name]
+        if c.name not in before:
+            assert (st, action) == ("finished", "new")
+        elif before[c.name][0] == "finished":
+            assert (st, action) == ("skipped", "skipped")
+        else:  # resumed where it had stopped, not restarted
+            assert (st, action) == ("finished", "resumed")
+            assert w["starts"] == [0, before[c.name][1]]
+    assert not res.interrupted and len(res.failed) == 1
+
+
+def test_missing_dask_is_one_line(monkeypatch):
+    import voidfabric.sweep as sw
+
+    def no_dask():
+        raise ConfigError(sw._DASK_MISSING)
+
+    monkeypatch.setattr(sw, "_require_dask", no_dask)
+    with pytest.raises(ConfigError, match=r"pip install 'voidfabric\[sweep\]'"):
+        sw.run_sweep([Case("Dr62", 0.25)], "unused")
+
+
+def test_sweep_cli_bad_cases_is_one_line(capsys):
+    from voidfabric.cli import main
+
+    assert main(["sweep", "--cases", "Dr99:0.2", "--out", "unused"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown sample" in err[-1]
