@@ -206,16 +206,15 @@ def _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i
 @njit(cache=True, error_model="numpy")
 def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_start, bin_items, pbin,
                       rmax, wmin, box, rtol, first_rings, max_rings, cand_cap, poly_cap,
-                      xorig, out_xy, out_abs, out_nb, out_sh, offsets, areas, err):
+                      out_xy, out_nb, out_sh, offsets, areas, err):
     """Power cells of all particles (see the module docstring).
 
     pos (N,2): positions wrapped into the reduced cell hr; rings step by stx, sty bins;
     kshift (N,2): integer k_i with pos_i = x_i - hr k_i, x_i the position in the user's cell;
     umat: hr = H umat.
     max_rings: rings after which the stopping test must have passed (a bug check).
-    xorig (N,2): the positions wrapped into the user's cell. Outputs: out_xy (cap,2) vertices
-    relative to the particle centre (CCW), out_abs (cap,2) the same absolute (xorig + out_xy),
-    out_nb (cap,) the particle across edge k -> k+1, out_sh (cap,2) its image shift in the
+    Outputs: out_xy (cap,2) vertices relative to the particle centre (CCW), out_nb (cap,) the
+    particle across edge k -> k+1, out_sh (cap,2) its image shift in the
     user's cell basis, offsets (N+1,), areas (N,) the cell areas (shoelace). Returns the total
     vertex count (may exceed cap: then nothing past cap was written and the caller retries
     with a larger buffer). err[0] != 0 flags a failure.
@@ -366,14 +365,40 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_star
             for k in range(nv):
                 out_xy[total + k, 0] = vx[cur, k]
                 out_xy[total + k, 1] = vy[cur, k]
-                out_abs[total + k, 0] = xorig[i, 0] + vx[cur, k]
-                out_abs[total + k, 1] = xorig[i, 1] + vy[cur, k]
                 out_nb[total + k] = lab[cur, k, 0]
                 out_sh[total + k, 0] = lab[cur, k, 1]
                 out_sh[total + k, 1] = lab[cur, k, 2]
         total += nv
     offsets[n] = total
     return total
+
+
+@njit(cache=True, error_model="numpy")
+def unsort_kernel(srt, off, xy, nb, sh, areas, x, r_off, r_xy, r_xa, r_nb, r_sh, r_areas):
+    """Permute polygons computed in the order ``srt`` (slot k holds particle srt[k], its
+    neighbours numbered by slot) back to input order, renumbering the neighbours; r_xa gets
+    the absolute vertices x[i] + xy."""
+    n = srt.shape[0]
+    r_off[0] = 0
+    for k in range(n):  # sequential reads; the writes scatter (cheaper than scattered reads)
+        r_off[srt[k] + 1] = off[k + 1] - off[k]
+        r_areas[srt[k]] = areas[k]
+    for i in range(n):
+        r_off[i + 1] += r_off[i]
+    for k in range(n):
+        i = srt[k]
+        o = r_off[i]
+        xi = x[i, 0]
+        yi = x[i, 1]
+        for q in range(off[k], off[k + 1]):
+            r_xy[o, 0] = xy[q, 0]
+            r_xy[o, 1] = xy[q, 1]
+            r_xa[o, 0] = xi + xy[q, 0]
+            r_xa[o, 1] = yi + xy[q, 1]
+            r_nb[o] = srt[nb[q]]
+            r_sh[o, 0] = sh[q, 0]
+            r_sh[o, 1] = sh[q, 1]
+            o += 1
 
 
 @njit(cache=True, error_model="numpy")

@@ -18,6 +18,7 @@ Lengths are in the units of the input (m in the package).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -157,6 +158,19 @@ def _reduced_frame(x: np.ndarray, h: np.ndarray):
 
 # ----------------------------------------------------------------------------- fast route
 
+_LOCAL = threading.local()
+
+
+def _workspace(cap: int):
+    """Scratch output buffers of the fast kernel (per thread, reused between calls: fresh
+    large arrays would cost page faults on every call)."""
+    ws = getattr(_LOCAL, "ws", None)
+    if ws is None or ws[0].shape[0] < cap:
+        ws = (np.empty((cap, 2)), np.empty(cap, dtype=np.int64), np.empty((cap, 2), dtype=np.int64))
+        _LOCAL.ws = ws
+    return ws
+
+
 def _fast(x, r, h, source):
     n = x.shape[0]
     hr, u, s, pos, kshift = _reduced_frame(x, h)
@@ -188,18 +202,29 @@ def _fast(x, r, h, source):
     cap = 8 * n + 64
     cand_cap = 512
     poly_cap = 128
+    # process the particles in bin order (neighbours then sit close in memory); the output is
+    # permuted back to input order at the end
+    srt = items
+    pos_s = np.ascontiguousarray(pos[srt])
+    r_s = np.ascontiguousarray(r[srt])
+    k_s = np.ascontiguousarray(kshift[srt])
+    b_s = np.ascontiguousarray(pbin[srt])
+    ident = np.arange(n, dtype=np.int64)
     for _ in range(20):
-        out_xy = np.empty((cap, 2))
-        out_abs = np.empty((cap, 2))
-        out_nb = np.empty(cap, dtype=np.int64)
-        out_sh = np.empty((cap, 2), dtype=np.int64)
+        out_xy, out_nb, out_sh = _workspace(cap)
         off = np.empty(n + 1, dtype=np.int64)
         areas = np.empty(n)
         err = np.zeros(3, dtype=np.int64)
-        total = K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, stx, sty, bin_start, items,
-                                    pbin, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
-                                    x, out_xy, out_abs, out_nb, out_sh, off, areas, err)
+        total = K.tessellate_kernel(pos_s, r_s, hr, k_s, u, nbx, nby, stx, sty, bin_start, ident,
+                                    b_s, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
+                                    out_xy, out_nb, out_sh, off, areas, err)
         if err[0] == K.ERR_CENTRE_OUTSIDE:
+            # name the lowest such particle (input order) with its nearest offending disk:
+            # rerun in input order, which stops at the first one
+            err[:] = 0
+            K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, stx, sty, bin_start, items,
+                                pbin, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
+                                out_xy, out_nb, out_sh, off, areas, err)
             raise _outside_error(source, int(err[1]), int(err[2]), x, r)
         if err[0] == K.ERR_CAND_BUFFER:
             cand_cap *= 4
@@ -212,7 +237,15 @@ def _fast(x, r, h, source):
         if total > cap:
             cap = int(total)
             continue
-        return out_xy[:total], out_abs[:total], out_nb[:total], out_sh[:total], off, areas
+        res_xy = np.empty((total, 2))
+        res_abs = np.empty((total, 2))
+        res_nb = np.empty(total, dtype=np.int64)
+        res_sh = np.empty((total, 2), dtype=np.int64)
+        res_off = np.empty(n + 1, dtype=np.int64)
+        res_areas = np.empty(n)
+        K.unsort_kernel(srt, off, out_xy, out_nb, out_sh, areas, x,
+                        res_off, res_xy, res_abs, res_nb, res_sh, res_areas)
+        return res_xy, res_abs, res_nb, res_sh, res_off, res_areas
     raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover
 
 
