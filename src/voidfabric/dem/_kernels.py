@@ -2,14 +2,14 @@
 
 Everything here works on plain arrays (SI units). Conventions used throughout:
 
-* pair k joins particles ``pi[k]`` and ``pj[k]`` with integer image shift ``psh[k]`` in the
+* pair k joins particles ``i`` and ``j`` with integer image shift ``n`` in the
   *reduced* cell ``Hr``: the branch vector is ``l = x[pj] + Hr @ psh - x[pi]`` (from i to j),
   the unit normal ``n = l / |l|`` and the tangent ``t = (-n_y, n_x)``.
 * ``ft[k]`` is the tangential (Mindlin) spring of the pair as a scalar along ``t``: the
   tangential force on j from i. In 2D the contact plane has one direction, so storing the spring
   along ``t`` rotates it rigidly with the contact normal (magnitude kept), exactly.
-* ``pfx, pfy`` hold the total force on j from i (the force on i is the opposite);
-  ``pti, ptj`` the torques on i and on j (N m).
+* ``pidx[k] = (i, j, n0, n1)`` (int32); ``pf[k] = (fx, fy, T_i, T_j)``: the total force on
+  j from i (the force on i is the opposite, N) and the torques on i and on j (N m).
 * ``u`` is the *fluctuating* velocity: the particle velocity is ``u + L x``.
 
 Determinism: pair work is split in fixed chunks (``pcb``) and particle work in fixed chunks
@@ -36,43 +36,49 @@ ST_DONE, ST_REBUILD, ST_STOP = 0, 1, 2
 # columns of the chunk scratch arrays
 NCP = 6  # pair chunks: Sxx Sxy Syx Syy e_fric e_visc
 NCQ = 3  # particle chunks: e_local work_kinetic max_disp2
+# reassociation (vectorised reductions) and FMA contraction; no approximate functions,
+# so results stay deterministic for a given build and exact to rounding
+FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
-@njit(cache=True, fastmath=False)
-def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj,
+@njit(cache=True, fastmath=FASTMATH)
+def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
                 h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, estar, gstar, mu, beta, cp):
-    """Forces of the pairs of chunk ``c``; partial sums into ``cp[c]``."""
+    """Forces of the pairs of chunk ``c``; partial sums into ``cp[c]``.
+
+    Written without data-dependent branches (selects only) so that the compiler can
+    vectorise it; pairs out of contact get exactly zero force and a zero spring.
+    """
     sxx = 0.0
     sxy = 0.0
     syx = 0.0
     syy = 0.0
     efric = 0.0
     evisc = 0.0
+    c43e = (4.0 / 3.0) * estar
+    c8g = 8.0 * gstar
     for k in range(pcb[c], pcb[c + 1]):
-        i = pi[k]
-        j = pj[k]
-        n0 = psh[k, 0]
-        n1 = psh[k, 1]
+        i = pidx[k, 0]
+        j = pidx[k, 1]
+        n0 = pidx[k, 2]
+        n1 = pidx[k, 3]
         lx = x[j, 0] + h00 * n0 + h01 * n1 - x[i, 0]
         ly = x[j, 1] + h10 * n0 + h11 * n1 - x[i, 1]
         d2 = lx * lx + ly * ly
         ri = rad[i]
         rj = rad[j]
         rs = ri + rj
-        if d2 >= rs * rs:
-            ft[k] = 0.0
-            pfx[k] = 0.0
-            pfy[k] = 0.0
-            pti[k] = 0.0
-            ptj[k] = 0.0
-            continue
+        inside = d2 < rs * rs
         d = math.sqrt(d2)
-        nx = lx / d
-        ny = ly / d
+        invd = 1.0 / d
+        nx = lx * invd
+        ny = ly * invd
         delta = rs - d
+        if not inside:
+            delta = 0.0
         s = math.sqrt(ri * rj / rs * delta)  # sqrt(R* delta)
-        fn = (4.0 / 3.0) * estar * delta * s
-        kt = 8.0 * gstar * s
+        fn = c43e * delta * s
+        kt = c8g * s
         ai = ri - 0.5 * delta
         aj = rj - 0.5 * delta
         # velocity of j's contact point relative to i's (image mean field L (x_j + H n))
@@ -80,32 +86,35 @@ def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj
         vy = u[j, 1] - u[i, 1] + l10 * lx + l11 * ly
         vt = -vx * ny + vy * nx - (w[i] * ai + w[j] * aj)
         f_t = ft[k] - kt * vt * dt_incr
+        if not inside:
+            f_t = 0.0
         fcap = mu * fn
-        sliding = False
-        if abs(f_t) > fcap:
-            efric += (abs(f_t) - fcap) * fcap / kt
-            f_t = math.copysign(fcap, f_t)
-            sliding = True
+        af = abs(f_t)
+        slip = af - fcap
+        sliding = slip > 0.0
+        if not sliding:
+            slip = 0.0
+        efric += slip * fcap / (kt + 1e-300)
+        f_t = min(af, fcap) * (1.0 if f_t >= 0.0 else -1.0)
         ft[k] = f_t
         fnt = fn
         ftt = f_t
         if beta > 0.0:
             meff = 1.0 / (inv_m[i] + inv_m[j])
             vn = vx * nx + vy * ny
-            fnt = fn - 2.0 * beta * math.sqrt(meff * 2.0 * estar * s) * vn
-            if fnt < 0.0:
-                fnt = 0.0
+            fnt = max(fn - 2.0 * beta * math.sqrt(meff * 2.0 * estar * s) * vn, 0.0)
             evisc -= (fnt - fn) * vn * dt_incr
-            if not sliding:
-                fd = -2.0 * beta * math.sqrt(meff * kt) * vt
-                ftt = f_t + fd
-                evisc -= fd * vt * dt_incr
+            fd = -2.0 * beta * math.sqrt(meff * kt) * vt
+            if sliding:
+                fd = 0.0
+            ftt = f_t + fd
+            evisc -= fd * vt * dt_incr
         fx = fnt * nx - ftt * ny
         fy = fnt * ny + ftt * nx
-        pfx[k] = fx
-        pfy[k] = fy
-        pti[k] = -ai * ftt
-        ptj[k] = -aj * ftt
+        pf[k, 0] = fx
+        pf[k, 1] = fy
+        pf[k, 2] = -ai * ftt
+        pf[k, 3] = -aj * ftt
         sxx += fx * lx
         sxy += fx * ly
         syx += fy * lx
@@ -119,7 +128,7 @@ def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj
 
 
 @njit(cache=True, fastmath=False)
-def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pfx, pfy, pti, ptj,
+def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf,
                      first_ptr, sec_ptr, sec_idx, dt, alpha,
                      l00, l01, l10, l11, f00, f01, f10, f11, cq):
     """Leapfrog update of the particles of chunk ``c``; partial sums into ``cq[c]``."""
@@ -131,14 +140,14 @@ def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pfx, pfy, pti, ptj
         fy = 0.0
         tq = 0.0
         for k in range(first_ptr[i], first_ptr[i + 1]):
-            fx -= pfx[k]
-            fy -= pfy[k]
-            tq += pti[k]
+            fx -= pf[k, 0]
+            fy -= pf[k, 1]
+            tq += pf[k, 2]
         for q in range(sec_ptr[i], sec_ptr[i + 1]):
             k = sec_idx[q]
-            fx += pfx[k]
-            fy += pfy[k]
-            tq += ptj[k]
+            fx += pf[k, 0]
+            fy += pf[k, 1]
+            tq += pf[k, 3]
         ux = u[i, 0]
         uy = u[i, 1]
         wi = w[i]
@@ -194,7 +203,7 @@ def sigma_min_2x2(a00, a01, a10, a11):
 
 
 @njit(cache=True, parallel=True)
-def compute_forces(x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr, lg,
+def compute_forces(x, u, w, rad, inv_m, pidx, ft, pf, hr, lg,
                    dt_incr, par, pcb, cp):
     """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
 
@@ -202,7 +211,7 @@ def compute_forces(x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr,
     """
     ncp = pcb.shape[0] - 1
     for c in prange(ncp):
-        _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj,
+        _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
                     lg[0, 0], lg[0, 1], lg[1, 0], lg[1, 1],
                     dt_incr, par[P_ESTAR], par[P_GSTAR], par[P_MU], par[P_BETA], cp)
@@ -215,7 +224,7 @@ def compute_forces(x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr,
 
 @njit(cache=True, parallel=True)
 def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
-              pi, pj, psh, ft, pfx, pfy, pti, ptj, first_ptr, sec_ptr, sec_idx,
+              pidx, ft, pf, first_ptr, sec_ptr, sec_idx,
               h, m, href_inv, lg, par, servo, stop, acc, pcb, qcb, cp, cq):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
 
@@ -260,7 +269,7 @@ def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
             f10 = h10 * href_inv[0, 0] + h11 * href_inv[1, 0]
             f11 = h10 * href_inv[0, 1] + h11 * href_inv[1, 1]
             for c in prange(ncq):
-                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pfx, pfy, pti, ptj,
+                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf,
                                  first_ptr, sec_ptr, sec_idx, dt, alpha,
                                  l00, l01, l10, l11, f00, f01, f10, f11, cq)
             h[0, 0] = h00
@@ -292,7 +301,7 @@ def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
         hr10 = h[1, 0] * m[0, 0] + h[1, 1] * m[1, 0]
         hr11 = h[1, 0] * m[0, 1] + h[1, 1] * m[1, 1]
         for c in prange(ncp):
-            _pair_chunk(c, pcb, x, u, w, rad, inv_m, pi, pj, psh, ft, pfx, pfy, pti, ptj,
+            _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
                         hr00, hr01, hr10, hr11, l00, l01, l10, l11,
                         dt, estar, gstar, mu, beta, cp)
         sxx = 0.0

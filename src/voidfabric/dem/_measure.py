@@ -9,7 +9,7 @@ from numba import njit
 
 
 @njit(cache=True)
-def contact_measures(x, rad, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr, estar, gstar,
+def contact_measures(x, rad, pidx, ft, pf, hr, estar, gstar,
                      first_ptr, sec_ptr, sec_idx):
     """Per-contact and per-particle quantities at the current state.
 
@@ -19,7 +19,10 @@ def contact_measures(x, rad, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr, estar, gst
     tangential spring energy ``ft^2 / (2 k_t)`` (J).
     """
     n = x.shape[0]
-    npair = pi.shape[0]
+    npair = pidx.shape[0]
+    pi = pidx[:, 0]
+    pj = pidx[:, 1]
+    psh = pidx[:, 2:]
     count = np.zeros(n, dtype=np.int64)
     ncont = 0
     en = 0.0
@@ -45,7 +48,7 @@ def contact_measures(x, rad, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr, estar, gst
         ncont += 1
         count[i] += 1
         count[j] += 1
-        fsum += math.sqrt(pfx[k] * pfx[k] + pfy[k] * pfy[k])
+        fsum += math.sqrt(pf[k, 0] * pf[k, 0] + pf[k, 1] * pf[k, 1])
         rel = delta / min(rad[i], rad[j])
         if rel > maxrel:
             maxrel = rel
@@ -54,12 +57,12 @@ def contact_measures(x, rad, pi, pj, psh, ft, pfx, pfy, pti, ptj, hr, estar, gst
         fx = 0.0
         fy = 0.0
         for k in range(first_ptr[i], first_ptr[i + 1]):
-            fx -= pfx[k]
-            fy -= pfy[k]
+            fx -= pf[k, 0]
+            fy -= pf[k, 1]
         for q in range(sec_ptr[i], sec_ptr[i + 1]):
             k = sec_idx[q]
-            fx += pfx[k]
-            fy += pfy[k]
+            fx += pf[k, 0]
+            fy += pf[k, 1]
         netsum += math.sqrt(fx * fx + fy * fy)
     mean_cf = fsum / ncont if ncont > 0 else 0.0
     mean_net = netsum / n

@@ -428,30 +428,31 @@ class Simulation:
     def _run_kernel(self, nsteps, sv, stop):
         return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad,
                            self._mass, self._inv_m, self._inv_I, self._x0,
-                           self._pi, self._pj, self._psh, self._ft, self._pfx, self._pfy,
-                           self._pti, self._ptj, self._first, self._sec_ptr, self._sec_idx,
+                           self._pidx, self._ft, self._pf, self._first, self._sec_ptr,
+                           self._sec_idx,
                            self._h, self._mf, self._href_inv, self._lg, self._par, sv, stop,
                            self._acc, self._pcb, self._qcb, self._cp, self._cq)
 
     def _eval_forces(self, dt_incr: float) -> np.ndarray:
         hr = np.ascontiguousarray(self._h @ self._mf)
         return self._with_threads(
-            K.compute_forces, self._x, self._u, self._w, self._rad, self._inv_m, self._pi,
-            self._pj, self._psh, self._ft, self._pfx, self._pfy, self._pti, self._ptj, hr,
+            K.compute_forces, self._x, self._u, self._w, self._rad, self._inv_m, self._pidx,
+            self._ft, self._pf, hr,
             self._lg, dt_incr, self._par, self._pcb, self._cp)
 
     # ------------------------------------------------------------------ neighbour list
     def _set_pairs(self, pi, pj, psh, ft) -> None:
         n = self.n
-        self._pi = np.ascontiguousarray(pi, dtype=np.int32)
-        self._pj = np.ascontiguousarray(pj, dtype=np.int32)
-        self._psh = np.ascontiguousarray(psh, dtype=np.int32)
+        p = np.asarray(pi).shape[0]
+        self._pidx = np.empty((p, 4), dtype=np.int32)
+        self._pidx[:, 0] = pi
+        self._pidx[:, 1] = pj
+        self._pidx[:, 2:] = psh
         self._ft = np.ascontiguousarray(ft, dtype=float)
-        p = self._pi.shape[0]
-        self._pfx = np.zeros(p)
-        self._pfy = np.zeros(p)
-        self._pti = np.zeros(p)
-        self._ptj = np.zeros(p)
+        self._pf = np.zeros((p, 4))
+        self._pi = self._pidx[:, 0]
+        self._pj = self._pidx[:, 1]
+        self._psh = self._pidx[:, 2:]
         self._first = first_index(n, self._pi)
         self._sec_ptr, self._sec_idx = second_index(n, self._pj)
         self._pcb = np.unique(np.r_[np.arange(0, p, PAIR_CHUNK), p]).astype(np.int64)
@@ -580,8 +581,8 @@ class Simulation:
 
     def _check_overlaps(self, src: str) -> None:
         hr = np.ascontiguousarray(self._h @ self._mf)
-        *_, maxrel = contact_measures(self._x, self._rad, self._pi, self._pj, self._psh,
-                                      self._ft, self._pfx, self._pfy, self._pti, self._ptj, hr,
+        *_, maxrel = contact_measures(self._x, self._rad, self._pidx, self._ft, self._pf,
+                                      hr,
                                       self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._first,
                                       self._sec_ptr, self._sec_idx)
         if maxrel > MAX_INITIAL_OVERLAP:
@@ -598,9 +599,8 @@ class Simulation:
         """
         hr = np.ascontiguousarray(self._h @ self._mf)
         ncont, count, en, et, mean_cf, mean_net, maxrel = contact_measures(
-            self._x, self._rad, self._pi, self._pj, self._psh, self._ft, self._pfx, self._pfy,
-            self._pti, self._ptj, hr, self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._first,
-            self._sec_ptr, self._sec_idx)
+            self._x, self._rad, self._pidx, self._ft, self._pf, hr, self._par[K.P_ESTAR],
+            self._par[K.P_GSTAR], self._first, self._sec_ptr, self._sec_idx)
         nk, ck = rattler_free(self._x, self._rad, self._pi, self._pj, self._psh, hr, count, 2)
         vol = self.volume
         s = self._acc[K.A_SXX:K.A_SYY + 1].reshape(2, 2)
@@ -676,8 +676,8 @@ class Simulation:
     def net_forces(self) -> np.ndarray:
         """Net contact force on each particle (N, 2) in input order (N)."""
         f = np.zeros((self.n, 2))
-        np.add.at(f, self._pi, -np.c_[self._pfx, self._pfy])
-        np.add.at(f, self._pj, np.c_[self._pfx, self._pfy])
+        np.add.at(f, self._pi, -self._pf[:, :2])
+        np.add.at(f, self._pj, self._pf[:, :2])
         out = np.empty_like(f)
         out[self._order] = f
         return out
@@ -692,7 +692,7 @@ class Simulation:
         ov = self._rad[self._pi] + self._rad[self._pj] - d
         sel = ov > 0
         pairs = np.c_[self._order[self._pi[sel]], self._order[self._pj[sel]]]
-        forces = -np.c_[self._pfx[sel], self._pfy[sel]]
+        forces = -self._pf[sel, :2]
         return pairs, self._psh[sel].astype(np.int64), forces, ov[sel]
 
     def to_snapshot(self, reduced: bool = False, source: str = "voidfabric.dem") -> Snapshot:
@@ -729,8 +729,7 @@ class Simulation:
                         source=source, wrap=False)
 
     _STATE_ARRAYS = ("_order", "_x", "_rad", "_mass", "_inertia", "_u", "_w", "_h", "_m",
-                     "_lg", "_par", "_acc", "_x0", "_href_inv", "_pi", "_pj", "_psh", "_ft",
-                     "_pfx", "_pfy", "_pti", "_ptj")
+                     "_lg", "_par", "_acc", "_x0", "_href_inv", "_pidx", "_ft", "_pf")
 
     def get_state(self) -> dict:
         """Everything needed for a bit-exact continuation, as a dict of numpy arrays and
@@ -763,8 +762,8 @@ class Simulation:
         self.lost_springs = int(state["lost_springs"])
         self._e0 = float(state["e0"])
         self._phase = int(state["phase"])
-        saved = {k: getattr(self, k) for k in ("_pfx", "_pfy", "_pti", "_ptj")}
-        self._set_pairs(self._pi, self._pj, self._psh, self._ft)
-        for k, v in saved.items():
-            setattr(self, k, v)
+        pf = self._pf
+        pidx = self._pidx
+        self._set_pairs(pidx[:, 0], pidx[:, 1], pidx[:, 2:], self._ft)
+        self._pf = pf
         return self

@@ -1,0 +1,242 @@
+"""Engine benchmark: constant-volume simple shear of a dense packing at a fixed timestep.
+
+Usage::
+
+    python benchmarks/bench_engine.py [--particles N] [--packing FILE] [--steps S]
+        [--warmup W] [--threads T] [--dt DT] [--rate GAMMA_DOT] [--friction MU]
+        [--damping D] [--thickness T] [--json] [--scaling] [--no-lammps]
+
+The packing is METHOD.md's material (E = 70 GPa, nu = 0.3, rho = 2650 kg/m^3, radii uniform in
+[0.15, 0.45] mm) servo-compressed by the engine itself to 100 kPa (frictionless preparation,
+the dense state), cached in the system temporary folder; or the snapshot given with
+``--packing`` (any format ``voidfabric.io.read_snapshot`` reads). Shearing starts at rest in
+the fluctuating frame (velocities = the mean field L x), without tangential springs, with
+``L = [[0, rate], [0, 0]]``. W untimed warm-up steps, then S timed steps; the figure is
+particle-steps per second of the timed loop only. ``--damping`` is the Cundall local damping
+coefficient (LAMMPS has no equivalent: the LAMMPS comparison needs ``--damping 0``).
+
+``--scaling`` repeats the timing for N = 1,000 ... 256,000 (N > 4,000: periodic tilings of
+the 4,000-disk packing, the same local state). With the ``lammps`` package importable the same
+packing is also run in LAMMPS (pair_style granular hertz/material + mindlin/force, fix deform
+remap v, fix nve/sphere, same dt) and the speed ratio and stress difference are printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from voidfabric.dem import Material, Simulation
+from voidfabric.dem.compare_lammps import lammps_module, run_lammps_shear
+from voidfabric.dem.packing import dense_packing
+from voidfabric.snapshot import Snapshot
+
+DEFAULT_DT = 1.46e-8
+
+
+# ----------------------------------------------------------------------------- packings
+def _read(path: Path) -> Snapshot:
+    try:
+        from voidfabric.io import read_snapshot
+    except ImportError:  # the io module is optional for this script
+        read_snapshot = None
+    if read_snapshot is not None:
+        return read_snapshot(path)
+    z = np.load(path)
+    return Snapshot(z["cell"], z["positions"], z["radii"], source=str(path))
+
+
+def _save(snap: Snapshot, path: Path) -> None:
+    np.savez(path, cell=snap.cell, positions=snap.positions, radii=snap.radii)
+
+
+def _load_npz(path: Path) -> Snapshot:
+    z = np.load(path)
+    return Snapshot(z["cell"], z["positions"], z["radii"], source=str(path))
+
+
+def make_packing(n: int, seed: int = 1, threads: int | None = None,
+                 log=print) -> Snapshot:
+    """Dense 100 kPa packing of n disks, made once and cached (frictionless servo)."""
+    cache = Path(tempfile.gettempdir()) / "voidfabric-bench"
+    cache.mkdir(exist_ok=True)
+    path = cache / f"dense_{n}_seed{seed}.npz"
+    if path.exists():
+        return _load_npz(path)
+    t0 = time.perf_counter()
+    log(f"# making a dense {n}-disk packing at 100 kPa (cached in {path}) ...")
+    snap = dense_packing(n, seed=seed, threads=threads, tol=0.01, unbalanced=5e-3)
+    _save(snap, path)
+    log(f"# packing made in {time.perf_counter() - t0:.0f} s")
+    return _load_npz(path)
+
+
+def tile(snap: Snapshot, k: int) -> Snapshot:
+    """k x k periodic copies of a packing (N k^2 disks, same local state)."""
+    h = snap.cell
+    pos = [snap.positions + h @ np.array([a, b]) for a in range(k) for b in range(k)]
+    return Snapshot(h * k, np.vstack(pos), np.tile(snap.radii, k * k), source="tiled")
+
+
+# ----------------------------------------------------------------------------- engine
+def run_engine(snap: Snapshot, args, threads: int) -> dict:
+    mat = Material(friction=args.friction, local_damping=args.damping)
+    bare = Snapshot(snap.cell, snap.positions, snap.radii, source=snap.source)
+    sim = Simulation(bare, mat, thickness=args.thickness, dt=args.dt, threads=threads)
+    h0 = sim.H
+    sim.L = [[0.0, args.rate], [0.0, 0.0]]
+    sim.run(args.warmup)
+    t0 = time.perf_counter()
+    sim.run(args.steps)
+    el = time.perf_counter() - t0
+    m = sim.measure()
+    gamma = float(sim.H[0, 1] / sim.H[1, 1] - h0[0, 1] / h0[1, 1])
+    crit = sim.critical_timestep()
+    return {
+        "particle_steps_per_s": sim.n * args.steps / el,
+        "particles": sim.n,
+        "steps": args.steps,
+        "warmup": args.warmup,
+        "threads": threads,
+        "dt": sim.dt,
+        "rate": args.rate,
+        "friction": args.friction,
+        "damping": args.damping,
+        "thickness": sim.thickness,
+        "gamma": gamma,
+        "contacts_per_particle": m.n_contacts / sim.n,
+        "pairs_per_particle": sim.n_pairs / sim.n,
+        "Z": m.Z,
+        "Z_no_rattlers": m.Z_no_rattlers,
+        "stress": m.stress.tolist(),
+        "inertial_number": m.inertial_number,
+        "rebuilds": sim.n_rebuilds,
+        "seconds": el,
+        "critical_timestep": crit,
+        "auto_timestep": sim.dt_safety * crit,
+        "dt_safety": sim.dt_safety,
+        "pwave_timestep_half": 0.5 * sim.pwave_timestep(),
+    }
+
+
+def stress_difference(a, b) -> float:
+    """max |a - b| / mean pressure of b."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    sym_a = 0.5 * (a + a.T)
+    sym_b = 0.5 * (b + b.T)
+    p = 0.5 * (b[0, 0] + b[1, 1])
+    return float(np.abs(sym_a - sym_b).max() / p)
+
+
+# ----------------------------------------------------------------------------- main
+def machine_info() -> dict:
+    cpu = platform.processor()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "numba": numba.__version__,
+            "numba_threads_max": numba.config.NUMBA_NUM_THREADS,
+            "loadavg": os.getloadavg() if hasattr(os, "getloadavg") else None,
+            "platform": platform.platform()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--particles", type=int, default=4000)
+    ap.add_argument("--packing", type=Path, default=None)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--dt", type=float, default=DEFAULT_DT)
+    ap.add_argument("--rate", type=float, default=10.0, help="shear rate gamma_dot (1/s)")
+    ap.add_argument("--friction", type=float, default=0.5)
+    ap.add_argument("--damping", type=float, default=0.0, help="Cundall local damping")
+    ap.add_argument("--thickness", type=float, default=None, help="m; default mean diameter")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--scaling", action="store_true")
+    ap.add_argument("--no-lammps", action="store_true")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    threads = args.threads or numba.get_num_threads()
+    log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+
+    if args.packing is not None:
+        snap = _read(args.packing)
+    else:
+        snap = make_packing(args.particles, args.seed, threads, log)
+    out = run_engine(snap, args, threads)
+    out["machine"] = machine_info()
+    out["packing"] = str(args.packing) if args.packing else f"dense_{snap.n}_seed{args.seed}"
+    log(f"voidfabric engine: {out['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s "
+        f"(N = {out['particles']}, {args.steps} timed steps after {args.warmup}, "
+        f"threads = {threads}, dt = {out['dt']:.3g} s)")
+    log(f"  contacts/particle = {out['contacts_per_particle']:.3f}, Z = {out['Z']:.3f}, "
+        f"gamma = {out['gamma']:.3e}, I = {out['inertial_number']:.2e}, "
+        f"rebuilds = {out['rebuilds']}")
+    s = np.asarray(out["stress"])
+    log(f"  stress (Pa, compression +, tau = s_xy): xx = {s[0, 0]:.1f}, yy = {s[1, 1]:.1f}, "
+        f"xy = {s[0, 1]:.1f}, yx = {s[1, 0]:.1f}")
+    log(f"  timestep: critical estimate {out['critical_timestep']:.3g} s, automatic "
+        f"({out['dt_safety']} x) {out['auto_timestep']:.3g} s vs fixed 0.5 R_min sqrt(rho/E) = "
+        f"{out['pwave_timestep_half']:.3g} s: {out['auto_timestep'] / args.dt:.1f} x fewer "
+        "steps")
+    log(f"  machine: {out['machine']['cpu']}, {out['machine']['logical_cpus']} cpus, "
+        f"numba {numba.__version__} ({numba.threading_layer()}), load {out['machine']['loadavg']}")
+
+    if not args.no_lammps:
+        lmod = lammps_module()
+        if lmod is None:
+            log("  LAMMPS: not installed (optional); comparison skipped")
+        elif args.damping != 0:
+            log("  LAMMPS: skipped (local damping has no LAMMPS equivalent; use --damping 0)")
+        else:
+            lm = run_lammps_shear(snap, Material(friction=args.friction), rate=args.rate,
+                                  dt=args.dt, steps=args.steps, warmup=args.warmup,
+                                  thickness=args.thickness, threads=threads)
+            lm["speed_ratio"] = out["particle_steps_per_s"] / lm["particle_steps_per_s"]
+            lm["stress_difference"] = stress_difference(out["stress"], lm["stress"])
+            out["lammps"] = lm
+            ls = np.asarray(lm["stress"])
+            log(f"  LAMMPS {lm['version']}: "
+                f"{lm['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s "
+                f"(threads {threads}); engine / LAMMPS = {lm['speed_ratio']:.2f}")
+            log(f"  LAMMPS stress: xx = {ls[0, 0]:.1f}, yy = {ls[1, 1]:.1f}, xy = {ls[0, 1]:.1f};"
+                f" max difference {100 * lm['stress_difference']:.3f} % of p")
+
+    if args.scaling:
+        table = []
+        base = snap if snap.n == 4000 or args.packing else make_packing(4000, args.seed,
+                                                                       threads, log)
+        small = make_packing(1000, args.seed, threads, log)
+        log("  scaling:      N   M particle-steps/s   s per step   contacts/particle")
+        for n in (1000, 4000, 16000, 64000, 256000):
+            sn = small if n == 1000 else tile(base, int(round(math.sqrt(n / base.n))))
+            r = run_engine(sn, args, threads)
+            table.append({k: r[k] for k in ("particles", "particle_steps_per_s",
+                                            "contacts_per_particle", "seconds")})
+            log(f"  {r['particles']:>12d}   {r['particle_steps_per_s'] / 1e6:>10.2f}   "
+                f"{r['seconds'] / args.steps:>12.3e}   {r['contacts_per_particle']:.3f}")
+        out["scaling"] = table
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
