@@ -374,6 +374,30 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_star
 
 
 @njit(cache=True, error_model="numpy")
+def bin_kernel(s, nbx, nby, pbin, bin_start, items):
+    """Counting sort of the particles into nbx x nby bins of the fractional coordinates s
+    (N,2) in [0, 1): pbin (N,2) the bin of each particle, bin_start (nbx nby + 1,) and items
+    (N,) the particles bin by bin (stable)."""
+    n = s.shape[0]
+    nb = nbx * nby
+    for b in range(nb + 1):
+        bin_start[b] = 0
+    for i in range(n):
+        ix = min(int(s[i, 0] * nbx), nbx - 1)
+        iy = min(int(s[i, 1] * nby), nby - 1)
+        pbin[i, 0] = ix
+        pbin[i, 1] = iy
+        bin_start[iy * nbx + ix + 1] += 1
+    for b in range(nb):
+        bin_start[b + 1] += bin_start[b]
+    fill = bin_start[:nb].copy()
+    for i in range(n):
+        b = pbin[i, 1] * nbx + pbin[i, 0]
+        items[fill[b]] = i
+        fill[b] += 1
+
+
+@njit(cache=True, error_model="numpy")
 def unsort_kernel(srt, off, xy, nb, sh, areas, x, r_off, r_xy, r_xa, r_nb, r_sh, r_areas):
     """Permute polygons computed in the order ``srt`` (slot k holds particle srt[k], its
     neighbours numbered by slot) back to input order, renumbering the neighbours; r_xa gets

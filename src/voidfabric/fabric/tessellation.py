@@ -182,12 +182,10 @@ def _fast(x, r, h, source):
     target = np.sqrt(det / n)
     nbx = max(1, int(wa / target))
     nby = max(1, int(wb / target))
-    ib = np.minimum((s[:, 0] * nbx).astype(np.int64), nbx - 1)
-    jb = np.minimum((s[:, 1] * nby).astype(np.int64), nby - 1)
-    code = jb * nbx + ib
-    items = np.argsort(code, kind="stable").astype(np.int64)
-    bin_start = np.searchsorted(code[items], np.arange(nbx * nby + 1)).astype(np.int64)
-    pbin = np.column_stack([ib, jb]).astype(np.int64)
+    pbin = np.empty((n, 2), dtype=np.int64)
+    bin_start = np.empty(nbx * nby + 1, dtype=np.int64)
+    items = np.empty(n, dtype=np.int64)
+    K.bin_kernel(np.ascontiguousarray(s), nbx, nby, pbin, bin_start, items)
     # ring steps: several bins along a direction where bins are much thinner than across
     # (only when the cell is narrower than about one disk spacing)
     bwx, bwy = wa / nbx, wb / nby
