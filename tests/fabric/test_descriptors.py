@@ -123,3 +123,13 @@ def test_top_level_describe():
     d = vf.describe(pos, r, cell)
     assert d.e_d.shape == (len(r),) and d.fabric_tensor.shape == (2, 2)
     assert isinstance(d.E_d, float) and isinstance(d.A_d, float) and isinstance(d.Theta_d, float)
+
+
+def test_e_L_distribution():
+    pos, r, cell = packing(0.7, 0.1, seed=13)
+    d = describe(pos, r, cell)
+    edges, dens = d.e_L_histogram(bins=10)
+    assert edges[0] == d.e_L.min() and edges[-1] == pytest.approx(d.e_L.max())
+    assert np.sum(dens * np.diff(edges)) == pytest.approx(1.0)
+    q = d.to_dict(per_particle=False)["e_L_quantiles"]
+    assert q["50"] == pytest.approx(np.median(d.e_L))

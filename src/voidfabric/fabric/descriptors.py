@@ -180,9 +180,19 @@ class Description:
         signed, theta = _signed(abs_a, theta) if abs_a > 0 else (0.0, math.nan)
         return OrientationHistogram(edges, density, signed, theta)
 
+    def e_L_histogram(self, bins: int = 30) -> tuple[np.ndarray, np.ndarray]:
+        """Distribution of the local void ratio: (edges, probability density) over ``bins``
+        equal bins spanning the observed range of e_L (dimensionless)."""
+        lo, hi = float(self.e_L.min()), float(self.e_L.max())
+        if hi <= lo:
+            hi = lo + max(abs(lo), 1.0) * 1e-9
+        density, edges = np.histogram(self.e_L, bins=bins, range=(lo, hi), density=True)
+        return edges, density
+
     def to_dict(self, per_particle: bool = True) -> dict[str, Any]:
         """JSON-able dict (NaN -> None). Packing keys: n_particles, void_ratio, E_d, A_d, abs_A_d,
-        Theta_d, fabric_tensor, a_tensor, e_L_mean, e_L_std, method; per particle (input order):
+        Theta_d, fabric_tensor, a_tensor, e_L_mean, e_L_std, e_L_quantiles (percent -> value),
+        method; per particle (input order):
         e_d, theta_d, e_L, cell_area."""
 
         def num(v: float) -> float | None:
@@ -203,6 +213,9 @@ class Description:
             "a_tensor": [arr(row) for row in self.a_tensor],
             "e_L_mean": num(self.e_L_mean),
             "e_L_std": num(self.e_L_std),
+            "e_L_quantiles": dict(zip(["5", "25", "50", "75", "95"],
+                                      arr(np.percentile(self.e_L, [5, 25, 50, 75, 95])),
+                                      strict=True)),
             "method": self.tessellation.method,
         }
         if per_particle:
