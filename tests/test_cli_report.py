@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
-    full = write_synthetic_run(root / "Dr62_full", seed=3, snapshots_every=150,
+    full = write_synthetic_run(root / "Dr62_full", seed=3, snapshots_every=105,
                                snapshot_side=6)
     dry = write_synthetic_run(root / "Dr46_dry", liquefy=False, n_post_half=2)
     part = synthetic_run(seed=2, truncate_at=430, snapshots_every=200, snapshot_side=6)

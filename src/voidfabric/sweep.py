@@ -16,6 +16,9 @@ result = run_sweep(default_cases(seeds=1), "runs/sweep", workers=2, overrides={"
   (``workers``; default min(cases, CPU cores)), or on an existing cluster (``scheduler``
   address). Run folders must then be on a file system that the workers and this process share.
   Each case runs its engine with one numba thread unless ``overrides`` say otherwise.
+* Before the cases, e_max / e_min are computed once per cloud (seed) and each sample's density
+  search once per sample and seed (the preparation cache of :mod:`voidfabric.protocols`), so
+  the three CSRs of a sample do not repeat the same preparation in parallel.
 * Workers send progress through a Dask queue; :func:`run_sweep` shows every case in a rich
   table (state, phase, cycle, gamma, sigma'_v, tau, Z, time) and ends with
   ``voidfabric compare`` over every case folder that can be read (``OUT/comparison``) and a
@@ -166,12 +169,58 @@ def _publisher(queue_name: str | None, case: str, period: float = 1.0
     return send
 
 
+def case_config(case: Case, overrides: dict[str, Any] | None = None) -> Any:
+    """The RunConfig of a case: its sample preset and CSR (``quick`` settings if
+    ``overrides["quick"]``), the case seed, its name, one engine thread, then ``overrides``."""
+    from .config import RunConfig
+
+    ov = {"threads": 1, "name": case.name, **(overrides or {})}
+    quick = bool(ov.pop("quick", False))
+    ov["seed"] = case.seed
+    return RunConfig.from_preset(case.sample, case.csr, quick=quick, **ov)
+
+
+def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | None = None,
+                  queue_name: str | None = None, after: Any = None) -> dict[str, Any]:
+    """Fill the preparation cache ahead of the cases that share it (runs on a worker).
+
+    ``kind`` "limits": e_max / e_min of the case's cloud (shared by every sample of the same
+    size distribution, N and seed); "sample": the prepared sample (shared by the CSRs of one
+    sample and seed). Only an optimisation: errors are returned, not raised, and each case
+    prepares what is still missing itself. ``after`` is a dependency (ignored).
+    """
+    c = Case(**case)
+    label = f"prep {c.sample if kind == 'sample' else 'e_max/e_min'} s{c.seed}"
+    send = _publisher(queue_name, label)
+    t0 = time.monotonic()
+    try:
+        from .protocols import prepare_sample, void_ratio_limits
+
+        cfg = case_config(c, overrides)
+        if send is not None:
+            send({"phase": kind, "state": "running"})
+        if kind == "limits":
+            void_ratio_limits(cfg)
+        else:
+            prepare_sample(cfg)
+        res = {"ok": True, "kind": kind, "label": label, "error": None}
+    except Exception as exc:  # the cases will meet (and report) the same problem
+        res = {"ok": False, "kind": kind, "label": label,
+               "error": f"{type(exc).__name__}: {exc}"[:300]}
+    res["wall_s"] = time.monotonic() - t0
+    if send is not None:
+        send({"phase": "finished" if res["ok"] else "failed",
+              "state": "finished" if res["ok"] else "failed"})
+    return res
+
+
 def run_case(case: dict[str, Any], out: str, overrides: dict[str, Any] | None = None,
-             queue_name: str | None = None, runner: Callable[..., Any] | None = None
-             ) -> dict[str, Any]:
+             queue_name: str | None = None, runner: Callable[..., Any] | None = None,
+             after: Any = None) -> dict[str, Any]:
     """Run, resume or skip one case in ``out/<case name>``; never raises for a failed run.
 
-    ``runner`` replaces :func:`voidfabric.protocols.run_test` (same call signature; tests).
+    ``runner`` replaces :func:`voidfabric.protocols.run_test` (same call signature; tests);
+    ``after`` is a dependency (the preparation stage; ignored).
     Returns ``{"case", "path", "state": finished|skipped|failed|interrupted, "action":
     new|resumed|skipped|restarted, "reason", "wall_s", "error"}``.
     """
@@ -201,12 +250,7 @@ def run_case(case: dict[str, Any], out: str, overrides: dict[str, Any] | None = 
                 res["reason"] = f"unusable folder moved to {aside.name}"
             else:
                 res["action"] = "new"
-            from .config import RunConfig
-
-            ov = {"threads": 1, "name": c.name, **(overrides or {})}
-            quick = bool(ov.pop("quick", False))
-            ov["seed"] = c.seed
-            cfg = RunConfig.from_preset(c.sample, c.csr, quick=quick, **ov)
+            cfg = case_config(c, overrides)
             folder.parent.mkdir(parents=True, exist_ok=True)
             run = run_test(cfg, out=folder, progress=send or False)
         st = run.status
@@ -325,10 +369,14 @@ def run_sweep(
     compare_formats: tuple[str, ...] = ("png", "pdf"),
     case_fn: Callable[..., dict[str, Any]] | None = None,
     on_result: Callable[[dict[str, Any]], None] | None = None,
+    prepare: bool | None = None,
 ) -> SweepResult:
     """Run ``cases`` into ``out`` on Dask (see the module docstring); return a SweepResult.
 
     ``case_fn`` replaces :func:`run_case` (same signature; for tests and custom protocols).
+    ``prepare`` (default: True with the default ``case_fn``) first fills the preparation cache
+    once per cloud (e_max / e_min) and once per sample (the density search), so that the CSRs
+    of a sample do not repeat that work in parallel; the cases then depend on it.
     ``on_result`` is called with each case's result as it completes. KeyboardInterrupt cancels
     the running cases (their folders keep their last checkpoint, so the next sweep resumes
     them), writes ``sweep.json`` and is raised again.
@@ -339,6 +387,8 @@ def run_sweep(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fn = case_fn or run_case
+    if prepare is None:
+        prepare = case_fn is None
     t0 = time.monotonic()
     cluster = None
     if scheduler:
@@ -359,8 +409,10 @@ def run_sweep(
     interrupted = False
     try:
         futs = {}
+        deps = _submit_preparation(client, cases, out, overrides, qname) if prepare else {}
         for c in cases:
-            f = client.submit(fn, asdict(c), str(out), dict(overrides or {}), qname,
+            kw = {"after": deps[c]} if c in deps else {}
+            f = client.submit(fn, asdict(c), str(out), dict(overrides or {}), qname, **kw,
                               key=f"vf-case-{c.name}-{uuid.uuid4().hex[:6]}", pure=False)
             futs[f] = c
         pending = set(futs)
@@ -414,6 +466,28 @@ def run_sweep(
     if interrupted:
         raise KeyboardInterrupt
     return res
+
+
+def _submit_preparation(client: Any, cases: Sequence[Case], out: Path,
+                        overrides: dict[str, Any] | None, qname: str) -> dict[Case, Any]:
+    """Submit the preparation stages of the cases not finished yet; {case: future}."""
+    todo = [c for c in cases if _state_of(out / c.name) in ("new", "broken")]
+    ov = dict(overrides or {})
+    limits: dict[int, Any] = {}
+    samples: dict[tuple[str, int], Any] = {}
+    deps: dict[Case, Any] = {}
+    for c in todo:
+        if c.seed not in limits:
+            limits[c.seed] = client.submit(
+                prepare_stage, "limits", asdict(c), ov, qname, pure=False,
+                key=f"vf-prep-limits-s{c.seed}-{uuid.uuid4().hex[:6]}")
+        sk = (c.sample, c.seed)
+        if sk not in samples:
+            samples[sk] = client.submit(
+                prepare_stage, "sample", asdict(c), ov, qname, after=limits[c.seed],
+                pure=False, key=f"vf-prep-{c.sample}-s{c.seed}-{uuid.uuid4().hex[:6]}")
+        deps[c] = samples[sk]
+    return deps
 
 
 def _stop_now(client: Any, futures: list, local: bool) -> None:

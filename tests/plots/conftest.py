@@ -14,7 +14,7 @@ from voidfabric.analysis.synthetic import synthetic_run  # noqa: E402
 @pytest.fixture(scope="session")
 def synth_analysis():
     """A liquefied synthetic run with snapshots, analysed (stages described)."""
-    return analyze(synthetic_run(seed=3, snapshots_every=120, z_noise=0.05, snapshot_side=8))
+    return analyze(synthetic_run(seed=3, snapshots_every=75, z_noise=0.05, snapshot_side=8))
 
 
 @pytest.fixture(scope="session")

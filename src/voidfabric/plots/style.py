@@ -117,6 +117,10 @@ def save_figure(fig: Figure, stem: str | Path, formats: Sequence[str] = ("png", 
 
     ``dpi`` overrides the style's 300 dpi of raster output (e.g. for quick previews).
     """
+    import logging
+
+    # fontTools warns about the DejaVu fonts' old 'head' timestamps when subsetting for PDF
+    logging.getLogger("fontTools").setLevel(logging.ERROR)
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     out = []
