@@ -14,7 +14,8 @@ threads = 1, BLAS threads = 1), the minimum over ``repeats`` after one warm-up o
 * qhull alone: ``scipy.spatial.ConvexHull`` of the same lifted points (x, y, x^2+y^2-R^2)
   with the periodic ghosts the qhull route uses: the floor of any qhull-based route;
 * the full qhull route (``method="qhull"``), fewer repeats;
-* pyvoro (pyvoro-rimoli) ``compute_2d_voronoi`` radical tessellation, when importable.
+* pyvoro (pyvoro-rimoli) ``compute_2d_voronoi`` radical tessellation, when importable (up to
+  ``--pyvoro-max`` disks), with the largest relative difference of its cell areas from ours.
 """
 
 from __future__ import annotations
@@ -141,21 +142,27 @@ def _lifted_points(pos, radii, cell):
 
 
 def _pyvoro_fn(pos, radii, side):
+    """pyvoro's periodic radical tessellation of the same packing, or None without pyvoro.
+
+    Coordinates go in mm: voro++ works with absolute tolerances, and in m its cells are off by
+    about 1e-3 (in mm they agree with ours to about 1e-13)."""
     try:
         import pyvoro  # type: ignore[import-not-found]
     except ImportError:
         return None
-    pts = pos.tolist()
-    rr = radii.tolist()
+    k = 1e3
+    pts = (pos * k).tolist()
+    rr = (radii * k).tolist()
 
     def run():
-        pyvoro.compute_2d_voronoi(pts, [[0.0, side], [0.0, side]], 2.0 * RMAX,
-                                  radii=rr, periodic=[True, True])
+        cells = pyvoro.compute_2d_voronoi(pts, [[0.0, side * k], [0.0, side * k]], 2.0 * RMAX * k,
+                                          radii=rr, periodic=[True, True], z_height=2.0 * RMAX * k)
+        return np.array([c["volume"] for c in cells]) / k**2
 
     return run
 
 
-def bench_one(n: int, seed: int, repeats: int) -> dict:
+def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int) -> dict:
     """Timings (ms) of one packing size."""
     pos, radii, cell, worst = dense_packing(n, seed=seed)
     t = tessellate(pos, radii, cell)
@@ -170,8 +177,10 @@ def bench_one(n: int, seed: int, repeats: int) -> dict:
                                   max(1, repeats // 2))
     row["qhull_route_ms"] = _best(lambda: tessellate(pos, radii, cell, method="qhull"),
                                   max(1, min(3, repeats // 2)))
-    pv = _pyvoro_fn(pos, radii, cell[0, 0])
-    row["pyvoro_ms"] = _best(pv, max(1, repeats // 2)) if pv else None
+    pv = _pyvoro_fn(pos, radii, cell[0, 0]) if n <= pyvoro_max else None
+    row["pyvoro_ms"] = _best(pv, 1 if n > 4000 else 3) if pv else None
+    if pv:
+        row["pyvoro_area_max_rel_diff"] = float(np.max(np.abs(pv() / t.areas - 1)))
     row["qhull_alone_over_describe"] = row["qhull_alone_ms"] / row["describe_ms"]
     row["qhull_route_over_describe"] = row["qhull_route_ms"] / row["describe_ms"]
     row["pyvoro_over_describe"] = (row["pyvoro_ms"] / row["describe_ms"]
@@ -202,11 +211,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 4000, 16000, 64000])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pyvoro-max", type=int, default=16000,
+                    help="largest N timed with pyvoro (it is slow), when pyvoro is installed")
     args = ap.parse_args(argv)
     numba.set_num_threads(1)
     rows = []
     for n in args.sizes:
-        rows.append(bench_one(n, args.seed, args.repeats))
+        rows.append(bench_one(n, args.seed, args.repeats, args.pyvoro_max))
         if not args.json:
             print(f"  N={n}: done", file=sys.stderr)
     info = machine()
@@ -217,10 +228,12 @@ def main(argv: list[str] | None = None) -> int:
     print("dense packings: radii U(0.15, 0.45) mm, packing fraction 0.80, square periodic cell;"
           " times = min of repeats after warm-up, one core, ms")
     hdr = (f"{'N':>7} {'tess':>8} {'desc':>7} {'describe':>9} {'us/part':>8} {'qhull':>8}"
-           f" {'q/desc':>7} {'qroute':>8} {'qr/desc':>8} {'pyvoro':>8} {'ovl_max':>8}")
+           f" {'q/desc':>7} {'qroute':>8} {'qr/desc':>8} {'pyvoro':>8} {'pv/desc':>8}"
+           f" {'ovl_max':>8}")
     print(hdr)
     for r in rows:
-        pv = f"{r['pyvoro_ms']:8.2f}" if r["pyvoro_ms"] else f"{'n/a':>8}"
+        pv = (f"{r['pyvoro_ms']:8.1f} {r['pyvoro_over_describe']:8.1f}" if r["pyvoro_ms"]
+              else f"{'n/a':>8} {'n/a':>8}")
         print(f"{r['n']:>7} {r['tessellation_ms']:8.2f} {r['descriptors_ms']:7.2f}"
               f" {r['describe_ms']:9.2f} {r['us_per_particle']:8.3f} {r['qhull_alone_ms']:8.2f}"
               f" {r['qhull_alone_over_describe']:7.1f} {r['qhull_route_ms']:8.1f}"
