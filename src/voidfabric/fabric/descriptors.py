@@ -45,7 +45,7 @@ class GammaFit:
     n: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class OrientationHistogram:
     """Histogram of theta_d over [0, pi) (rad) and its second-harmonic fit.
 
@@ -112,7 +112,7 @@ def _orientation(c2: np.ndarray, s2: np.ndarray):
     return signed, abs_a, theta, f, a
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Description:
     """Particle-void descriptors of one packing (SI units; angles in rad).
 

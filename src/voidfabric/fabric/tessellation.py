@@ -33,7 +33,7 @@ __all__ = ["Tessellation", "tessellate", "as_snapshot"]
 RTOL = 1e-10  # relative tolerance: vertices on a clip line, merged vertices
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Tessellation:
     """The power cells of a periodic packing (all lengths in m, areas in m^2).
 
