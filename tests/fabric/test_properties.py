@@ -58,3 +58,23 @@ def test_equivalent_cell_and_rotation(p, k, m, alpha):
     dth = np.mod(d2.theta_d[ok] - d0.theta_d[ok] - alpha + math.pi / 2, math.pi) - math.pi / 2
     np.testing.assert_allclose(dth, 0, atol=1e-6)
     assert math.isclose(d2.abs_A_d, d0.abs_A_d, rel_tol=1e-7, abs_tol=1e-9)
+
+
+@SETTINGS
+@given(st.floats(0.5, 2.0), st.floats(0, 2 * math.pi), st.integers(-4, 4), st.integers(-2, 2),
+       st.sampled_from(["fast", "qhull"]))
+def test_degenerate_rectangular_lattices_any_frame(ratio, alpha, k, m, method):
+    # co-circular 4-fold corners, rotated and given in a sheared equivalent cell: every cell is
+    # still exactly one a x b rectangle with 4 vertices and the closed-form e_d
+    from fabric_helpers import rect_lattice
+
+    a, b = 0.7e-3, 0.7e-3 * ratio
+    pos, cell = rect_lattice(3, 2, a, b)
+    q = rotation(alpha)
+    u = np.array([[1, k], [0, 1]]) @ np.array([[1, 0], [m, 1]])
+    d = describe(pos @ q.T, np.full(len(pos), 0.2e-3), q @ cell @ u, method=method)
+    t = d.tessellation
+    assert np.all(np.diff(t.offsets) == 4)
+    np.testing.assert_allclose(d.cell_area, a * b, rtol=1e-9)
+    e = 2 * abs(a * a * math.atan(b / a) - b * b * math.atan(a / b)) / (a * b)
+    np.testing.assert_allclose(d.e_d, e, rtol=1e-8, atol=1e-9)
