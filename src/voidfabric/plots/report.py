@@ -99,10 +99,12 @@ def _figures(a: RunAnalysis, missing: list[str]) -> dict[str, Figure]:
     figs["coordination"] = _safe(lambda: plot_coordination(s, ev), "coordination", missing)
 
     def chains() -> Figure:
-        panels = []
+        groups: dict[str, list] = {}  # snapshot label -> [targets, ref, Z]
         for zt, ref, z in a.force_chain_refs():
-            panels.append((f"target Z = {zt:g}: snapshot {ref.label}, Z = {z:.2f}",
-                           ref.load()))
+            groups.setdefault(ref.label, [[], ref, z])[0].append(f"{zt:g}")
+        note = ", post-liq." if a.events.liquefied else "\n(not liquefied: nearest Z available)"
+        panels = [(f"target Z ≈ {' and '.join(t)}: {ref.label} (Z = {z:.2f}){note}", ref.load())
+                  for t, ref, z in groups.values()]
         return plot_force_chains(panels)
 
     figs["force_chains"] = _safe(chains, "force_chains", missing)
