@@ -42,12 +42,11 @@ FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
+def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
                 h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, estar, gstar, mu, beta, cp):
     """Forces of the pairs of chunk ``c``; partial sums into ``cp[c]``.
 
-    Written without data-dependent branches (selects only) so that the compiler can
-    vectorise it; pairs out of contact get exactly zero force and a zero spring.
+    Pairs out of contact get exactly zero force and a zero spring.
     """
     sxx = 0.0
     sxy = 0.0
@@ -68,15 +67,21 @@ def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
         ri = rad[i]
         rj = rad[j]
         rs = ri + rj
-        inside = d2 < rs * rs
+        if d2 >= rs * rs:
+            ft[k] = 0.0
+            pf[k, 0] = 0.0
+            pf[k, 1] = 0.0
+            pf[k, 2] = 0.0
+            pf[k, 3] = 0.0
+            continue
+        # three divider operations per contact (the throughput limit of this loop):
+        # sqrt(d2), 1/d and sqrt(R* delta); R* is precomputed per pair
         d = math.sqrt(d2)
         invd = 1.0 / d
         nx = lx * invd
         ny = ly * invd
         delta = rs - d
-        if not inside:
-            delta = 0.0
-        s = math.sqrt(ri * rj / rs * delta)  # sqrt(R* delta)
+        s = math.sqrt(rstar[k] * delta)  # sqrt(R* delta)
         fn = c43e * delta * s
         kt = c8g * s
         ai = ri - 0.5 * delta
@@ -86,16 +91,12 @@ def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
         vy = u[j, 1] - u[i, 1] + l10 * lx + l11 * ly
         vt = -vx * ny + vy * nx - (w[i] * ai + w[j] * aj)
         f_t = ft[k] - kt * vt * dt_incr
-        if not inside:
-            f_t = 0.0
         fcap = mu * fn
         af = abs(f_t)
-        slip = af - fcap
-        sliding = slip > 0.0
-        if not sliding:
-            slip = 0.0
-        efric += slip * fcap / (kt + 1e-300)
-        f_t = min(af, fcap) * (1.0 if f_t >= 0.0 else -1.0)
+        sliding = af > fcap
+        if sliding:
+            efric += (af - fcap) * fcap / kt
+            f_t = math.copysign(fcap, f_t)
         ft[k] = f_t
         fnt = fn
         ftt = f_t
@@ -127,15 +128,19 @@ def _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
     cp[c, 5] = evisc
 
 
-@njit(cache=True, fastmath=False)
-def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf,
+@njit(cache=True, fastmath=FASTMATH)
+def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf, fq,
                      first_ptr, sec_ptr, sec_idx, dt, alpha,
                      l00, l01, l10, l11, f00, f01, f10, f11, cq):
-    """Leapfrog update of the particles of chunk ``c``; partial sums into ``cq[c]``."""
-    eloc = 0.0
-    wkin = 0.0
-    md2 = 0.0
-    for i in range(qcb[c], qcb[c + 1]):
+    """Leapfrog update of the particles of chunk ``c``; partial sums into ``cq[c]``.
+
+    Two passes: the gather of the pair forces into ``fq`` (net force and torque), then the
+    update; kept apart, the loads of the gather do not wait behind the stores of the update
+    (twice as fast as one fused loop).
+    """
+    b0 = qcb[c]
+    b1 = qcb[c + 1]
+    for i in range(b0, b1):
         fx = 0.0
         fy = 0.0
         tq = 0.0
@@ -148,6 +153,16 @@ def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf,
             fx += pf[k, 0]
             fy += pf[k, 1]
             tq += pf[k, 3]
+        fq[i, 0] = fx
+        fq[i, 1] = fy
+        fq[i, 2] = tq
+    eloc = 0.0
+    wkin = 0.0
+    md2 = 0.0
+    for i in range(b0, b1):
+        fx = fq[i, 0]
+        fy = fq[i, 1]
+        tq = fq[i, 2]
         ux = u[i, 0]
         uy = u[i, 1]
         wi = w[i]
@@ -203,7 +218,7 @@ def sigma_min_2x2(a00, a01, a10, a11):
 
 
 @njit(cache=True, parallel=True)
-def compute_forces(x, u, w, rad, inv_m, pidx, ft, pf, hr, lg,
+def compute_forces(x, u, w, rad, rstar, inv_m, pidx, ft, pf, hr, lg,
                    dt_incr, par, pcb, cp):
     """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
 
@@ -211,7 +226,7 @@ def compute_forces(x, u, w, rad, inv_m, pidx, ft, pf, hr, lg,
     """
     ncp = pcb.shape[0] - 1
     for c in prange(ncp):
-        _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
+        _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
                     lg[0, 0], lg[0, 1], lg[1, 0], lg[1, 1],
                     dt_incr, par[P_ESTAR], par[P_GSTAR], par[P_MU], par[P_BETA], cp)
@@ -223,7 +238,7 @@ def compute_forces(x, u, w, rad, inv_m, pidx, ft, pf, hr, lg,
 
 
 @njit(cache=True, parallel=True)
-def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
+def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
               pidx, ft, pf, first_ptr, sec_ptr, sec_idx,
               h, m, href_inv, lg, par, servo, stop, acc, pcb, qcb, cp, cq):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
@@ -269,7 +284,7 @@ def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
             f10 = h10 * href_inv[0, 0] + h11 * href_inv[1, 0]
             f11 = h10 * href_inv[0, 1] + h11 * href_inv[1, 1]
             for c in prange(ncq):
-                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf,
+                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf, fq,
                                  first_ptr, sec_ptr, sec_idx, dt, alpha,
                                  l00, l01, l10, l11, f00, f01, f10, f11, cq)
             h[0, 0] = h00
@@ -301,7 +316,7 @@ def run_steps(nsteps, phase, x, u, w, rad, mass, inv_m, inv_I, x0,
         hr10 = h[1, 0] * m[0, 0] + h[1, 1] * m[1, 0]
         hr11 = h[1, 0] * m[0, 1] + h[1, 1] * m[1, 1]
         for c in prange(ncp):
-            _pair_chunk(c, pcb, x, u, w, rad, inv_m, pidx, ft, pf,
+            _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
                         hr00, hr01, hr10, hr11, l00, l01, l10, l11,
                         dt, estar, gstar, mu, beta, cp)
         sxx = 0.0

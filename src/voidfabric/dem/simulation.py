@@ -426,8 +426,8 @@ class Simulation:
         return done
 
     def _run_kernel(self, nsteps, sv, stop):
-        return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad,
-                           self._mass, self._inv_m, self._inv_I, self._x0,
+        return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad, self._rstar,
+                           self._mass, self._inv_m, self._inv_I, self._x0, self._fq,
                            self._pidx, self._ft, self._pf, self._first, self._sec_ptr,
                            self._sec_idx,
                            self._h, self._mf, self._href_inv, self._lg, self._par, sv, stop,
@@ -436,7 +436,8 @@ class Simulation:
     def _eval_forces(self, dt_incr: float) -> np.ndarray:
         hr = np.ascontiguousarray(self._h @ self._mf)
         return self._with_threads(
-            K.compute_forces, self._x, self._u, self._w, self._rad, self._inv_m, self._pidx,
+            K.compute_forces, self._x, self._u, self._w, self._rad, self._rstar, self._inv_m,
+            self._pidx,
             self._ft, self._pf, hr,
             self._lg, dt_incr, self._par, self._pcb, self._cp)
 
@@ -450,6 +451,9 @@ class Simulation:
         self._pidx[:, 2:] = psh
         self._ft = np.ascontiguousarray(ft, dtype=float)
         self._pf = np.zeros((p, 4))
+        ri = self._rad[self._pidx[:, 0]]
+        rj = self._rad[self._pidx[:, 1]]
+        self._rstar = ri * rj / (ri + rj)  # R* of each pair (m)
         self._pi = self._pidx[:, 0]
         self._pj = self._pidx[:, 1]
         self._psh = self._pidx[:, 2:]
@@ -461,6 +465,7 @@ class Simulation:
         self._qcb = np.unique(np.r_[np.arange(0, n, PARTICLE_CHUNK), n]).astype(np.int64)
         self._cp = np.zeros((self._pcb.shape[0] - 1, K.NCP))
         self._cq = np.zeros((self._qcb.shape[0] - 1, K.NCQ))
+        self._fq = np.zeros((n, 3))  # scratch: net force and torque per particle
         self._inv_m = 1.0 / self._mass
         self._inv_I = 1.0 / self._inertia
         self._mf = self._m.astype(float)
