@@ -154,15 +154,33 @@ def test_sweep_interrupted_then_resumed(tmp_path, by_value):
     assert not res.interrupted and len(res.failed) == 1
 
 
-def test_missing_dask_is_one_line(monkeypatch):
+def test_missing_dask_is_one_line(monkeypatch, capsys):
     import voidfabric.sweep as sw
+    from voidfabric.cli import main
 
-    def no_dask():
-        raise ConfigError(sw._DASK_MISSING)
-
-    monkeypatch.setattr(sw, "_require_dask", no_dask)
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(ConfigError, match=r"pip install 'voidfabric\[sweep\]'"):
         sw.run_sweep([Case("Dr62", 0.25)], "unused")
+    assert main(["sweep", "--cases", "Dr62:0.25", "--out", "unused"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "dask[distributed]" in err[0]
+
+
+def test_sweep_on_an_existing_scheduler(tmp_path, by_value):
+    from voidfabric.sweep import run_sweep
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        fn = functools.partial(run_case, runner=stub_run_test)
+        res = run_sweep([Case("Dr46", 0.16)], tmp_path, scheduler=cluster.scheduler_address,
+                        progress=False, compare=False, case_fn=fn)
+        assert res.scheduler == cluster.scheduler_address and res.workers == 1
+        assert [r["state"] for r in res.results] == ["finished"]
+        # the cluster is not ours: it is still up after the sweep
+        assert cluster.status.name == "running"
+    with pytest.raises(ConfigError, match="--scheduler"):
+        run_sweep([Case("Dr46", 0.16)], tmp_path, scheduler="tcp://127.0.0.1:9",
+                  progress=False, compare=False, case_fn=fn, connect_timeout=2)
 
 
 def test_sweep_cli_bad_cases_is_one_line(capsys):

@@ -370,6 +370,7 @@ def run_sweep(
     case_fn: Callable[..., dict[str, Any]] | None = None,
     on_result: Callable[[dict[str, Any]], None] | None = None,
     prepare: bool | None = None,
+    connect_timeout: float = 20.0,
 ) -> SweepResult:
     """Run ``cases`` into ``out`` on Dask (see the module docstring); return a SweepResult.
 
@@ -377,6 +378,7 @@ def run_sweep(
     ``prepare`` (default: True with the default ``case_fn``) first fills the preparation cache
     once per cloud (e_max / e_min) and once per sample (the density search), so that the CSRs
     of a sample do not repeat that work in parallel; the cases then depend on it.
+    ``connect_timeout`` (s) bounds the connection to ``scheduler``.
     ``on_result`` is called with each case's result as it completes. KeyboardInterrupt cancels
     the running cases (their folders keep their last checkpoint, so the next sweep resumes
     them), writes ``sweep.json`` and is raised again.
@@ -393,7 +395,7 @@ def run_sweep(
     cluster = None
     if scheduler:
         try:
-            client = distributed.Client(scheduler, timeout="20s")
+            client = distributed.Client(scheduler, timeout=f"{connect_timeout}s")
         except (OSError, TimeoutError) as exc:
             raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     else:
