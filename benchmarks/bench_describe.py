@@ -116,13 +116,22 @@ def dense_packing(n: int, seed: int = 0, sweeps: int = 200):
     return pos, radii, np.eye(2) * side, float(worst)
 
 
+_CPU: dict = {}
+
+
 def _best(fn, repeats: int) -> float:
+    """Min wall time (ms) over ``repeats`` calls after a warm-up; the min thread CPU time of
+    the same calls goes to _CPU["last"] (on a shared machine, wall >> CPU means preemption)."""
     fn()  # warm-up
     best = np.inf
+    best_cpu = np.inf
     for _ in range(repeats):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         fn()
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.thread_time() - c0)
+    _CPU["last"] = best_cpu * 1e3
     return best * 1e3
 
 
@@ -169,8 +178,11 @@ def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int) -> dict:
     row = {"n": n, "packing_fraction": PHI, "max_overlap_rel": worst,
            "mean_vertices": float(np.diff(t.offsets).mean())}
     row["tessellation_ms"] = _best(lambda: tessellate(pos, radii, cell), repeats)
+    row["tessellation_cpu_ms"] = _CPU["last"]
     row["descriptors_ms"] = _best(lambda: describe_tessellation(t), repeats)
+    row["descriptors_cpu_ms"] = _CPU["last"]
     row["describe_ms"] = row["tessellation_ms"] + row["descriptors_ms"]
+    row["describe_cpu_ms"] = row["tessellation_cpu_ms"] + row["descriptors_cpu_ms"]
     lifted = _lifted_points(pos, radii, cell)
     row["qhull_points"] = int(lifted.shape[0])
     row["qhull_alone_ms"] = _best(lambda: ConvexHull(lifted, qhull_options="Qt Qbb Qc"),
@@ -226,8 +238,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
     print("dense packings: radii U(0.15, 0.45) mm, packing fraction 0.80, square periodic cell;"
-          " times = min of repeats after warm-up, one core, ms")
-    hdr = (f"{'N':>7} {'tess':>8} {'desc':>7} {'describe':>9} {'us/part':>8} {'qhull':>8}"
+          " times = min of repeats after warm-up, one core, ms; (cpu) = min thread CPU time")
+    hdr = (f"{'N':>7} {'tess':>8} {'desc':>7} {'describe':>9} {'(cpu)':>7} {'us/part':>8}"
+           f" {'qhull':>8}"
            f" {'q/desc':>7} {'qroute':>8} {'qr/desc':>8} {'pyvoro':>8} {'pv/desc':>8}"
            f" {'ovl_max':>8}")
     print(hdr)
@@ -235,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         pv = (f"{r['pyvoro_ms']:8.1f} {r['pyvoro_over_describe']:8.1f}" if r["pyvoro_ms"]
               else f"{'n/a':>8} {'n/a':>8}")
         print(f"{r['n']:>7} {r['tessellation_ms']:8.2f} {r['descriptors_ms']:7.2f}"
-              f" {r['describe_ms']:9.2f} {r['us_per_particle']:8.3f} {r['qhull_alone_ms']:8.2f}"
+              f" {r['describe_ms']:9.2f} {r['describe_cpu_ms']:7.2f} {r['us_per_particle']:8.3f}"
+              f" {r['qhull_alone_ms']:8.2f}"
               f" {r['qhull_alone_over_describe']:7.1f} {r['qhull_route_ms']:8.1f}"
               f" {r['qhull_route_over_describe']:8.1f} {pv} {r['max_overlap_rel']:8.3f}")
     return 0
