@@ -37,7 +37,8 @@ from .fits import (
     orientation_histogram,
 )
 
-__all__ = ["UNITS", "RunAnalysis", "Stage", "analyze", "compare_table", "run_label"]
+__all__ = ["UNITS", "RunAnalysis", "Stage", "analyze", "compare_table", "load_run_retrying",
+           "run_label"]
 
 #: units of the values in summaries (SI; strains are fractions, not %)
 UNITS: dict[str, str] = {
@@ -327,6 +328,29 @@ def force_chain_refs(series: pd.DataFrame, events: Events, snapshots: list, offs
             best = min(info, key=lambda x: abs(x[2] - zt))
             out.append((zt, best[0], best[2]))
     return out
+
+
+def load_run_retrying(path: str | Path, tries: int = 4, wait: float = 1.0):
+    """load_run, retried a few times while the run is still running (its writer may be in
+    the middle of an append); the last error is raised."""
+    import json
+    import time
+
+    from ..errors import RunStoreError
+    from ..store import load_run
+
+    for k in range(tries):
+        try:
+            return load_run(path)
+        except RunStoreError:
+            try:
+                state = json.loads((Path(path) / "status.json").read_text()).get("state")
+            except (OSError, ValueError):
+                state = None
+            if state != "running" or k == tries - 1:
+                raise
+            time.sleep(wait)
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def analyze(run: Any, *, label: str | None = None, describe: bool = True,

@@ -32,10 +32,9 @@ def _analyze(path: str, describe: bool):
     import matplotlib
 
     matplotlib.use("Agg")
-    from ..analysis.summary import analyze
-    from ..store import load_run
+    from ..analysis.summary import analyze, load_run_retrying
 
-    return analyze(load_run(path), describe=describe)
+    return analyze(load_run_retrying(path), describe=describe)
 
 
 @click.command("report")

@@ -88,6 +88,8 @@ def plot_descriptor_evolution(runs: Sequence[Any]) -> Figure:
         if not any_post:
             for ax in axes[:, 1]:
                 ax.text(0.5, 0.5, "no run liquefied", transform=ax.transAxes, ha="center")
+                ax.set_xticks([])
+                ax.set_yticks([])
     return fig
 
 

@@ -298,14 +298,13 @@ def compare_folders(paths: Sequence[str | Path], out: str | Path, *,
     A folder that cannot be read is reported through ``warn`` (one line) and left out; it is
     an error (RunStoreError) only when none can be read.
     """
-    from ..analysis.summary import analyze
+    from ..analysis.summary import analyze, load_run_retrying
     from ..errors import RunStoreError
-    from ..store import load_run
 
     analyses = []
     for p in paths:
         try:
-            analyses.append(analyze(load_run(p), describe=describe))
+            analyses.append(analyze(load_run_retrying(p), describe=describe))
         except RunStoreError as exc:
             if warn is not None:
                 warn(f"skipping {p}: {exc}")
