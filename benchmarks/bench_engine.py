@@ -33,13 +33,18 @@ import tempfile
 import time
 from pathlib import Path
 
-import numba
-import numpy as np
+# Idle OpenMP workers sleep instead of spinning: on a shared machine spinning threads steal
+# the cores the working threads need (10x slower with 2 threads under load here). On a
+# dedicated machine run with OMP_WAIT_POLICY=ACTIVE for the lowest per-step latency.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from voidfabric.dem import Material, Simulation
-from voidfabric.dem.compare_lammps import lammps_module, run_lammps_shear
-from voidfabric.dem.packing import dense_packing
-from voidfabric.snapshot import Snapshot
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from voidfabric.dem import Material, Simulation  # noqa: E402
+from voidfabric.dem.compare_lammps import lammps_module, run_lammps_shear  # noqa: E402
+from voidfabric.dem.packing import dense_packing  # noqa: E402
+from voidfabric.snapshot import Snapshot  # noqa: E402
 
 DEFAULT_DT = 1.46e-8
 
@@ -89,23 +94,28 @@ def tile(snap: Snapshot, k: int) -> Snapshot:
 
 
 # ----------------------------------------------------------------------------- engine
-def run_engine(snap: Snapshot, args, threads: int) -> dict:
+def run_engine(snap: Snapshot, args, threads: int, steps: int | None = None) -> dict:
     mat = Material(friction=args.friction, local_damping=args.damping)
     bare = Snapshot(snap.cell, snap.positions, snap.radii, source=snap.source)
     sim = Simulation(bare, mat, thickness=args.thickness, dt=args.dt, threads=threads)
     h0 = sim.H
     sim.L = [[0.0, args.rate], [0.0, 0.0]]
+    steps = args.steps if steps is None else steps
     sim.run(args.warmup)
+    c0 = time.process_time()
     t0 = time.perf_counter()
-    sim.run(args.steps)
+    sim.run(steps)
     el = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     m = sim.measure()
     gamma = float(sim.H[0, 1] / sim.H[1, 1] - h0[0, 1] / h0[1, 1])
     crit = sim.critical_timestep()
     return {
-        "particle_steps_per_s": sim.n * args.steps / el,
+        "particle_steps_per_s": sim.n * steps / el,
+        "particle_steps_per_cpu_s": sim.n * steps / cpu if cpu > 0 else math.nan,
+        "cpu_seconds": cpu,
         "particles": sim.n,
-        "steps": args.steps,
+        "steps": steps,
         "warmup": args.warmup,
         "threads": threads,
         "dt": sim.dt,
@@ -185,7 +195,8 @@ def main(argv=None) -> int:
     out["packing"] = str(args.packing) if args.packing else f"dense_{snap.n}_seed{args.seed}"
     log(f"voidfabric engine: {out['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s "
         f"(N = {out['particles']}, {args.steps} timed steps after {args.warmup}, "
-        f"threads = {threads}, dt = {out['dt']:.3g} s)")
+        f"threads = {threads}, dt = {out['dt']:.3g} s); "
+        f"{out['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU-second")
     log(f"  contacts/particle = {out['contacts_per_particle']:.3f}, Z = {out['Z']:.3f}, "
         f"gamma = {out['gamma']:.3e}, I = {out['inertial_number']:.2e}, "
         f"rebuilds = {out['rebuilds']}")
@@ -197,7 +208,8 @@ def main(argv=None) -> int:
         f"{out['pwave_timestep_half']:.3g} s: {out['auto_timestep'] / args.dt:.1f} x fewer "
         "steps")
     log(f"  machine: {out['machine']['cpu']}, {out['machine']['logical_cpus']} cpus, "
-        f"numba {numba.__version__} ({numba.threading_layer()}), load {out['machine']['loadavg']}")
+        f"numba {numba.__version__} ({numba.threading_layer()}, OMP_WAIT_POLICY="
+        f"{os.environ.get('OMP_WAIT_POLICY')}), load {out['machine']['loadavg']}")
 
     if not args.no_lammps:
         lmod = lammps_module()
@@ -224,14 +236,18 @@ def main(argv=None) -> int:
         base = snap if snap.n == 4000 or args.packing else make_packing(4000, args.seed,
                                                                        threads, log)
         small = make_packing(1000, args.seed, threads, log)
-        log("  scaling:      N   M particle-steps/s   s per step   contacts/particle")
+        log("  scaling:      N   M particle-steps/s   s per step   contacts/particle"
+            "   M particle-steps per CPU-s")
         for n in (1000, 4000, 16000, 64000, 256000):
             sn = small if n == 1000 else tile(base, int(round(math.sqrt(n / base.n))))
-            r = run_engine(sn, args, threads)
-            table.append({k: r[k] for k in ("particles", "particle_steps_per_s",
+            # the same work per size: S steps at 4,000 disks, S * 4000 / N otherwise
+            r = run_engine(sn, args, threads, steps=max(20, args.steps * 4000 // n))
+            table.append({k: r[k] for k in ("particles", "steps", "particle_steps_per_s",
+                                            "particle_steps_per_cpu_s",
                                             "contacts_per_particle", "seconds")})
             log(f"  {r['particles']:>12d}   {r['particle_steps_per_s'] / 1e6:>10.2f}   "
-                f"{r['seconds'] / args.steps:>12.3e}   {r['contacts_per_particle']:.3f}")
+                f"{r['seconds'] / r['steps']:>12.3e}   {r['contacts_per_particle']:>10.3f}   "
+                f"{r['particle_steps_per_cpu_s'] / 1e6:>10.2f}")
         out["scaling"] = table
     if args.json:
         print(json.dumps(out))

@@ -36,8 +36,8 @@ ST_DONE, ST_REBUILD, ST_STOP = 0, 1, 2
 # columns of the chunk scratch arrays
 NCP = 6  # pair chunks: Sxx Sxy Syx Syy e_fric e_visc
 NCQ = 3  # particle chunks: e_local work_kinetic max_disp2
-# reassociation (vectorised reductions) and FMA contraction; no approximate functions,
-# so results stay deterministic for a given build and exact to rounding
+# pair kernel: FMA contraction and reassociation, no approximate functions, so results stay
+# deterministic for a given build and exact to rounding
 FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
@@ -128,7 +128,7 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
     cp[c, 5] = evisc
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=False)  # fastmath vectorises the short gather loops: slower
 def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf, fq,
                      first_ptr, sec_ptr, sec_idx, dt, alpha,
                      l00, l01, l10, l11, f00, f01, f10, f11, cq):
