@@ -147,59 +147,45 @@ def _wrap(g, nb):
 
 
 @njit(cache=True, error_model="numpy")
-def _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i, cd2, cj, cw0, cw1,
-                m):
-    """Append the images in bin (bx + ox, by + oy) (periodic, with its image shift)."""
-    cap = cd2.shape[0]
-    iy, wy = _wrap(by + oy, nby)
-    ix, wx = _wrap(bx + ox, nbx)
-    sx = wx * hr[0, 0] + wy * hr[0, 1] - pos[i, 0]
-    sy = wx * hr[1, 0] + wy * hr[1, 1] - pos[i, 1]
-    b = iy * nbx + ix
-    for q in range(bin_start[b], bin_start[b + 1]):
-        j = bin_items[q]
-        if j == i and wx == 0 and wy == 0:
-            continue
-        if m >= cap:
-            return -1
-        ddx = pos[j, 0] + sx
-        ddy = pos[j, 1] + sy
-        cd2[m] = ddx * ddx + ddy * ddy
-        cj[m] = j
-        cw0[m] = wx
-        cw1[m] = wy
-        m += 1
-    return m
-
-
-@njit(cache=True, error_model="numpy")
 def _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
                  cd2, cj, cw0, cw1, m):
     """Append the images in ring r of bins around (bx, by): the bins with |ox| <= r stx and
     |oy| <= r sty that are not in ring r - 1 (stx, sty >= 1 make the rings about square in
-    space when the bins are not). Returns the new count, or -1 when the buffer is full."""
+    space when the bins are not), each with its periodic image shift. Returns the new count,
+    or -1 when the buffer is full."""
+    cap = cd2.shape[0]
     ax = r * stx
     ay = r * sty
     inx = (r - 1) * stx  # inner rectangle, already gathered (none for r = 0)
     iny = (r - 1) * sty
+    px = pos[i, 0]
+    py = pos[i, 1]
     for oy in range(-ay, ay + 1):
-        if oy > iny or oy < -iny or r == 0:
-            for ox in range(-ax, ax + 1):
-                m = _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
-                                cd2, cj, cw0, cw1, m)
-                if m < 0:
-                    return m
-        else:
-            for ox in range(-ax, -inx):
-                m = _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
-                                cd2, cj, cw0, cw1, m)
-                if m < 0:
-                    return m
-            for ox in range(inx + 1, ax + 1):
-                m = _gather_bin(ox, oy, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
-                                cd2, cj, cw0, cw1, m)
-                if m < 0:
-                    return m
+        inner_row = r > 0 and -iny <= oy <= iny
+        iy, wy = _wrap(by + oy, nby)
+        ox = -ax
+        while ox <= ax:
+            if inner_row and ox == -inx:
+                ox = inx + 1  # skip the inner rectangle
+                continue
+            ix, wx = _wrap(bx + ox, nbx)
+            ox += 1
+            sx = wx * hr[0, 0] + wy * hr[0, 1] - px
+            sy = wx * hr[1, 0] + wy * hr[1, 1] - py
+            b = iy * nbx + ix
+            for q in range(bin_start[b], bin_start[b + 1]):
+                j = bin_items[q]
+                if j == i and wx == 0 and wy == 0:
+                    continue
+                if m >= cap:
+                    return -1
+                ddx = pos[j, 0] + sx
+                ddy = pos[j, 1] + sy
+                cd2[m] = ddx * ddx + ddy * ddy
+                cj[m] = j
+                cw0[m] = wx
+                cw1[m] = wy
+                m += 1
     return m
 
 
