@@ -42,8 +42,8 @@ def test_report_full(runs, tmp_path, capsys):
 
 @pytest.mark.parametrize("which", ["dry", "running"])
 def test_report_partial_runs_say_what_is_missing(runs, which, capsys):
-    assert main(["report", str(runs[which]), "--no-pdf", "--dpi", "30",
-                 "--no-snapshots"]) == 0
+    assert main(["report", str(runs[which]), "--no-pdf", "--dpi", "30", "--no-snapshots",
+                 "--figures", "stress_strain,trajectory"]) == 0
     txt = capsys.readouterr().out
     assert "missing:" in txt
     s = json.loads((runs[which] / "report" / "summary.json").read_text())

@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 
 from voidfabric.analysis.summary import analyze
 from voidfabric.analysis.synthetic import synthetic_run, synthetic_snapshot
+from voidfabric.errors import ConfigError
 from voidfabric.plots import descriptors as D
 from voidfabric.plots import response as R
 from voidfabric.plots.forcechains import contact_segments, plot_force_chains
@@ -95,9 +96,12 @@ def test_placeholders_for_missing_data(dry_analysis):
 
 
 def test_write_report_full(synth_analysis, tmp_path):
-    s = write_report(synth_analysis, tmp_path, formats=("png",), dpi=30)  # PDF: see above
-    for stem in FIGURES:
-        assert (tmp_path / "figures" / f"{stem}.png").is_file(), stem
+    # every figure of the report is drawn in tests/test_cli_report.py; here two of them
+    s = write_report(synth_analysis, tmp_path, formats=("png",), dpi=30,
+                     figures=("stress_strain", "tessellation"))
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
+        "stress_strain.png", "tessellation.png"]
+    assert set(s["figures"]) == {"stress_strain", "tessellation"} <= set(FIGURES)
     d = json.loads((tmp_path / "summary.json").read_text())
     for key in ("initial_liquefaction_cycle", "events", "hsl", "flow_strains", "gamma_fit",
                 "units"):
@@ -108,6 +112,8 @@ def test_write_report_full(synth_analysis, tmp_path):
     assert all({"a", "b"} <= set(g) for g in d["gamma_fit"]) and d["gamma_fit"]
     md = (tmp_path / "report.md").read_text()
     assert "![stress_strain](figures/stress_strain.png)" in md
+    with pytest.raises(ConfigError, match="unknown figure"):
+        write_report(synth_analysis, tmp_path, figures=("nope",))
     assert "Hardening state line" in md
     assert s["hsl"]["n_points"] == d["hsl"]["n_points"]
 
@@ -121,7 +127,8 @@ def test_write_report_partial(kind, tmp_path):
     else:
         run = synthetic_run(seed=2)
     a = analyze(run)
-    s = write_report(a, tmp_path, formats=("png",), dpi=30)
+    s = write_report(a, tmp_path, formats=("png",), dpi=30,
+                     figures=("flow_hardening_split", "force_chains"))
     assert s["missing"]
     md = (tmp_path / "report.md").read_text()
     assert "What is missing" in md

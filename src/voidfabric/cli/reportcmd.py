@@ -46,13 +46,17 @@ def _analyze(path: str, describe: bool):
               help="Resolution of the PNG figures.")
 @click.option("--no-snapshots", is_flag=True,
               help="Skip the snapshot-based figures (e_d densities, roses, force chains).")
-def report(run: str, out: str | None, no_pdf: bool, dpi: int, no_snapshots: bool) -> None:
+@click.option("--figures", default=None, metavar="NAMES",
+              help="Only these figures (comma-separated, e.g. stress_strain,trajectory).")
+def report(run: str, out: str | None, no_pdf: bool, dpi: int, no_snapshots: bool,
+           figures: str | None) -> None:
     """Events, fits, figures, summary.json and report.md of one RUN folder."""
     from ..plots.report import write_report
 
+    only = [f.strip() for f in figures.split(",") if f.strip()] if figures else None
     a = _analyze(run, describe=not no_snapshots)
     dest = Path(out) if out else Path(run) / "report"
-    s = write_report(a, dest, formats=_formats(no_pdf), dpi=dpi)
+    s = write_report(a, dest, formats=_formats(no_pdf), dpi=dpi, figures=only)
     liq = s["initial_liquefaction"]
     click.echo(f"{a.label}: {s['n_records']} records, status {a.status.get('state', '?')}")
     if liq:

@@ -80,23 +80,43 @@ def _safe(make: Callable[[], Figure], what: str, missing: list[str]) -> Figure:
         return empty_figure(f"{what}: not available\n({type(exc).__name__})")
 
 
-def _figures(a: RunAnalysis, missing: list[str]) -> dict[str, Figure]:
+class _Only(dict):
+    """A dict of figures that only keeps (and only asks to draw) the selected stems."""
+
+    def __init__(self, only: Sequence[str] | None) -> None:
+        super().__init__()
+        self.only = None if only is None else set(only)
+
+    def __setitem__(self, key: str, value: Figure) -> None:
+        if self.wants(key):
+            super().__setitem__(key, value)
+
+    def wants(self, key: str) -> bool:
+        return self.only is None or key in self.only
+
+
+def _figures(a: RunAnalysis, missing: list[str], only: Sequence[str] | None = None
+             ) -> dict[str, Figure]:
     s, ev = a.series, a.events
-    figs: dict[str, Figure] = {}
-    figs["stress_strain"] = _safe(lambda: plot_stress_strain(s, ev, tau_cyc=a.tau_cyc,
+    figs = _Only(only)
+
+    def _maybe(make: Callable[[], Figure], what: str, missing: list[str]) -> Figure | None:
+        return _safe(make, what, missing) if figs.wants(what) else None
+
+    figs["stress_strain"] = _maybe(lambda: plot_stress_strain(s, ev, tau_cyc=a.tau_cyc,
                                                              title=a.label),
                                   "stress_strain", missing)
-    figs["flow_hardening_split"] = _safe(lambda: plot_flow_hardening_split(
+    figs["flow_hardening_split"] = _maybe(lambda: plot_flow_hardening_split(
         s, ev, tau_cyc=a.tau_cyc), "flow_hardening_split", missing)
-    figs["descriptor_evolution"] = _safe(lambda: plot_descriptor_evolution([a]),
+    figs["descriptor_evolution"] = _maybe(lambda: plot_descriptor_evolution([a]),
                                          "descriptor_evolution", missing)
-    figs["ed_density"] = _safe(lambda: plot_ed_density(
+    figs["ed_density"] = _maybe(lambda: plot_ed_density(
         [(st.label, st.x, st.gamma_fit) for st in a.stages]), "ed_density", missing)
-    figs["cycle_descriptors"] = _safe(lambda: plot_cycle_descriptors(s, ev),
+    figs["cycle_descriptors"] = _maybe(lambda: plot_cycle_descriptors(s, ev),
                                       "cycle_descriptors", missing)
-    figs["rose"] = _safe(lambda: plot_rose([(st.label, st.rose) for st in a.stages]), "rose",
+    figs["rose"] = _maybe(lambda: plot_rose([(st.label, st.rose) for st in a.stages]), "rose",
                          missing)
-    figs["coordination"] = _safe(lambda: plot_coordination(s, ev), "coordination", missing)
+    figs["coordination"] = _maybe(lambda: plot_coordination(s, ev), "coordination", missing)
 
     def chains() -> Figure:
         groups: dict[str, list] = {}  # snapshot label -> [targets, ref, Z]
@@ -107,27 +127,27 @@ def _figures(a: RunAnalysis, missing: list[str]) -> dict[str, Figure]:
                   for t, ref, z in groups.values()]
         return plot_force_chains(panels)
 
-    figs["force_chains"] = _safe(chains, "force_chains", missing)
-    figs["trajectory"] = _safe(lambda: plot_trajectory(s, ev, a.hsl), "trajectory", missing)
-    figs["flow_strain_vs_Ad"] = _safe(lambda: plot_flow_strain_vs_Ad([a]), "flow_strain_vs_Ad",
+    figs["force_chains"] = _maybe(chains, "force_chains", missing)
+    figs["trajectory"] = _maybe(lambda: plot_trajectory(s, ev, a.hsl), "trajectory", missing)
+    figs["flow_strain_vs_Ad"] = _maybe(lambda: plot_flow_strain_vs_Ad([a]), "flow_strain_vs_Ad",
                                       missing)
     desc = [st for st in a.stages if st.description is not None]
-    if desc:
+    if desc and (figs.wants("tessellation") or figs.wants("rtheta")):
         st = desc[-1]
         try:
             from .fabric import plot_cells, plot_rtheta
         except ImportError:
             missing.append("voidfabric.plots.fabric is unavailable: no tessellation figure")
         else:
-            figs["tessellation"] = _safe(lambda: plot_cells(
+            figs["tessellation"] = _maybe(lambda: plot_cells(
                 st.description, title=f"{st.label} (snapshot {st.snapshot})"),
                 "tessellation", missing)
             # the particle whose e_d is nearest the median: a typical cell
             import numpy as np
             e_d = np.asarray(st.description.e_d, float)
             i = int(np.nanargmin(np.abs(e_d - np.nanmedian(e_d))))
-            figs["rtheta"] = _safe(lambda: plot_rtheta(st.description, i), "rtheta", missing)
-    return figs
+            figs["rtheta"] = _maybe(lambda: plot_rtheta(st.description, i), "rtheta", missing)
+    return dict(figs)
 
 
 def _md_table(df: pd.DataFrame) -> str:
@@ -140,16 +160,24 @@ def _md_table(df: pd.DataFrame) -> str:
 
 
 def write_report(a: RunAnalysis, out: str | Path, formats: Sequence[str] = ("png", "pdf"),
-                 dpi: float | None = None) -> dict[str, Any]:
+                 dpi: float | None = None, figures: Sequence[str] | None = None
+                 ) -> dict[str, Any]:
     """Write the report of one run into ``out``; return the summary dict (also summary.json).
 
-    ``formats`` of the figures; ``dpi`` of the raster ones (default 300).
+    ``formats`` of the figures; ``dpi`` of the raster ones (default 300); ``figures`` a subset
+    of :data:`FIGURES` stems to draw (default all).
     """
+    unknown = sorted(set(figures or ()) - set(FIGURES))
+    if unknown:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"--figures: unknown figure(s) {', '.join(unknown)}; choose from "
+                          f"{', '.join(FIGURES)}")
     out = Path(out)
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     missing = list(a.missing)
-    figs = _figures(a, missing)
+    figs = _figures(a, missing, figures)
     written = {}
     for stem, fig in figs.items():
         paths = save_figure(fig, figdir / stem, formats, dpi)
