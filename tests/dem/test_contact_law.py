@@ -66,7 +66,7 @@ def test_energy_conserved_during_contact_without_damping():
 
 def _spring(sim):
     """Tangential force on particle 1 from particle 0 along t = z x n (n from 0 to 1)."""
-    (k,) = np.nonzero(sim._pf[:, 0])[0]
+    (k,) = np.nonzero(sim._pair_forces()[:, 0])[0]
     sign = 1.0 if sim._order[sim._pi[k]] == 0 else -1.0
     return sign * sim._ft[k]
 

@@ -8,8 +8,11 @@ Everything here works on plain arrays (SI units). Conventions used throughout:
 * ``ft[k]`` is the tangential (Mindlin) spring of the pair as a scalar along ``t``: the
   tangential force on j from i. In 2D the contact plane has one direction, so storing the spring
   along ``t`` rotates it rigidly with the contact normal (magnitude kept), exactly.
-* ``pidx[k] = (i, j, n0, n1)`` (int32); ``pf[k] = (fx, fy, T_i, T_j)``: the total force on
-  j from i (the force on i is the opposite, N) and the torques on i and on j (N m).
+* ``pidx[k] = (i, j, n0, n1)`` (int32). The pair's results go to its two slots
+  ``slot[k] = (si, sj)`` of the incidence array ``inc`` (force x, force y, torque per slot):
+  ``inc[sj]`` is the force on j from i and j's torque, ``inc[si]`` the opposite force and i's
+  torque. Particle p's slots are the contiguous range ``inc_ptr[p] .. inc_ptr[p+1]``, so the
+  gather of net forces reads contiguous memory in a fixed order.
 * ``u`` is the *fluctuating* velocity: the particle velocity is ``u + L x``.
 
 Determinism: pair work is split in fixed chunks (``pcb``) and particle work in fixed chunks
@@ -42,7 +45,7 @@ FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
+def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
                 h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, estar, gstar, mu, beta, cp):
     """Forces of the pairs of chunk ``c``; partial sums into ``cp[c]``.
 
@@ -67,12 +70,16 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
         ri = rad[i]
         rj = rad[j]
         rs = ri + rj
+        si = slot[k, 0]
+        sj = slot[k, 1]
         if d2 >= rs * rs:
             ft[k] = 0.0
-            pf[k, 0] = 0.0
-            pf[k, 1] = 0.0
-            pf[k, 2] = 0.0
-            pf[k, 3] = 0.0
+            inc[si, 0] = 0.0
+            inc[si, 1] = 0.0
+            inc[si, 2] = 0.0
+            inc[sj, 0] = 0.0
+            inc[sj, 1] = 0.0
+            inc[sj, 2] = 0.0
             continue
         # three divider operations per contact (the throughput limit of this loop):
         # sqrt(d2), 1/d and sqrt(R* delta); R* is precomputed per pair
@@ -112,10 +119,12 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
             evisc -= fd * vt * dt_incr
         fx = fnt * nx - ftt * ny
         fy = fnt * ny + ftt * nx
-        pf[k, 0] = fx
-        pf[k, 1] = fy
-        pf[k, 2] = -ai * ftt
-        pf[k, 3] = -aj * ftt
+        inc[si, 0] = -fx
+        inc[si, 1] = -fy
+        inc[si, 2] = -ai * ftt
+        inc[sj, 0] = fx
+        inc[sj, 1] = fy
+        inc[sj, 2] = -aj * ftt
         sxx += fx * lx
         sxy += fx * ly
         syx += fy * lx
@@ -129,14 +138,12 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
 
 
 @njit(cache=True, fastmath=False)  # fastmath vectorises the short gather loops: slower
-def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf, fq,
-                     first_ptr, sec_ptr, sec_idx, dt, alpha,
+def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, inc, fq, inc_ptr, dt, alpha,
                      l00, l01, l10, l11, f00, f01, f10, f11, cq):
     """Leapfrog update of the particles of chunk ``c``; partial sums into ``cq[c]``.
 
-    Two passes: the gather of the pair forces into ``fq`` (net force and torque), then the
-    update; kept apart, the loads of the gather do not wait behind the stores of the update
-    (twice as fast as one fused loop).
+    Two passes: the gather of the particle's incidence slots into ``fq`` (net force and
+    torque), then the update (measured faster than one fused loop).
     """
     b0 = qcb[c]
     b1 = qcb[c + 1]
@@ -144,15 +151,10 @@ def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf, fq,
         fx = 0.0
         fy = 0.0
         tq = 0.0
-        for k in range(first_ptr[i], first_ptr[i + 1]):
-            fx -= pf[k, 0]
-            fy -= pf[k, 1]
-            tq += pf[k, 2]
-        for q in range(sec_ptr[i], sec_ptr[i + 1]):
-            k = sec_idx[q]
-            fx += pf[k, 0]
-            fy += pf[k, 1]
-            tq += pf[k, 3]
+        for q in range(inc_ptr[i], inc_ptr[i + 1]):
+            fx += inc[q, 0]
+            fy += inc[q, 1]
+            tq += inc[q, 2]
         fq[i, 0] = fx
         fq[i, 1] = fy
         fq[i, 2] = tq
@@ -218,7 +220,7 @@ def sigma_min_2x2(a00, a01, a10, a11):
 
 
 @njit(cache=True, parallel=True)
-def compute_forces(x, u, w, rad, rstar, inv_m, pidx, ft, pf, hr, lg,
+def compute_forces(x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc, hr, lg,
                    dt_incr, par, pcb, cp):
     """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
 
@@ -226,7 +228,7 @@ def compute_forces(x, u, w, rad, rstar, inv_m, pidx, ft, pf, hr, lg,
     """
     ncp = pcb.shape[0] - 1
     for c in prange(ncp):
-        _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
+        _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
                     lg[0, 0], lg[0, 1], lg[1, 0], lg[1, 1],
                     dt_incr, par[P_ESTAR], par[P_GSTAR], par[P_MU], par[P_BETA], cp)
@@ -239,7 +241,7 @@ def compute_forces(x, u, w, rad, rstar, inv_m, pidx, ft, pf, hr, lg,
 
 @njit(cache=True, parallel=True)
 def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
-              pidx, ft, pf, first_ptr, sec_ptr, sec_idx,
+              pidx, slot, ft, inc, inc_ptr,
               h, m, href_inv, lg, par, servo, stop, acc, pcb, qcb, cp, cq):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
 
@@ -284,8 +286,8 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
             f10 = h10 * href_inv[0, 0] + h11 * href_inv[1, 0]
             f11 = h10 * href_inv[0, 1] + h11 * href_inv[1, 1]
             for c in prange(ncq):
-                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, pf, fq,
-                                 first_ptr, sec_ptr, sec_idx, dt, alpha,
+                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, inc, fq, inc_ptr,
+                                 dt, alpha,
                                  l00, l01, l10, l11, f00, f01, f10, f11, cq)
             h[0, 0] = h00
             h[0, 1] = h01
@@ -316,7 +318,7 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
         hr10 = h[1, 0] * m[0, 0] + h[1, 1] * m[1, 0]
         hr11 = h[1, 0] * m[0, 1] + h[1, 1] * m[1, 1]
         for c in prange(ncp):
-            _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, ft, pf,
+            _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
                         hr00, hr01, hr10, hr11, l00, l01, l10, l11,
                         dt, estar, gstar, mu, beta, cp)
         sxx = 0.0

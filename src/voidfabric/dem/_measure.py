@@ -9,8 +9,7 @@ from numba import njit
 
 
 @njit(cache=True)
-def contact_measures(x, rad, pidx, ft, pf, hr, estar, gstar,
-                     first_ptr, sec_ptr, sec_idx):
+def contact_measures(x, rad, pidx, slot, ft, inc, hr, estar, gstar, inc_ptr):
     """Per-contact and per-particle quantities at the current state.
 
     Returns ``(ncont, count, e_normal, e_tangential, mean_contact_force, mean_net_force,
@@ -48,7 +47,8 @@ def contact_measures(x, rad, pidx, ft, pf, hr, estar, gstar,
         ncont += 1
         count[i] += 1
         count[j] += 1
-        fsum += math.sqrt(pf[k, 0] * pf[k, 0] + pf[k, 1] * pf[k, 1])
+        sj = slot[k, 1]
+        fsum += math.sqrt(inc[sj, 0] * inc[sj, 0] + inc[sj, 1] * inc[sj, 1])
         rel = delta / min(rad[i], rad[j])
         if rel > maxrel:
             maxrel = rel
@@ -56,13 +56,9 @@ def contact_measures(x, rad, pidx, ft, pf, hr, estar, gstar,
     for i in range(n):
         fx = 0.0
         fy = 0.0
-        for k in range(first_ptr[i], first_ptr[i + 1]):
-            fx -= pf[k, 0]
-            fy -= pf[k, 1]
-        for q in range(sec_ptr[i], sec_ptr[i + 1]):
-            k = sec_idx[q]
-            fx += pf[k, 0]
-            fy += pf[k, 1]
+        for q in range(inc_ptr[i], inc_ptr[i + 1]):
+            fx += inc[q, 0]
+            fy += inc[q, 1]
         netsum += math.sqrt(fx * fx + fy * fy)
     mean_cf = fsum / ncont if ncont > 0 else 0.0
     mean_net = netsum / n

@@ -54,13 +54,14 @@ def _r(v) -> str:
 
 def run_lammps_shear(snap: Snapshot, material: Material, rate: float, dt: float, steps: int,
                      warmup: int = 0, thickness: float | None = None,
-                     threads: int = 1) -> dict:
+                     threads: int = 1, skin: float | None = None) -> dict:
     """Constant-volume simple shear ``L = [[0, rate], [0, 0]]`` of ``snap`` (at rest in the
     fluctuating frame, no tangential springs) for ``warmup + steps`` steps of ``dt`` (s).
 
     Returns ``{"stress": 2x2 (Pa, the engine's reported convention), "particle_steps_per_s"
     (timed ``steps`` only), "seconds", "threads", "version", "masses" (kg, as LAMMPS has
-    them)}``. ``threads > 1`` uses the OPENMP package (``-sf omp``).
+    them)}``. ``threads > 1`` uses the OPENMP package (``-sf omp``). ``skin`` (m): LAMMPS's
+    neighbour skin, default 0.05 x mean radius (the engine's default).
     """
     lammps = lammps_module()
     if lammps is None:
@@ -91,7 +92,8 @@ def run_lammps_shear(snap: Snapshot, material: Material, rate: float, dt: float,
         if threads > 1:
             cmd += ["-sf", "omp", "-pk", "omp", str(threads)]
         lmp = lammps.lammps(cmdargs=cmd)
-        skin = 0.2 * float(np.mean(snap.radii))
+        if skin is None:
+            skin = 0.05 * float(np.mean(snap.radii))
         normal = f"hertz/material {material.young} 0.0 {material.poisson}"
         tangential = f"tangential mindlin/force NULL 0.0 {material.friction}"
         script = f"""

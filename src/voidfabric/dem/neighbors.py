@@ -277,3 +277,32 @@ def first_index(n, pi):
     for q in range(n):
         ptr[q + 1] += ptr[q]
     return ptr
+
+
+@njit(cache=True)
+def incidence(n, pi, pj):
+    """Slots of each pair in its two particles' contiguous force lists.
+
+    Particle p's list ``[ptr[p], ptr[p+1])`` holds first the pairs with p as first member, then
+    those with p as second member, each in increasing pair order (a fixed gather order).
+    Returns ``(ptr (n+1,) int64, slot (P, 2) int32)`` with ``slot[k] = (slot in i's list,
+    slot in j's list)``.
+    """
+    npair = pi.shape[0]
+    nfirst = np.zeros(n, dtype=np.int64)
+    nsec = np.zeros(n, dtype=np.int64)
+    for k in range(npair):
+        nfirst[pi[k]] += 1
+        nsec[pj[k]] += 1
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for q in range(n):
+        ptr[q + 1] = ptr[q] + nfirst[q] + nsec[q]
+    fill_f = ptr[:-1].copy()
+    fill_s = ptr[:-1] + nfirst
+    slot = np.empty((npair, 2), dtype=np.int32)
+    for k in range(npair):
+        slot[k, 0] = fill_f[pi[k]]
+        fill_f[pi[k]] += 1
+        slot[k, 1] = fill_s[pj[k]]
+        fill_s[pj[k]] += 1
+    return ptr, slot

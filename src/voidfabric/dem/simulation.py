@@ -39,9 +39,8 @@ from .material import Material
 from .neighbors import (
     bin_index,
     build_pairs,
-    first_index,
+    incidence,
     reduce_basis,
-    second_index,
     transfer_springs,
 )
 
@@ -186,7 +185,8 @@ class Simulation:
     dt_safety : safety factor of the automatic timestep.
     threads : numba threads for the kernels (default: numba's current setting). Results do
         not depend on it.
-    skin : Verlet skin (m); default 0.1 x mean diameter.
+    skin : Verlet skin (m); default 0.05 x mean radius (few non-contact pairs; rebuilds stay
+        rare in quasi-static shear).
     flip_threshold : re-map the cell when ``|a1.a2| > flip_threshold |a_short|^2``.
     """
 
@@ -214,7 +214,7 @@ class Simulation:
         if dt is not None and not (math.isfinite(dt) and dt > 0):
             raise ConfigError(f"Simulation: dt = {dt!r} must be > 0 (s)")
         if skin is None:
-            skin = 0.2 * rad.mean()
+            skin = 0.05 * rad.mean()
         if not (math.isfinite(skin) and skin > 0):
             raise ConfigError(f"Simulation: skin = {skin!r} must be > 0 (m)")
         self.dt_safety = float(dt_safety)
@@ -428,8 +428,7 @@ class Simulation:
     def _run_kernel(self, nsteps, sv, stop):
         return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad, self._rstar,
                            self._mass, self._inv_m, self._inv_I, self._x0, self._fq,
-                           self._pidx, self._ft, self._pf, self._first, self._sec_ptr,
-                           self._sec_idx,
+                           self._pidx, self._slot, self._ft, self._inc, self._inc_ptr,
                            self._h, self._mf, self._href_inv, self._lg, self._par, sv, stop,
                            self._acc, self._pcb, self._qcb, self._cp, self._cq)
 
@@ -438,7 +437,7 @@ class Simulation:
         return self._with_threads(
             K.compute_forces, self._x, self._u, self._w, self._rad, self._rstar, self._inv_m,
             self._pidx,
-            self._ft, self._pf, hr,
+            self._slot, self._ft, self._inc, hr,
             self._lg, dt_incr, self._par, self._pcb, self._cp)
 
     # ------------------------------------------------------------------ neighbour list
@@ -450,15 +449,14 @@ class Simulation:
         self._pidx[:, 1] = pj
         self._pidx[:, 2:] = psh
         self._ft = np.ascontiguousarray(ft, dtype=float)
-        self._pf = np.zeros((p, 4))
+        self._inc_ptr, self._slot = incidence(n, self._pidx[:, 0], self._pidx[:, 1])
+        self._inc = np.zeros((2 * p, 3))  # per-particle force/torque slots (see _kernels)
         ri = self._rad[self._pidx[:, 0]]
         rj = self._rad[self._pidx[:, 1]]
         self._rstar = ri * rj / (ri + rj)  # R* of each pair (m)
         self._pi = self._pidx[:, 0]
         self._pj = self._pidx[:, 1]
         self._psh = self._pidx[:, 2:]
-        self._first = first_index(n, self._pi)
-        self._sec_ptr, self._sec_idx = second_index(n, self._pj)
         self._pcb = np.unique(np.r_[np.arange(0, p, PAIR_CHUNK), p]).astype(np.int64)
         if self._pcb.shape[0] < 2:
             self._pcb = np.array([0, p], dtype=np.int64)
@@ -586,10 +584,10 @@ class Simulation:
 
     def _check_overlaps(self, src: str) -> None:
         hr = np.ascontiguousarray(self._h @ self._mf)
-        *_, maxrel = contact_measures(self._x, self._rad, self._pidx, self._ft, self._pf,
-                                      hr,
-                                      self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._first,
-                                      self._sec_ptr, self._sec_idx)
+        *_, maxrel = contact_measures(self._x, self._rad, self._pidx, self._slot, self._ft,
+                                      self._inc, hr,
+                                      self._par[K.P_ESTAR], self._par[K.P_GSTAR],
+                                      self._inc_ptr)
         if maxrel > MAX_INITIAL_OVERLAP:
             raise DataError(f"{src}: two particles overlap by {maxrel:.3g} of the smaller "
                             f"radius (limit {MAX_INITIAL_OVERLAP}); the packing is not a "
@@ -604,8 +602,8 @@ class Simulation:
         """
         hr = np.ascontiguousarray(self._h @ self._mf)
         ncont, count, en, et, mean_cf, mean_net, maxrel = contact_measures(
-            self._x, self._rad, self._pidx, self._ft, self._pf, hr, self._par[K.P_ESTAR],
-            self._par[K.P_GSTAR], self._first, self._sec_ptr, self._sec_idx)
+            self._x, self._rad, self._pidx, self._slot, self._ft, self._inc, hr,
+            self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._inc_ptr)
         nk, ck = rattler_free(self._x, self._rad, self._pi, self._pj, self._psh, hr, count, 2)
         vol = self.volume
         s = self._acc[K.A_SXX:K.A_SYY + 1].reshape(2, 2)
@@ -681,13 +679,18 @@ class Simulation:
     def net_forces(self) -> np.ndarray:
         """Net contact force on each particle (N, 2) in input order (N)."""
         f = np.zeros((self.n, 2))
-        np.add.at(f, self._pi, -self._pf[:, :2])
-        np.add.at(f, self._pj, self._pf[:, :2])
+        fj = self._pair_forces()
+        np.add.at(f, self._pi, -fj)
+        np.add.at(f, self._pj, fj)
         out = np.empty_like(f)
         out[self._order] = f
         return out
 
     # ------------------------------------------------------------------ snapshot & state
+    def _pair_forces(self) -> np.ndarray:
+        """Force on j from i of every pair (P, 2) in N (zero out of contact)."""
+        return self._inc[self._slot[:, 1], :2]
+
     def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Current contacts in input numbering and the *reduced* cell's image labels:
         ``(pairs (M,2), shifts (M,2), forces on i from j (M,2) in N, overlaps (M,) in m)``."""
@@ -697,7 +700,7 @@ class Simulation:
         ov = self._rad[self._pi] + self._rad[self._pj] - d
         sel = ov > 0
         pairs = np.c_[self._order[self._pi[sel]], self._order[self._pj[sel]]]
-        forces = -self._pf[sel, :2]
+        forces = -self._pair_forces()[sel]
         return pairs, self._psh[sel].astype(np.int64), forces, ov[sel]
 
     def to_snapshot(self, reduced: bool = False, source: str = "voidfabric.dem") -> Snapshot:
@@ -734,7 +737,7 @@ class Simulation:
                         source=source, wrap=False)
 
     _STATE_ARRAYS = ("_order", "_x", "_rad", "_mass", "_inertia", "_u", "_w", "_h", "_m",
-                     "_lg", "_par", "_acc", "_x0", "_href_inv", "_pidx", "_ft", "_pf")
+                     "_lg", "_par", "_acc", "_x0", "_href_inv", "_pidx", "_ft", "_inc")
 
     def get_state(self) -> dict:
         """Everything needed for a bit-exact continuation, as a dict of numpy arrays and
@@ -767,8 +770,8 @@ class Simulation:
         self.lost_springs = int(state["lost_springs"])
         self._e0 = float(state["e0"])
         self._phase = int(state["phase"])
-        pf = self._pf
+        inc = self._inc
         pidx = self._pidx
         self._set_pairs(pidx[:, 0], pidx[:, 1], pidx[:, 2:], self._ft)
-        self._pf = pf
+        self._inc = inc
         return self
