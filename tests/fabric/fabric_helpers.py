@@ -124,3 +124,20 @@ UNIMODULAR = [
     np.array([[1, -5], [1, -4]]),
     np.array([[0, -1], [1, 0]]),
 ]
+
+
+SIDE = 6.0e-3  # m: about 60 disks of radius 0.15-0.45 mm at packing fraction 0.5
+GAMMAS = [0.0, 0.7, -2.3]
+_CACHE: dict = {}
+
+
+def packing(gamma: float, overlap: float = 0.0, seed: int = 0, n: int = 60):
+    """(positions, radii, cell) of an RSA packing of n disks in a square cell of side SIDE
+    sheared by gamma (cached: generation is pure Python)."""
+    key = (gamma, overlap, seed, n)
+    if key not in _CACHE:
+        rng = np.random.default_rng(seed)
+        cell = sheared_cell(SIDE, gamma)
+        pos, radii = rsa_packing(rng, n, cell, overlap=overlap)
+        _CACHE[key] = (pos, radii, cell)
+    return _CACHE[key]

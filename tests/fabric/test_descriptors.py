@@ -5,8 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import packing
-from fabric_helpers import rect_lattice, square_lattice
+from fabric_helpers import packing, rect_lattice, square_lattice
 from scipy import stats
 
 from voidfabric import Snapshot

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import packing
+from fabric_helpers import packing
 
 from voidfabric.fabric import tessellate
 

@@ -1,11 +1,11 @@
-"""r(theta) and S2 against the independent ray casting of raycast.py."""
+"""r(theta) and S2 against the independent ray casting of fabric_raycast.py."""
 
 import math
 
 import numpy as np
 import pytest
-from conftest import packing
-from raycast import ray_cast
+from fabric_helpers import packing
+from fabric_raycast import ray_cast
 
 from voidfabric.fabric import describe, r_theta
 

@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import packing
-from fabric_helpers import UNIMODULAR, assert_same_cells, rotation
+from fabric_helpers import UNIMODULAR, assert_same_cells, packing, rotation
 
 from voidfabric.fabric import describe, tessellate
 from voidfabric.fabric.descriptors import cell_moments

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import packing
+from fabric_helpers import packing
 
 from voidfabric import DataError, Snapshot
 from voidfabric.fabric import describe, tessellate
