@@ -165,3 +165,21 @@ def test_event_list_is_jsonable(run):
     assert kinds == {"reversal", "initial_liquefaction", "jamming"}
     json.dumps(lst, allow_nan=False)
     assert [e["t"] for e in lst] == sorted(e["t"] for e in lst)
+
+
+def test_continuous_cycles_at_reversals_and_capped_after_the_last():
+    from voidfabric.analysis import continuous_cycles
+
+    run = synthetic_run(seed=2)
+    revs = find_reversals(run.series, run.events)
+    N = continuous_cycles(run.series, revs)
+    np.testing.assert_allclose(N[[r.index for r in revs]],
+                               [(2 * k - 1) / 4 for k in range(1, len(revs) + 1)])
+    assert np.all(np.diff(N) >= 0)
+    # a very long last half cycle (flow that never reverses) adds at most half a cycle
+    s = run.series.copy()
+    last = revs[-2].index
+    s.loc[last + 1:, "t"] = s["t"].iloc[last] + 50.0 * (s["t"].iloc[last + 1:] - s["t"].iloc[last])
+    cut = s.iloc[: revs[-1].index].reset_index(drop=True)
+    N2 = continuous_cycles(cut, revs[:-1])
+    assert N2[-1] <= N2[last] + 0.5 + 1e-12

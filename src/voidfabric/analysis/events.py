@@ -358,8 +358,9 @@ def continuous_cycles(series: pd.DataFrame, reversals: Sequence[Reversal]) -> np
     N = 0 at the start of shearing, and reversal k (1-based) lies at N = (2k - 1) / 4 (the first
     loading 0 -> +tau_cyc is a quarter cycle, each half cycle half a cycle); in between, N is
     linear in time. After the last reversal it grows at the rate of the last half cycle (or of
-    the first quarter when there is only one reversal); before shearing starts (rows with
-    gamma = 0 before the first strain increment) N = 0.
+    the first quarter when there is only one reversal) but by at most half a cycle (the next
+    reversal has not come yet: a long post-liquefaction flow must not look like many cycles);
+    before shearing starts (rows with gamma = 0 before the first strain increment) N = 0.
     """
     n = len(series)
     t = _col(series, "t")
@@ -378,7 +379,8 @@ def continuous_cycles(series: pd.DataFrame, reversals: Sequence[Reversal]) -> np
         rate = 0.25 / span if span > 0 else 0.0
     out = np.interp(t, kt, kn)
     after = t > kt[-1]
-    out[after] = kn[-1] + rate * (t[after] - kt[-1])
+    cap = 0.5 if reversals else 0.25
+    out[after] = kn[-1] + np.minimum(rate * (t[after] - kt[-1]), cap)
     out[t < kt[0]] = 0.0
     return out
 
