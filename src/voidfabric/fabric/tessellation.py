@@ -11,8 +11,10 @@ images included} (METHOD.md section 3). Two independent routes:
   triangulation; each cell is the fan of power centres around its particle. Cost O(N log N).
 
 Both reduce the lattice basis first (:func:`voidfabric.fabric.lattice.reduce_basis`), so any
-equivalent cell H U gives the same cells, and merge vertices closer than ``rtol`` times the cell
-size (co-circular points of perfect lattices give no duplicate vertices or zero-length edges).
+equivalent cell H U gives the same cells, and merge consecutive vertices closer than RTOL (1e-10)
+times the polygon's largest vertex distance (co-circular points of perfect lattices give no
+duplicate vertices or zero-length edges). The fast route processes the particles in cell-list
+order (memory locality) and permutes the result back to input order.
 Lengths are in the units of the input (m in the package).
 """
 
@@ -139,7 +141,7 @@ def _shoelace(local: np.ndarray, off: np.ndarray) -> np.ndarray:
     return 0.5 * np.add.reduceat(cr, off[:-1]) if local.shape[0] else np.zeros(0)
 
 
-def _outside_error(source: str, i: int, j: int, x, r, shift=None) -> DataError:
+def _outside_error(source: str, i: int, j: int, x, r) -> DataError:
     return DataError(
         f"{source}: particle {i} has its centre outside its own power cell: it lies inside the"
         f" larger disk of particle {j} (|P_i - P_j|^2 < R_j^2 - R_i^2 with R_i = {r[i]:.6g},"
