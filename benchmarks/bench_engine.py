@@ -221,6 +221,7 @@ def main(argv=None) -> int:
             lm = run_lammps_shear(snap, Material(friction=args.friction), rate=args.rate,
                                   dt=args.dt, steps=args.steps, warmup=args.warmup,
                                   thickness=args.thickness, threads=threads)
+            lm.pop("masses", None)
             lm["speed_ratio"] = out["particle_steps_per_s"] / lm["particle_steps_per_s"]
             lm["stress_difference"] = stress_difference(out["stress"], lm["stress"])
             out["lammps"] = lm
@@ -250,7 +251,7 @@ def main(argv=None) -> int:
                 f"{r['particle_steps_per_cpu_s'] / 1e6:>10.2f}")
         out["scaling"] = table
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
     return 0
 
 
