@@ -3,10 +3,20 @@
 Public API (docs/CONTRACTS.md, "Engine")::
 
     from voidfabric.dem import Material, Simulation, StressServo
-    sim = Simulation(snapshot, Material(), dt=1.46e-8)
-    sim.L = [[0.0, 10.0], [0.0, 0.0]]
-    sim.run(10_000, stop_when=("xy", 20e3, +1))
-    m = sim.measure()
+    sim = Simulation(snapshot, Material(), dt=1.46e-8)       # dt=None: automatic timestep
+    sim.run(100_000, servo=StressServo(100e3, 100e3, max_rate=10.0))   # consolidation
+    sim.L = [[0.0, 10.0], [0.0, 0.0]]                        # simple shear, 1/s
+    sim.run(10**7, stop_when=("xy", 20e3, +1))               # until tau >= 20 kPa
+    m = sim.measure()                                        # stress, Z, energies, ...
+    state = sim.get_state(); Simulation.from_state(state)    # bit-exact continuation
+
+Modules: :mod:`.simulation` (state, run loop, measurements, snapshots, checkpoints),
+:mod:`.material`, :mod:`._kernels` (compiled step loop; the documented order of work in a
+step is in :func:`._kernels.run_steps`), :mod:`.neighbors` (cell lists in a sheared cell,
+re-mapping, brute-force reference), :mod:`._measure`, :mod:`.packing` (random clouds and
+servo compression for tests and benchmarks), :mod:`.compare_lammps` (optional LAMMPS run of
+the same shear). Units are SI throughout; the stress sign convention is stated in
+:mod:`.simulation`.
 """
 
 from .material import Material

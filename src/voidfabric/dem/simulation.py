@@ -395,7 +395,12 @@ class Simulation:
         stop_when : ``("xy", threshold, +1 | -1)`` stops after the first step at which
             ``tau = stress[0, 1]`` (Pa, see the module docstring) is ``>= threshold`` (+1) or
             ``<= threshold`` (-1). Checked after every step.
-        servo : a :class:`StressServo` controlling the diagonal of L every step.
+        servo : a :class:`StressServo` controlling the diagonal of L every step; L keeps the
+            servo's last value afterwards (set ``sim.L`` to change it).
+
+        Neighbour-list rebuilds (Verlet-skin criterion including the cell deformation),
+        cell re-mapping and, with the automatic timestep, the timestep update happen inside
+        this call when needed; they never change results between chunkings of the same run.
         """
         nsteps = int(nsteps)
         if nsteps < 0:
