@@ -32,8 +32,8 @@ P_DT, P_ESTAR, P_GSTAR, P_MU, P_ALPHA, P_BETA, P_SKIN, P_TWORMAX, P_THICK = rang
 NPAR = 9
 # indices into the accumulator vector ``acc``
 (A_TIME, A_WORK, A_FRIC, A_VISC, A_LOCAL, A_SXX, A_SXY, A_SYX, A_SYY, A_STEP,
- A_LXX, A_LXY, A_LYX, A_LYY) = range(14)
-NACC = 14
+ A_LXX, A_LXY, A_LYX, A_LYY, A_DTLAST) = range(15)
+NACC = 15
 # status codes returned by run_steps
 ST_DONE, ST_REBUILD, ST_STOP = 0, 1, 2
 # columns of the chunk scratch arrays
@@ -307,12 +307,14 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
             acc[A_LXY] = l01
             acc[A_LYX] = l10
             acc[A_LYY] = l11
+            acc[A_DTLAST] = dt  # the step's own dt, even if a rebuild changes par[P_DT]
             smin = sigma_min_2x2(f00, f01, f10, f11)
             if smin > 1.0:
                 smin = 1.0
             if 2.0 * math.sqrt(md2) >= smin * skin - (1.0 - smin) * tworm:
                 return done, ST_REBUILD
         # --- forces at the new positions
+        dts = acc[A_DTLAST]
         hr00 = h[0, 0] * m[0, 0] + h[0, 1] * m[1, 0]
         hr01 = h[0, 0] * m[0, 1] + h[0, 1] * m[1, 1]
         hr10 = h[1, 0] * m[0, 0] + h[1, 1] * m[1, 0]
@@ -320,7 +322,7 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
         for c in prange(ncp):
             _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
                         hr00, hr01, hr10, hr11, l00, l01, l10, l11,
-                        dt, estar, gstar, mu, beta, cp)
+                        dts, estar, gstar, mu, beta, cp)
         sxx = 0.0
         sxy = 0.0
         syx = 0.0
@@ -341,13 +343,13 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
         q01 = acc[A_LXY]
         q10 = acc[A_LYX]
         q11 = acc[A_LYY]
-        acc[A_WORK] -= 0.5 * dt * ((acc[A_SXX] + sxx) * q00 + (acc[A_SXY] + sxy) * q01
-                                   + (acc[A_SYX] + syx) * q10 + (acc[A_SYY] + syy) * q11)
+        acc[A_WORK] -= 0.5 * dts * ((acc[A_SXX] + sxx) * q00 + (acc[A_SXY] + sxy) * q01
+                                    + (acc[A_SYX] + syx) * q10 + (acc[A_SYY] + syy) * q11)
         acc[A_SXX] = sxx
         acc[A_SXY] = sxy
         acc[A_SYX] = syx
         acc[A_SYY] = syy
-        acc[A_TIME] += dt
+        acc[A_TIME] += dts
         acc[A_STEP] += 1.0
         done += 1
         phase = 0
