@@ -102,6 +102,8 @@ class SampleConfig:
     prep_local_damping: float = 0.3  #: local damping during preparation only (-)
     prep_strain_rate: float | None = None  #: servo strain-rate cap (1/s); auto from I = 1e-2
     max_search_iterations: int = 14  #: friction evaluations of the density search
+    servo_gain: float | None = None  #: servo strain rate (1/s) per unit relative stress error;
+    #: None = prep_strain_rate (full rate only at 100 % error)
 
 
 @dataclass
@@ -166,6 +168,8 @@ QUICK: dict[str, Any] = {
     "sample.target_dr": 0.30,
     "sample.seed": 7,
     "sample.unbalanced_tolerance": 5e-3,
+    "sample.e_tolerance": 0.004,
+    "sample.max_search_iterations": 8,
     "test.csr": 0.30,
     "test.post_cycles": 3,
     "test.max_cycles": 40,
@@ -460,6 +464,7 @@ class RunConfig:
             )
         fraction("sample.prep_local_damping", s.prep_local_damping)
         positive("sample.prep_strain_rate", s.prep_strain_rate)
+        positive("sample.servo_gain", s.servo_gain)
         if s.max_search_iterations < 2:
             bad("sample.max_search_iterations", s.max_search_iterations, "must be >= 2")
 
@@ -574,7 +579,8 @@ class RunConfig:
             "unbalanced_tolerance": s.unbalanced_tolerance,
             "young": m.young, "poisson": m.poisson, "density": m.density,
             "viscous_damping": m.viscous_damping, "prep_local_damping": s.prep_local_damping,
-            "prep_strain_rate": self.prep_strain_rate,
+            "prep_strain_rate": self.prep_strain_rate, "servo_gain": s.servo_gain,
+            "chunk_steps": self.numerics.chunk_steps,
             "emax_friction": s.emax_friction, "emin_friction": s.emin_friction,
             "dt": self.numerics.dt, "dt_safety": self.numerics.dt_safety,
         }

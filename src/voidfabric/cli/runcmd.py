@@ -1,0 +1,161 @@
+"""``voidfabric run``, ``voidfabric resume`` and ``voidfabric export-vtk``.
+
+``voidfabric run`` with no options runs the study's headline case (Dr62, CSR 0.25, 4,000
+particles, 10 post-liquefaction cycles) into a new folder under ``runs/``. Ctrl-C writes a
+checkpoint and exits with status 130; ``voidfabric resume RUN`` continues it.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ..errors import ConfigError
+
+__all__ = ["run", "resume", "export_vtk"]
+
+
+def _summary(run: Any) -> str:
+    st = run.status
+    prep = run.preparation or {}
+    liq = run.liquefaction
+    lines = [f"run folder      {run.path}",
+             f"status          {st.get('state')} ({st.get('reason')})"]
+    if prep:
+        lines.append(f"e_max / e_min   {prep.get('e_max', math.nan):.4f} / "
+                     f"{prep.get('e_min', math.nan):.4f}")
+        lines.append(f"prep friction   {prep.get('prep_friction', math.nan):.4f}  (e = "
+                     f"{prep.get('e_prepared', math.nan):.4f}, target "
+                     f"{prep.get('e_target', math.nan):.4f}, after re-equilibration "
+                     f"{prep.get('e_final', math.nan):.4f})")
+    if liq is not None:
+        lines.append(f"liquefaction    cycle {liq['cycle']} (gamma {100 * liq['gamma']:+.3f} %)")
+    else:
+        lines.append("liquefaction    not reached")
+    lines.append(f"records         {len(run.series)}   snapshots {len(run.snapshots)}   "
+                 f"wall {st.get('wall_elapsed', math.nan):.0f} s")
+    return "\n".join(lines)
+
+
+def _interrupted(exc: Any) -> None:
+    where = exc.path
+    if exc.checkpoint:
+        click.echo(f"voidfabric: interrupted; checkpoint written. Continue with: "
+                   f"voidfabric resume {where}", err=True)
+    else:
+        click.echo(f"voidfabric: interrupted during preparation (cached steps are kept). "
+                   f"Continue with: voidfabric resume {where}", err=True)
+    raise click.exceptions.Exit(130)
+
+
+@click.command("run")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="TOML configuration file (sections material, sample, test, records, "
+                   "numerics).")
+@click.option("--sample", type=click.Choice(["Dr46", "Dr62", "Dr74"]),
+              help="Study sample preset (nominal relative density).")
+@click.option("--csr", type=float, help="Cyclic stress ratio tau_cyc / sigma'_v0.")
+@click.option("--particles", type=int, help="Number of particles (default 4000).")
+@click.option("--post-cycles", type=int, help="Cycles after initial liquefaction (default 10).")
+@click.option("--seed", type=int, help="Seed of the random cloud.")
+@click.option("--checkpoint-every", type=float, metavar="SECONDS",
+              help="Wall-clock seconds between checkpoints (default 300).")
+@click.option("--rate-factor", type=float, help="Multiply the default shear rate (e.g. 0.5).")
+@click.option("--quick", is_flag=True,
+              help="A small loose sample at a high CSR that liquefies in a few minutes.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Run folder (default: a new folder under runs/ named after the case).")
+@click.option("--no-progress", is_flag=True, help="No progress display.")
+def run(config_file: Path | None, sample: str | None, csr: float | None,
+        particles: int | None, post_cycles: int | None, seed: int | None,
+        checkpoint_every: float | None, rate_factor: float | None, quick: bool,
+        out: Path | None, no_progress: bool) -> None:
+    """Run an undrained cyclic simple shear test (default: Dr62, CSR 0.25, 4000 particles)."""
+    from ..config import RunConfig
+    from ..protocols.runner import RunInterrupted, default_out, run_test
+
+    flags = {"csr": csr, "particles": particles, "post_cycles": post_cycles, "seed": seed,
+             "checkpoint_every": checkpoint_every, "rate_factor": rate_factor}
+    flags = {k: v for k, v in flags.items() if v is not None}
+    if config_file is not None:
+        if quick:
+            raise ConfigError("--quick cannot be combined with --config (use preset = "
+                              "\"quick\" in the file)")
+        cfg = RunConfig.from_toml(config_file)
+        if sample is not None:
+            raise ConfigError("--sample cannot be combined with --config (set preset in the "
+                              "file)")
+        cfg = cfg.with_overrides(**flags)
+    else:
+        cfg = RunConfig.from_preset(sample=sample, quick=quick, **flags)
+    path = out if out is not None else default_out(cfg)
+    click.echo(f"voidfabric: {cfg.case_name}: {cfg.sample.n_particles} particles, "
+               f"Dr {100 * cfg.sample.target_dr:g} %, CSR {cfg.test.csr:g}, "
+               f"{cfg.test.post_cycles} post-liquefaction cycles, "
+               f"shear rate {cfg.shear_rate:.4g} /s (I = {cfg.inertial_number_v0:.1e} at "
+               f"{cfg.test.sigma_v0 / 1e3:g} kPa) -> {path}", err=True)
+    try:
+        result = run_test(cfg, path, progress=not no_progress)
+    except RunInterrupted as exc:
+        _interrupted(exc)
+        return
+    click.echo(_summary(result))
+
+
+@click.command("resume")
+@click.argument("run_dir", metavar="RUN", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--no-progress", is_flag=True, help="No progress display.")
+def resume(run_dir: Path, no_progress: bool) -> None:
+    """Continue a stopped or killed run from its last checkpoint."""
+    from ..protocols.runner import RunInterrupted, run_test
+    from ..store import load_run
+
+    try:
+        status = load_run(run_dir, check_snapshots=False).status
+    except Exception:  # noqa: BLE001 - a damaged folder is still resumable from its checkpoint
+        status = {}
+    if status.get("state") == "finished":
+        click.echo(f"voidfabric: {run_dir} is already finished ({status.get('reason')})",
+                   err=True)
+        return
+    click.echo(f"voidfabric: resuming {run_dir}", err=True)
+    try:
+        result = run_test(out=run_dir, resume=True, progress=not no_progress)
+    except RunInterrupted as exc:
+        _interrupted(exc)
+        return
+    click.echo(_summary(result))
+
+
+@click.command("export-vtk")
+@click.argument("run_dir", metavar="RUN", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder (default RUN/vtk).")
+def export_vtk(run_dir: Path, out: Path | None) -> None:
+    """Export a run's snapshots for ParaView (one .vtp per snapshot and a .pvd series)."""
+    from ..store import load_run
+
+    try:
+        from ..io.vtk import write_vtk
+    except ImportError as exc:
+        raise ConfigError(f"export-vtk: voidfabric.io.vtk is not available ({exc})") from None
+    run_ = load_run(run_dir)
+    dest = out if out is not None else Path(run_dir) / "vtk"
+    dest.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for ref in run_.snapshots:
+        file = dest / f"{ref.label}.vtp"
+        write_vtk(ref.load(), file)
+        entries.append((ref.t, file.name))
+    pvd = ['<?xml version="1.0"?>',
+           '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+           "  <Collection>"]
+    for k, (t, name) in enumerate(entries):
+        pvd.append(f'    <DataSet timestep="{t:.9g}" part="0" file="{name}" name="{k}"/>')
+    pvd += ["  </Collection>", "</VTKFile>"]
+    (dest / "snapshots.pvd").write_text("\n".join(pvd) + "\n")
+    click.echo(f"voidfabric: {len(entries)} snapshots -> {dest} (open snapshots.pvd in "
+               "ParaView)")
