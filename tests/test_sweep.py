@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -42,6 +43,13 @@ class _StubRun:
         self.status = status
 
 
+def _write(path, obj):
+    """Atomic JSON write (as the run store does): a kill never leaves a truncated file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj))
+    os.replace(tmp, path)
+
+
 def stub_run_test(config=None, out=None, *, resume=False, progress=False, **kw):
     """Mimics run_test: a folder with config.json/status.json and resumable 'work' steps.
 
@@ -53,21 +61,21 @@ def stub_run_test(config=None, out=None, *, resume=False, progress=False, **kw):
     work = folder / "work.json"
     if not resume:
         folder.mkdir(parents=True, exist_ok=False)
-        (folder / "config.json").write_text(json.dumps({"name": name}))
+        _write(folder / "config.json", {"name": name})
         target = 2 if "CSR0.16" in name else 10
-        work.write_text(json.dumps({"done": 0, "target": target, "starts": []}))
+        _write(work, {"done": 0, "target": target, "starts": []})
     w = json.loads(work.read_text())
     w["starts"].append(w["done"])
-    work.write_text(json.dumps(w))
-    (folder / "status.json").write_text(json.dumps({"state": "running", "reason": ""}))
+    _write(work, w)
+    _write(folder / "status.json", {"state": "running", "reason": ""})
     while w["done"] < w["target"]:
         time.sleep(0.3)
         w["done"] += 1
-        work.write_text(json.dumps(w))
+        _write(work, w)
         if progress:
             progress({"phase": "stub", "cycle": w["done"], "gamma": 0.01 * w["done"]})
     st = {"state": "finished", "reason": "stub done"}
-    (folder / "status.json").write_text(json.dumps(st))
+    _write(folder / "status.json", st)
     return _StubRun(st)
 
 

@@ -404,13 +404,19 @@ def run_sweep(
                                            dashboard_address=None, silence_logs=40)
         client = distributed.Client(cluster)
     n_workers = len(client.scheduler_info().get("workers", {}))
+    worker_pids: list[int] = []
+    if cluster is not None:  # ours: known now, killed at once on an interruption
+        try:
+            worker_pids = [int(p) for p in client.run(os.getpid).values()]
+        except Exception:
+            worker_pids = []
     qname = f"voidfabric-sweep-{uuid.uuid4().hex[:8]}"
     queue = distributed.Queue(qname, client=client)
     display = _Display(cases, progress)
     results: dict[str, dict[str, Any]] = {}
     interrupted = False
+    futs: dict[Any, Case] = {}
     try:
-        futs = {}
         deps = _submit_preparation(client, cases, out, overrides, qname) if prepare else {}
         for c in cases:
             kw = {"after": deps[c]} if c in deps else {}
@@ -447,7 +453,7 @@ def run_sweep(
                     on_result(r)
     except KeyboardInterrupt:
         interrupted = True
-        _stop_now(client, list(futs), cluster is not None)
+        _stop_now(client, list(futs), worker_pids)
     finally:
         display.close()
         try:
@@ -492,28 +498,23 @@ def _submit_preparation(client: Any, cases: Sequence[Case], out: Path,
     return deps
 
 
-def _stop_now(client: Any, futures: list, local: bool) -> None:
-    """On interruption: on our own local cluster, kill the worker processes at once (a
-    graceful close lets the running cases go on for seconds), then cancel the cases. Their
-    folders keep their last checkpoint; the next sweep resumes them. On an existing cluster
-    the cases are only cancelled."""
-    if local:
-        import signal
+def _stop_now(client: Any, futures: list, pids: list[int]) -> None:
+    """On interruption: cancel the cases (so that nothing is rescheduled), then kill our own
+    local cluster's worker processes (``pids``) at once: a graceful close would let the running
+    cases go on for seconds. Their folders keep their last checkpoint; the next sweep resumes
+    them. On an existing cluster (no ``pids``) the cases are only cancelled."""
+    import signal
 
-        try:
-            pids = client.run(os.getpid, nanny=False)
-        except Exception:
-            pids = {}
-        for pid in pids.values():
-            if pid != os.getpid():
-                try:
-                    os.kill(int(pid), signal.SIGKILL)
-                except (OSError, ValueError):
-                    pass
     try:
         client.cancel(futures, force=True)
     except Exception:
         pass
+    for pid in pids:
+        if pid != os.getpid():
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except (OSError, ValueError):
+                pass
 
 
 def _compare(res: SweepResult, cases: Sequence[Case], formats: tuple[str, ...]) -> None:
