@@ -179,7 +179,7 @@ def plot_trajectory(series: pd.DataFrame, events: Events, hsl: HSLFit, *,
     and the hardening state line E_d = E_0 - k |A_d|."""
     if len(series) < 2:
         return empty_figure("no shear records yet")
-    fig, ax = new_figure(SINGLE + 0.4, 3.0)
+    fig, ax = new_figure(SINGLE + 0.4, 3.5)
     A = series["A_d"].to_numpy(float)
     E = series["E_d"].to_numpy(float)
     liq = events.liquefaction
@@ -213,7 +213,7 @@ def plot_trajectory(series: pd.DataFrame, events: Events, hsl: HSLFit, *,
                           f" ($R^2$ = {hsl.r2:.2f})")
         ax.set_xlabel(LABELS["A_d"])
         ax.set_ylabel(LABELS["E_d"])
-        ax.legend(loc="lower center", fontsize=6)
+        legend_below(ax, ncols=2, fontsize=6.5)
     return fig
 
 
