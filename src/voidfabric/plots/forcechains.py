@@ -47,6 +47,27 @@ def contact_segments(snap: Snapshot) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(segs), np.concatenate(forces)
 
 
+def _disk_images(snap: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+    """(centres (K, 2), diameters (K,)) in m of the disks and of those periodic images that
+    reach into the cell, so that clipping to the cell tiles it exactly once."""
+    H = snap.cell
+    Hinv = np.linalg.inv(H)
+    s = snap.positions @ Hinv.T
+    # a disk of radius r reaches r * |row k of H^-1| in fractional coordinate k
+    reach = snap.radii[:, None] * np.linalg.norm(Hinv, axis=1)[None, :]
+    offs, diam = [snap.positions], [2.0 * snap.radii]
+    for a in (-1, 0, 1):
+        for b in (-1, 0, 1):
+            if a == 0 and b == 0:
+                continue
+            si = s + np.array([a, b], float)
+            inside = np.all((si + reach > 0.0) & (si - reach < 1.0), axis=1)
+            if inside.any():
+                offs.append(si[inside] @ H.T)
+                diam.append(2.0 * snap.radii[inside])
+    return np.concatenate(offs), np.concatenate(diam)
+
+
 def plot_force_chains(panels: Sequence[tuple[str, Snapshot]], *, max_width: float = 2.2,
                       show_particles: bool = True) -> Figure:
     """One panel per (title, snapshot): contact force network, width proportional to |f|.
@@ -69,13 +90,11 @@ def plot_force_chains(panels: Sequence[tuple[str, Snapshot]], *, max_width: floa
             cell = Polygon(corners, closed=True, fill=False, ec="k", lw=0.6, zorder=3)
             ax.add_patch(cell)
             if show_particles:
-                # every disk with its 8 periodic images, clipped: the cell is tiled once
-                imgs = np.array([[a, b] for a in (-1, 0, 1) for b in (-1, 0, 1)], float) @ H.T
-                offs = (snap.positions[None, :, :] + imgs[:, None, :]).reshape(-1, 2) * 1e3
-                d = np.tile(2e3 * snap.radii, len(imgs))
-                disks = EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=offs,
-                                          offset_transform=ax.transData, facecolor="0.92",
-                                          edgecolor="0.72", lw=0.2, zorder=1)
+                offs, d = _disk_images(snap)
+                disks = EllipseCollection(d * 1e3, d * 1e3, np.zeros_like(d), units="xy",
+                                          offsets=offs * 1e3, offset_transform=ax.transData,
+                                          facecolor="0.92", edgecolor="0.72", lw=0.2,
+                                          zorder=1, rasterized=True)
                 disks.set_clip_path(cell)
                 ax.add_collection(disks)
             if f.size:
