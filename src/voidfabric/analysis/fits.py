@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -216,9 +217,11 @@ def _fit_one(x: np.ndarray, y: np.ndarray, model: str, sign: int) -> FlowStrainF
         return FlowStrainFit(sign, model, {"c": math.nan, "m": math.nan}, math.nan, n)
     m0, lc0 = np.polyfit(np.log(x), np.log(y), 1)
     try:
-        (c, m), _ = optimize.curve_fit(lambda t, c, m: c * t**m, x, y, p0=(math.exp(lc0), m0),
-                                       maxfev=5000)
-    except (RuntimeError, optimize.OptimizeWarning):
+        with warnings.catch_warnings():  # 2 points: no covariance, the fit itself is fine
+            warnings.simplefilter("ignore", optimize.OptimizeWarning)
+            (c, m), _ = optimize.curve_fit(lambda t, c, m: c * t**m, x, y,
+                                           p0=(math.exp(lc0), m0), maxfev=5000)
+    except RuntimeError:
         c, m = math.exp(lc0), m0
     return FlowStrainFit(sign, model, {"c": float(c), "m": float(m)}, _r2(y, c * x**m), n)
 

@@ -51,6 +51,12 @@ def _label(run: Any) -> str:
     return str(getattr(run, "label", "run"))
 
 
+def _line_text(hsl: HSLFit) -> str:
+    """'E_0 − k|A_d|' with the sign of k written properly."""
+    op = "−" if hsl.k >= 0 else "+"
+    return f"{hsl.E_0:.3f} {op} {abs(hsl.k):.3f}$|A_d|$"
+
+
 def plot_descriptor_evolution(runs: Sequence[Any]) -> Figure:
     """E_d and A_d against the number of cycles N (left) and, enlarged, against the cycles
     after initial liquefaction N - N_L (right), for several runs (e.g. the CSRs of a sample)."""
@@ -179,7 +185,7 @@ def plot_trajectory(series: pd.DataFrame, events: Events, hsl: HSLFit, *,
     and the hardening state line E_d = E_0 - k |A_d|."""
     if len(series) < 2:
         return empty_figure("no shear records yet")
-    fig, ax = new_figure(SINGLE + 0.4, 3.5)
+    fig, ax = new_figure(SINGLE + 0.4, 4.0)
     A = series["A_d"].to_numpy(float)
     E = series["E_d"].to_numpy(float)
     liq = events.liquefaction
@@ -209,11 +215,10 @@ def plot_trajectory(series: pd.DataFrame, events: Events, hsl: HSLFit, *,
             lim = max(float(np.nanmax(np.abs(A))), 1e-3)
             a = np.linspace(-lim, lim, 201)
             ax.plot(a, hsl.line(a), color=COLORS["hsl"], lw=1.2,
-                    label=f"HSL: $E_d$ = {hsl.E_0:.3f} − {hsl.k:.3f}$|A_d|$"
-                          f" ($R^2$ = {hsl.r2:.2f})")
+                    label=f"HSL: $E_d$ = {_line_text(hsl)} ($R^2$ = {hsl.r2:.2f})")
         ax.set_xlabel(LABELS["A_d"])
         ax.set_ylabel(LABELS["E_d"])
-        legend_below(ax, ncols=2, fontsize=6.5)
+        legend_below(ax, ncols=1, fontsize=6.5)
     return fig
 
 
@@ -233,7 +238,7 @@ def plot_hsl_comparison(runs: Sequence[Any]) -> Figure:
             if r.hsl.valid:
                 a = np.linspace(0, xmax, 50)
                 ax.plot(a, r.hsl.line(a), color=c, lw=0.9)
-                lab += f": {r.hsl.E_0:.3f} − {r.hsl.k:.3f}$|A_d|$"
+                lab += f": {_line_text(r.hsl)}"
             ax.plot(jf["abs_A_d"], jf["E_d"], m, ms=3.5, mfc="none", mec=c, mew=0.8, ls="none",
                     label=lab)
         ax.set_xlim(0, xmax)

@@ -217,7 +217,8 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
     h = s["hsl"]
     if h.get("E_0") is not None:
         conf = h["classification"]["confusion"]
-        L.append(f"- **Hardening state line**: E_d = {h['E_0']:.4f} − {h['k']:.4f} |A_d| "
+        op = "−" if h["k"] >= 0 else "+"
+        L.append(f"- **Hardening state line**: E_d = {h['E_0']:.4f} {op} {abs(h['k']):.4f} |A_d| "
                  f"(R² = {_fmt(h['r2'], '.3f')}, {h['n_points']} jamming points).")
         L.append(f"- HSL classifier vs Z ≥ 2 over {h['classification']['n_records']} "
                  f"post-liquefaction records: accuracy **{_fmt(h['accuracy'], '.3f')}** "
