@@ -250,7 +250,8 @@ def plot_hsl_comparison(runs: Sequence[Any]) -> Figure:
 
 def plot_flow_strain_vs_Ad(runs: Sequence[Any]) -> Figure:
     """|A_d| at the unloading point against the following flow strain gamma_0 (%), filled
-    markers A_d > 0, open A_d < 0, with each run's linear fits (solid: A_d > 0, dashed: < 0)."""
+    markers A_d > 0, open A_d < 0, with each run's linear fits (solid: A_d > 0, dashed: < 0)
+    where a sign has at least three points."""
     rows = [(r, r.events.half_cycles_frame()) for r in runs]
     rows = [(r, h[np.isfinite(h["gamma_0"].astype(float))]) for r, h in rows if len(h)]
     rows = [(r, h) for r, h in rows if len(h)]
@@ -271,7 +272,8 @@ def plot_flow_strain_vs_Ad(runs: Sequence[Any]) -> Figure:
             xs = np.linspace(0, xmax, 20)
             for sgn, ls in ((1, "-"), (-1, "--")):
                 f = fits.get(sgn)
-                if f is not None and math.isfinite(f.r2 if f.r2 is not None else math.nan):
+                # a line through two points is no fit: drawn from three points on
+                if f is not None and f.n_points >= 3 and math.isfinite(f.r2):
                     ax.plot(xs, f.predict(xs) * 100, color=c, lw=0.7, ls=ls)
         ax.plot([], [], "o", color="k", ms=3.5, label=r"$A_d > 0$")
         ax.plot([], [], "o", mfc="none", mec="k", ms=3.5, label=r"$A_d < 0$")
@@ -280,6 +282,6 @@ def plot_flow_strain_vs_Ad(runs: Sequence[Any]) -> Figure:
         ax.set_xlabel(LABELS["abs_A_d_unl"])
         ax.set_ylabel(LABELS["gamma_0"])
         legend_below(ax, ncols=2, fontsize=6.5)
-        ax.set_title("lines: linear fits (solid $A_d > 0$, dashed $A_d < 0$)", fontsize=6.5,
-                     loc="left")
+        ax.set_title("lines: linear fits, ≥ 3 points (solid $A_d > 0$, dashed $A_d < 0$)",
+                     fontsize=6.5, loc="left")
     return fig
