@@ -48,8 +48,8 @@ def test_the_nine_cases(sample):
 def test_quick_preset_is_small_loose_and_fast():
     cfg = RunConfig.from_preset(quick=True)
     assert cfg.sample.n_particles <= 500
-    assert cfg.sample.target_dr < 0.46
-    assert cfg.test.csr >= 0.25
+    assert cfg.sample.target_dr <= 0.5
+    assert cfg.test.csr >= 0.2
     assert cfg.test.post_cycles <= 5
     assert cfg.case_name == "quick"
 

@@ -160,20 +160,22 @@ CASES: dict[str, tuple[float, ...]] = {
     "Dr62": (0.22, 0.25, 0.28),
     "Dr74": (0.30, 0.35, 0.40),
 }
-#: the ``--quick`` case: a small loose sample at a high CSR that liquefies in a few cycles
+#: the ``--quick`` case: a small sample (300 disks, Dr 50 %) at CSR 0.22 that liquefies by
+#: cyclic mobility within a few cycles (looser samples of this size flow at the first loading).
+#: Its preparation tolerances are relaxed (e 0.004, unbalanced force 5e-3) for speed
 QUICK: dict[str, Any] = {
     "name": "quick",
     "sample.name": "quick",
     "sample.n_particles": 300,
-    "sample.target_dr": 0.30,
+    "sample.target_dr": 0.50,
     "sample.seed": 7,
     "sample.unbalanced_tolerance": 5e-3,
     "sample.e_tolerance": 0.004,
     "sample.max_search_iterations": 8,
-    "test.csr": 0.30,
-    "test.post_cycles": 3,
+    "test.csr": 0.22,
+    "test.post_cycles": 2,
+    "test.max_strain": 0.3,
     "test.max_cycles": 40,
-    "records.per_half_cycle_post": 60,
 }
 
 #: short flag names accepted by :meth:`RunConfig.from_preset` / ``with_overrides``

@@ -48,7 +48,9 @@ def _interrupted(exc: Any) -> None:
     else:
         click.echo(f"voidfabric: interrupted during preparation (cached steps are kept). "
                    f"Continue with: voidfabric resume {where}", err=True)
-    raise click.exceptions.Exit(130)
+    # Abort: voidfabric.cli.main prints "voidfabric: interrupted" and returns 130 (an Exit
+    # would be swallowed by click's standalone_mode=False)
+    raise click.exceptions.Abort()
 
 
 @click.command("run")

@@ -1,0 +1,74 @@
+"""Shared fixtures of the protocol tests: a private cache and two tiny prepared samples.
+
+The tiny case (40 disks, dense, CSR 0.4, a fast and loosely converged preparation: cycles with
+reversals) and its loose variant (Dr 0.3, CSR 0.35: flow liquefaction in the first cycle) are
+prepared once per session. The cache folder is a session temporary directory (or
+``$VOIDFABRIC_TEST_CACHE`` when set, to reuse prepared samples across sessions), exported as
+VOIDFABRIC_CACHE so that subprocesses share it.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from voidfabric.config import RunConfig
+
+TINY = {
+    "name": "tiny",
+    "sample.n_particles": 40,
+    "sample.target_dr": 0.8,
+    "sample.seed": 3,
+    "sample.prep_strain_rate": 300.0,
+    "sample.unbalanced_tolerance": 1e-2,
+    "sample.e_tolerance": 0.005,
+    "sample.max_search_iterations": 8,
+    "test.csr": 0.4,
+    "test.post_cycles": 0,
+    "test.max_cycles": 4,
+    "numerics.chunk_steps": 500,
+    "checkpoint_every": 0.2,
+}
+
+
+#: a loose variant: flow liquefaction within the first cycle
+LOOSE = dict(TINY, **{"name": "tiny_loose", "sample.target_dr": 0.3, "test.csr": 0.35,
+                      "test.max_cycles": 6})
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory):
+    old = os.environ.get("VOIDFABRIC_CACHE")
+    reuse = os.environ.get("VOIDFABRIC_TEST_CACHE")
+    path = reuse if reuse else tmp_path_factory.mktemp("vfcache")
+    os.environ["VOIDFABRIC_CACHE"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("VOIDFABRIC_CACHE", None)
+    else:
+        os.environ["VOIDFABRIC_CACHE"] = old
+
+
+@pytest.fixture(scope="session")
+def tiny_cfg() -> RunConfig:
+    return RunConfig.from_preset(quick=True, **TINY)
+
+
+@pytest.fixture(scope="session")
+def tiny_prepared(tiny_cfg, private_cache):
+    from voidfabric.protocols.prepare import prepare_sample
+
+    return prepare_sample(tiny_cfg)
+
+
+@pytest.fixture(scope="session")
+def loose_cfg() -> RunConfig:
+    return RunConfig.from_preset(quick=True, **LOOSE)
+
+
+@pytest.fixture(scope="session")
+def loose_prepared(loose_cfg, private_cache):
+    from voidfabric.protocols.prepare import prepare_sample
+
+    return prepare_sample(loose_cfg)

@@ -1,0 +1,111 @@
+"""Crash safety: SIGKILL at a random moment + resume gives the same records bit for bit;
+Ctrl-C (SIGINT) writes a checkpoint and exits with 130; the run folder stays loadable."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from voidfabric.protocols.runner import run_test
+from voidfabric.store import RunWriter, load_run
+
+
+@pytest.fixture(scope="module")
+def reference(tiny_cfg, tiny_prepared, tmp_path_factory):
+    """The tiny case run once, uninterrupted."""
+    out = tmp_path_factory.mktemp("ref") / "run"
+    run = run_test(tiny_cfg, out)
+    assert run.status["state"] == "finished"
+    return run
+
+
+@pytest.fixture(scope="module")
+def tiny_toml(tiny_cfg, tmp_path_factory):
+    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    p.write_text(tiny_cfg.to_toml())
+    return p
+
+
+def _start(toml, out):
+    env = dict(os.environ)
+    cmd = [sys.executable, "-m", "voidfabric.cli", "run", "--config", str(toml), "--out",
+           str(out), "--no-progress"]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _wait_for(path, proc, timeout=300.0):
+    t0 = time.monotonic()
+    while not path.exists():
+        if proc.poll() is not None:
+            return False
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"{path} did not appear")
+        time.sleep(0.02)
+    return True
+
+
+def _same_run(a, b):
+    sa, sb = a.series, b.series
+    assert list(sa.columns) == list(sb.columns)
+    assert len(sa) == len(sb)
+    for col in sa.columns:
+        x, y = sa[col].to_numpy(), sb[col].to_numpy()
+        if x.dtype.kind == "f":
+            assert np.array_equal(x.view(np.int64), y.view(np.int64)), col  # bit for bit
+        else:
+            assert np.array_equal(x, y), col
+    assert a.events == b.events
+    assert [(r.label, r.step, r.reason, r.record) for r in a.snapshots] == \
+        [(r.label, r.step, r.reason, r.record) for r in b.snapshots]
+    fa, fb = a.snapshots[-1].load(), b.snapshots[-1].load()
+    for name in ("cell", "positions", "velocities", "angular_velocities", "contacts",
+                 "contact_forces"):
+        assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
+
+
+def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
+    out = tmp_path / "killed"
+    proc = _start(tiny_toml, out)
+    running = _wait_for(out / "checkpoint.pkl", proc)
+    if running:
+        time.sleep(random.uniform(0.0, 1.5))
+        proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=120)
+    resumed = run_test(out=out, resume=True)
+    assert resumed.status["state"] == "finished"
+    _same_run(reference, resumed)
+
+
+def test_sigint_checkpoints_and_exits_130(reference, tiny_toml, tmp_path):
+    out = tmp_path / "interrupted"
+    proc = _start(tiny_toml, out)
+    assert _wait_for(out / "checkpoint.pkl", proc), proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:  # finished before the signal was seen: nothing to test
+        pytest.skip("the tiny run finished before SIGINT arrived")
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "voidfabric resume" in err
+    status = json.loads((out / "status.json").read_text())
+    assert status["state"] == "stopped" and status["reason"] == "interrupted"
+    assert RunWriter.reopen(out).read_checkpoint() is not None
+    partial = load_run(out)  # a stopped run is a consistent, loadable folder
+    assert len(partial.series) >= 1
+    resumed = run_test(out=out, resume=True)
+    _same_run(reference, resumed)
+
+
+def test_resume_cli_refuses_nothing_and_finished(reference, tmp_path):
+    from voidfabric.cli import main
+
+    assert main(["resume", str(tmp_path / "none")]) == 2
+    assert main(["resume", str(reference.path), "--no-progress"]) == 0
