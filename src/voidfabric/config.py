@@ -173,8 +173,8 @@ QUICK: dict[str, Any] = {
     "sample.e_tolerance": 0.004,
     "sample.max_search_iterations": 8,
     "test.csr": 0.22,
-    "test.post_cycles": 2,
-    "test.max_strain": 0.3,
+    "test.post_cycles": 1,
+    "test.max_strain": 0.2,
     "test.max_cycles": 40,
 }
 

@@ -85,6 +85,7 @@ def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
     _same_run(reference, resumed)
 
 
+@pytest.mark.slow  # two more subprocess runs: minutes on a loaded 2-core machine
 def test_sigint_checkpoints_and_exits_130(reference, tiny_toml, tmp_path):
     out = tmp_path / "interrupted"
     proc = _start(tiny_toml, out)

@@ -70,7 +70,10 @@ class _Eta:
         if done_half < 1:
             return None
         per_half = (self.half_marks[-1][1] - self.half_marks[0][1]) / done_half
-        return max(0.0, (total_half - done_half) * per_half - (wall - self.half_marks[-1][1]))
+        in_current = wall - self.half_marks[-1][1]
+        est = max(per_half, in_current)  # half cycles grow after liquefaction
+        after = max(0, total_half - done_half - 1) * est
+        return after + max(0.0, est - in_current)
 
 
 def estimate_left(history: list[dict[str, Any]]) -> float | None:
