@@ -51,6 +51,8 @@ PAIR_CHUNK = 256
 PARTICLE_CHUNK = 128
 MAX_INITIAL_OVERLAP = 0.5  # of the smaller radius
 REFERENCE_OVERLAP = 1e-3  # of R_min, floor of the critical-timestep estimate
+#: below this many particles a Simulation with ``threads=None`` runs its kernels on one thread
+PARALLEL_MIN_PARTICLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -183,8 +185,12 @@ class Simulation:
     dt : fixed timestep (s); ``None`` chooses it automatically, ``dt_safety`` times
         :meth:`critical_timestep`, recomputed at each neighbour-list rebuild.
     dt_safety : safety factor of the automatic timestep.
-    threads : numba threads for the kernels (default: numba's current setting). Results do
-        not depend on it.
+    threads : numba threads for the kernels. Results do not depend on it. Default: one
+        thread below :data:`PARALLEL_MIN_PARTICLES` particles, numba's current setting above.
+        Each step has two parallel regions whose barriers cost more than they save for small
+        packings and are ruinous on a shared, loaded machine (measured: 500 disks consolidated
+        in 4.3 s on 1 thread, 131 s on 2 threads with the other core busy). On a dedicated
+        machine pass ``threads=2`` with ``OMP_WAIT_POLICY=ACTIVE`` for about 2x at 4,000 disks.
     skin : Verlet skin (m); default 0.05 x mean radius (few non-contact pairs; rebuilds stay
         rare in quasi-static shear).
     flip_threshold : re-map the cell when ``|a1.a2| > flip_threshold |a_short|^2``.
@@ -378,10 +384,13 @@ class Simulation:
             self.threads = t
 
     def _with_threads(self, fn, *args):
-        if self.threads is None:
-            return fn(*args)
+        threads = self.threads
+        if threads is None:
+            if self.n >= PARALLEL_MIN_PARTICLES:
+                return fn(*args)
+            threads = 1
         old = numba.get_num_threads()
-        numba.set_num_threads(self.threads)
+        numba.set_num_threads(threads)
         try:
             return fn(*args)
         finally:
