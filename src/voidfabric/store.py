@@ -26,12 +26,13 @@ partial result.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pickle
 import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -125,15 +126,20 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
+@contextlib.contextmanager
+def _atomic_path(path: str | Path) -> Iterator[str]:
+    """Yield a temporary path beside ``path``; on success fsync it and rename it to ``path``.
+
+    Whatever the body writes to the temporary file replaces ``path`` in one step (the folder is
+    fsynced too); on any exception the temporary file is removed and ``path`` is untouched.
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
     os.chmod(tmp, _FILE_MODE)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
+        yield tmp
+        with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
@@ -143,6 +149,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             pass
         raise
     _fsync_dir(path.parent)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
+    with _atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
 
 
 def _json_default(obj: Any) -> Any:
@@ -186,11 +198,7 @@ def write_snapshot_h5(path: str | Path, snap: Snapshot, attrs: dict[str, Any] | 
     """Write one snapshot to its own HDF5 file, atomically (arrays SI; metadata as JSON)."""
     import h5py
 
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, _FILE_MODE)
-    try:
+    with _atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             for name in _SNAP_ARRAYS:
                 v = getattr(snap, name)
@@ -204,16 +212,6 @@ def write_snapshot_h5(path: str | Path, snap: Snapshot, attrs: dict[str, Any] | 
             f.attrs["source"] = snap.source
             for k, v in (attrs or {}).items():
                 f.attrs[k] = v
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    _fsync_dir(path.parent)
 
 
 def read_snapshot_h5(path: str | Path, group: str = "/") -> Snapshot:
@@ -348,25 +346,12 @@ class RunWriter:
         import h5py
 
         path = self.path / "series.h5"
-        fd, tmp = tempfile.mkstemp(prefix=".series.h5.", suffix=".tmp", dir=self.path)
-        os.close(fd)
-        os.chmod(tmp, _FILE_MODE)
-        try:
+        with _atomic_path(path) as tmp:
             with h5py.File(tmp, "w") as f:
                 ds = f.create_dataset("series", data=arr, maxshape=(None,), chunks=(256,))
                 ds.attrs["units"] = "SI"
                 for name, _typ, doc in SERIES_COLUMNS:
                     ds.attrs[f"doc_{name}"] = doc
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-        _fsync_dir(self.path)
         self.n_records = len(arr)
 
     def append_records(self, rows: Sequence[dict[str, Any]] | np.ndarray) -> None:
@@ -393,26 +378,13 @@ class RunWriter:
         import h5py
 
         path = self.path / "snapshots.h5"
-        fd, tmp = tempfile.mkstemp(prefix=".snapshots.h5.", suffix=".tmp", dir=self.path)
-        os.close(fd)
-        os.chmod(tmp, _FILE_MODE)
-        try:
+        with _atomic_path(path) as tmp:
             idx = np.array(self._snap_index, dtype=_INDEX_DTYPE)
             with h5py.File(tmp, "w") as f:
                 f.create_dataset("index", data=idx, maxshape=(None,))
                 g = f.create_group("snapshots")
                 for row in self._snap_index:
                     g[row[0].decode()] = h5py.ExternalLink(row[6].decode(), "/")
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-        _fsync_dir(self.path)
 
     @property
     def n_snapshots(self) -> int:
