@@ -110,7 +110,13 @@ class Reporter:
         parts = [f"{phase:<18}"]
         if "cycle" in info:
             pc = info.get("post_cycle", -1)
-            post = f"{pc}/{info.get('post_cycles', '?')}" if pc is not None and pc >= 0 else "-"
+            k_post = info.get("post_cycles")
+            if isinstance(pc, int) and isinstance(k_post, int) and pc > k_post:
+                # the record that closes the last requested cycle carries the next cycle's
+                # number: once that many cycles are complete, show them as complete
+                pc = k_post
+            post = f"{pc}/{k_post if k_post is not None else '?'}" if pc is not None and pc >= 0 \
+                else "-"
             parts.append(f"cycle {info['cycle']:>3}  post {post:>6}")
             parts.append(f"gamma {100 * info.get('gamma', 0.0):+8.3f} %")
             parts.append(f"sigma'v {info.get('sigma_yy', math.nan) / 1e3:8.3f} kPa")
