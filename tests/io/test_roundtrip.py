@@ -38,7 +38,7 @@ def _assert_same(a: Snapshot, b: Snapshot, fields=FIELDS) -> None:
     assert a.thickness == b.thickness
 
 
-@pytest.mark.parametrize("name", ["s.json", "s.npz"])
+@pytest.mark.parametrize("name", ["s.json", "s.npz", "s.h5", "s.hdf5"])
 def test_roundtrip_full(tmp_path, name):
     snap = _full_snapshot()
     write_snapshot(snap, tmp_path / name)
@@ -86,7 +86,7 @@ def test_explicit_format_and_write_errors(tmp_path):
     tilt=st.floats(-3.0, 3.0),
     scale=st.floats(1e-6, 1e3),
     seed=st.integers(0, 2**32 - 1),
-    fmt=st.sampled_from(["json", "npz", "txt"]),
+    fmt=st.sampled_from(["json", "npz", "txt", "h5"]),
 )
 def test_roundtrip_property(tmp_path, n, tilt, scale, seed, fmt):
     rng = np.random.default_rng(seed)
@@ -96,3 +96,34 @@ def test_roundtrip_property(tmp_path, n, tilt, scale, seed, fmt):
     path = tmp_path / f"p.{fmt}"
     write_snapshot(snap, path)
     _assert_same(snap, read_snapshot(path), ("cell", "positions", "radii"))
+
+
+def test_hdf5_sniffed_without_extension_and_cell_override(tmp_path):
+    snap = _full_snapshot()
+    write_snapshot(snap, tmp_path / "s.h5")
+    (tmp_path / "s.h5").rename(tmp_path / "snapshot.bin")
+    back = read_snapshot(tmp_path / "snapshot.bin")
+    _assert_same(snap, back)
+    big = np.array([[4e-3, 0.0], [0.0, 4e-3]])
+    moved = read_snapshot(tmp_path / "snapshot.bin", format="hdf5", cell=big)
+    np.testing.assert_array_equal(moved.cell, big)
+    np.testing.assert_array_equal(moved.radii, snap.radii)
+
+
+def test_run_store_snapshot_reads_as_hdf5(tmp_path):
+    from voidfabric.store import write_snapshot_h5
+
+    snap = _full_snapshot()
+    write_snapshot_h5(tmp_path / "snap_00000.h5", snap, {"step": 7})
+    _assert_same(snap, read_snapshot(tmp_path / "snap_00000.h5"))
+
+
+def test_truncated_hdf5_is_one_line_error(tmp_path):
+    snap = _full_snapshot()
+    write_snapshot(snap, tmp_path / "s.h5")
+    data = (tmp_path / "s.h5").read_bytes()
+    (tmp_path / "cut.h5").write_bytes(data[: len(data) // 3])
+    with pytest.raises(DataError, match=r"cut\.h5: corrupt or truncated") as info:
+        read_snapshot(tmp_path / "cut.h5")
+    assert "\n" not in str(info.value)
+    assert str(info.value).count("cut.h5") == 1

@@ -21,7 +21,8 @@ from ..errors import ConfigError, DataError
 
 METHODS = ("fast", "qhull")
 
-_FORMAT_HELP = "Input format: json, text, npz, lammps or yade (default: from the file)."
+_FORMAT_HELP = ("Input format: json, text, npz, lammps, yade or hdf5 (a run's snapshot files; "
+                "default: from the file).")
 _CELL_HELP = ("Cell matrix H row by row, in m (columns of H are the lattice vectors); "
               "replaces the file's cell; needed for Yade exports without a cell header.")
 

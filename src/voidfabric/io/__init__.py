@@ -12,12 +12,14 @@ text      .txt .dat .csv              :mod:`voidfabric.io.text`              yes
 npz       .npz                        :mod:`voidfabric.io.npz`               yes
 lammps    .dump .lammpstrj            :mod:`voidfabric.io.lammps`            no
 yade      (sniffed from .txt etc.)    :mod:`voidfabric.io.yade`              no
+hdf5      .h5 .hdf5                   :mod:`voidfabric.io.hdf5`              yes
 ========  ==========================  =====================================  =======
 
 With ``format=None`` the format comes from the extension, and for ``.txt``/``.dat``/``.csv``
-or unknown extensions from the content: a zip archive is npz, a leading ``{`` json, a first
-line ``ITEM: TIMESTEP`` lammps; a table with Yade's ``#format x_y_z_r`` or ``# hSize`` header,
-or whose first data row has 4 or more values without a ``# columns`` line, is yade; any other
+or unknown extensions from the content: an HDF5 signature is hdf5, a zip archive npz, a
+leading ``{`` json, a first line ``ITEM: TIMESTEP`` lammps; a table with Yade's
+``#format x_y_z_r`` or ``# hSize`` header, or whose first data row has 4 or more values without
+a ``# columns`` line, is yade; any other
 table is text. Every reader error is a :class:`voidfabric.errors.DataError` naming the file
 and, for text formats, the line. ParaView export: :func:`voidfabric.io.vtk.write_vtk`.
 """
@@ -31,6 +33,7 @@ from typing import Any
 from ..errors import DataError
 from ..snapshot import Snapshot
 from ._common import PathLike, check_file
+from .hdf5 import HDF5_SIGNATURE, read_hdf5, write_hdf5
 from .jsonfmt import read_json, write_json
 from .lammps import iter_lammps, read_lammps
 from .npz import read_npz, write_npz
@@ -40,16 +43,17 @@ from .yade import read_yade
 __all__ = ["FORMATS", "WRITABLE", "detect_format", "iter_snapshots", "read_snapshot",
            "write_snapshot"]
 
-FORMATS: tuple[str, ...] = ("json", "text", "npz", "lammps", "yade")
-WRITABLE: tuple[str, ...] = ("json", "text", "npz")
+FORMATS: tuple[str, ...] = ("json", "text", "npz", "lammps", "yade", "hdf5")
+WRITABLE: tuple[str, ...] = ("json", "text", "npz", "hdf5")
 
 _ALIASES = {"json": "json", "text": "text", "txt": "text", "dat": "text", "csv": "text",
             "npz": "npz", "lammps": "lammps", "dump": "lammps", "lammpstrj": "lammps",
-            "yade": "yade"}
-_EXT = {".json": "json", ".npz": "npz", ".dump": "lammps", ".lammpstrj": "lammps"}
+            "yade": "yade", "hdf5": "hdf5", "h5": "hdf5"}
+_EXT = {".json": "json", ".npz": "npz", ".dump": "lammps", ".lammpstrj": "lammps",
+        ".h5": "hdf5", ".hdf5": "hdf5"}
 _TEXT_EXT = (".txt", ".dat", ".csv", ".tsv", ".text", ".xyzr")
 _READERS = {"json": read_json, "text": read_text, "npz": read_npz, "lammps": read_lammps,
-            "yade": read_yade}
+            "yade": read_yade, "hdf5": read_hdf5}
 
 
 def _normalise(format: str, path: PathLike) -> str:
@@ -66,6 +70,8 @@ def _sniff(path: PathLike) -> str | None:
         head = fh.read(65536)
     if head.startswith(b"PK\x03\x04"):
         return "npz"
+    if head.startswith(HDF5_SIGNATURE):
+        return "hdf5"
     try:
         text = head.decode("utf-8", errors="strict")
     except UnicodeDecodeError:
@@ -166,14 +172,15 @@ def iter_snapshots(path: PathLike, format: str | None = None, cell: Any = None,
 
 
 def write_snapshot(snapshot: Snapshot, path: PathLike, format: str | None = None) -> None:
-    """Write ``snapshot`` to ``path`` as json, text or npz (from the extension if None).
+    """Write ``snapshot`` to ``path`` as json, text, npz or hdf5 (from the extension if None).
 
     Floats are stored exactly: reading the file back gives equal arrays. The text format
     keeps particles (and velocities) only, not contacts.
     """
     if format is None:
         ext = Path(path).suffix.lower()
-        fmt = {".json": "json", ".npz": "npz"}.get(ext, "text" if ext in _TEXT_EXT else None)
+        fmt = {".json": "json", ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5"}.get(
+            ext, "text" if ext in _TEXT_EXT else None)
         if fmt is None:
             raise DataError(f"{path}: cannot tell the format to write from the extension "
                             f"{ext or '(none)'!r}; pass format=, one of: {', '.join(WRITABLE)}")
@@ -184,7 +191,7 @@ def write_snapshot(snapshot: Snapshot, path: PathLike, format: str | None = None
                         f"{', '.join(WRITABLE)}")
     if not isinstance(snapshot, Snapshot):
         raise TypeError(f"write_snapshot needs a Snapshot, got {type(snapshot).__name__}")
-    writer = {"json": write_json, "text": write_text, "npz": write_npz}[fmt]
+    writer = {"json": write_json, "text": write_text, "npz": write_npz, "hdf5": write_hdf5}[fmt]
     try:
         writer(snapshot, path)
     except OSError as exc:
