@@ -43,6 +43,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import DataError
+from ._json import plain as _jsonable
 
 __all__ = [
     "LIQUEFACTION_THRESHOLD",
@@ -236,21 +237,6 @@ class Events:
             out.append({"kind": "jamming", **asdict(j)})
         out.sort(key=lambda d: (d["t"], 0 if d["kind"] != "jamming" else 1))
         return [_jsonable(d) for d in out]
-
-
-def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, (np.floating, float)):
-            v = float(v)
-            out[k] = None if not math.isfinite(v) else v
-        elif isinstance(v, (np.integer,)):
-            out[k] = int(v)
-        elif isinstance(v, np.bool_):
-            out[k] = bool(v)
-        else:
-            out[k] = v
-    return out
 
 
 def _col(series: pd.DataFrame, name: str, default: float = math.nan) -> np.ndarray:

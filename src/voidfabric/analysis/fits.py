@@ -25,6 +25,8 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
+from ._json import plain as _clean
+
 __all__ = [
     "Classification",
     "FlowStrainFit",
@@ -38,20 +40,6 @@ __all__ = [
     "gamma_fit_of",
     "orientation_histogram",
 ]
-
-
-def _clean(d: dict[str, Any]) -> dict[str, Any]:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, (float, np.floating)):
-            out[k] = None if not math.isfinite(float(v)) else float(v)
-        elif isinstance(v, np.integer):
-            out[k] = int(v)
-        elif isinstance(v, dict):
-            out[k] = _clean(v)
-        else:
-            out[k] = v
-    return out
 
 
 @dataclass(frozen=True)

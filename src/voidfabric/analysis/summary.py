@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ._json import plain as _nan_none
 from .events import Events, continuous_cycles, detect_events
 from .fits import (
     Classification,
@@ -236,21 +237,6 @@ class RunAnalysis:
             "flow_slope_pos": lin[1].params.get("c1") if 1 in lin else math.nan,
             "flow_slope_neg": lin[-1].params.get("c1") if -1 in lin else math.nan,
         }
-
-
-def _nan_none(d: dict[str, Any]) -> dict[str, Any]:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, (float, np.floating)):
-            v = float(v)
-            out[k] = v if math.isfinite(v) else None
-        elif isinstance(v, np.integer):
-            out[k] = int(v)
-        elif isinstance(v, np.bool_):
-            out[k] = bool(v)
-        else:
-            out[k] = v
-    return out
 
 
 def _snapshot_Z(series: pd.DataFrame, ref: Any, offset: int = 0) -> tuple[int, float]:

@@ -37,7 +37,7 @@ from .hdf5 import HDF5_SIGNATURE, read_hdf5, write_hdf5
 from .jsonfmt import read_json, write_json
 from .lammps import iter_lammps, read_lammps
 from .npz import read_npz, write_npz
-from .text import read_text, split_row, write_text
+from .text import _is_number, read_text, split_row, write_text
 from .yade import read_yade
 
 __all__ = ["FORMATS", "WRITABLE", "detect_format", "iter_snapshots", "read_snapshot",
@@ -100,14 +100,6 @@ def _sniff(path: PathLike) -> str | None:
             return "yade"
         return "text"
     return "text" if any(ln.startswith("#") for ln in lines) else None
-
-
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
 
 
 def detect_format(path: PathLike, format: str | None = None) -> str:
