@@ -36,9 +36,9 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 from numba import njit  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
+from voidfabric.fabric.lattice import cell_widths, reduce_basis  # noqa: E402
 
 from voidfabric.fabric import describe_tessellation, tessellate  # noqa: E402
-from voidfabric.fabric.lattice import cell_widths, reduce_basis  # noqa: E402
 from voidfabric.fabric.tessellation import lifted_ghosts  # noqa: E402
 
 RMIN, RMAX, PHI = 0.15e-3, 0.45e-3, 0.80

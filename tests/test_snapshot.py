@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from voidfabric import DataError, Snapshot
-from voidfabric.snapshot import wrap_positions
+from voidfabric.cell import wrap
 
 H = np.array([[1.0, 0.3], [0.0, 1.0]])
 
@@ -22,8 +22,8 @@ def test_wraps_positions_into_cell():
 def test_wrap_is_idempotent():
     rng = np.random.default_rng(1)
     pos = rng.uniform(-3, 3, (50, 2))
-    once = wrap_positions(pos, H)
-    assert np.allclose(wrap_positions(once, H), once, atol=1e-14)
+    once = wrap(pos, H)[0]
+    assert np.allclose(wrap(once, H)[0], once, atol=1e-14)
 
 
 def test_void_ratio():

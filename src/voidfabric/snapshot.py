@@ -22,22 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from . import cell as cell_geometry
 from .errors import DataError
 
-__all__ = ["Snapshot", "wrap_positions"]
-
-
-def wrap_positions(positions: np.ndarray, cell: np.ndarray) -> np.ndarray:
-    """Return ``positions`` (N, 2) mapped into the cell spanned by ``cell``.
-
-    Fractional coordinates end in [0, 1); the result is a new array (m).
-    """
-    h = np.asarray(cell, dtype=float)
-    x = np.asarray(positions, dtype=float)
-    s = np.linalg.solve(h, x.T).T
-    s -= np.floor(s)
-    s[s >= 1.0] = 0.0  # floor of a value just below an integer can round up
-    return s @ h.T
+__all__ = ["Snapshot"]
 
 
 def _as_array(name: str, value: Any, shape: tuple, source: str, dtype: type = float) -> np.ndarray:
@@ -76,10 +64,11 @@ class Snapshot:
     def __post_init__(self) -> None:
         src = self.source
         self.cell = _as_array("cell", self.cell, (2, 2), src)
+        try:
+            cell_geometry.checked_cell(self.cell)
+        except DataError as exc:
+            raise DataError(f"{src}: {exc}") from None
         det = float(np.linalg.det(self.cell))
-        scale = float(np.abs(self.cell).max()) if self.cell.size else 0.0
-        if scale == 0.0 or abs(det) <= 1e-12 * scale * scale:
-            raise DataError(f"{src}: cell matrix {self.cell.tolist()} is singular")
         if det < 0:
             raise DataError(
                 f"{src}: cell matrix {self.cell.tolist()} is left-handed (det H = {det:.6g} < 0);"
@@ -118,7 +107,7 @@ class Snapshot:
             if not np.isfinite(self.thickness) or self.thickness <= 0:
                 raise DataError(f"{src}: thickness {self.thickness!r} must be > 0")
         if self.wrap:
-            self.positions = wrap_positions(self.positions, self.cell)
+            self.positions = cell_geometry.wrap(self.positions, self.cell)[0]
 
     @property
     def n(self) -> int:
@@ -128,18 +117,17 @@ class Snapshot:
     @property
     def area(self) -> float:
         """Cell area det H (m^2)."""
-        return float(np.linalg.det(self.cell))
+        return cell_geometry.area(self.cell)
 
     @property
     def solid_area(self) -> float:
         """Total disk area (m^2)."""
-        return float(np.pi * np.sum(self.radii**2))
+        return cell_geometry.solid_area(self.radii)
 
     @property
     def void_ratio(self) -> float:
-        """2D void ratio e = (cell area - disk area) / disk area."""
-        s = self.solid_area
-        return (self.area - s) / s
+        """2D void ratio e = (cell area - disk area) / disk area (-)."""
+        return cell_geometry.void_ratio(self.cell, self.radii)
 
     def copy(self, **changes: Any) -> Snapshot:
         """Return a deep copy, optionally with fields replaced."""

@@ -7,9 +7,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from voidfabric.cell import wrap
 from voidfabric.dem import Material, Simulation
 from voidfabric.dem.neighbors import brute_force_pairs, build_pairs, reduce_basis
-from voidfabric.snapshot import wrap_positions
 
 from .conftest import load_dense200
 
@@ -35,12 +35,12 @@ def test_cell_lists_equal_brute_force_at_random_shear(shear, stretch, skin, seed
     s = np.linalg.solve(base.cell, base.positions.T).T
     x = s @ h.T + rng.normal(scale=1e-5, size=s.shape)
     # reference: brute force in the sheared basis as it is
-    x_w = wrap_positions(x, h)
+    x_w = wrap(x, h)[0]
     ref = _keyset(*brute_force_pairs(x_w, base.radii, h, skin))
     # cell lists work in the reduced basis: compare as physical pairs (labels re-expressed)
     m = reduce_basis(h)
     hr = h @ m
-    xr = wrap_positions(x_w, hr)
+    xr = wrap(x_w, hr)[0]
     got_r = build_pairs(xr, base.radii, hr, skin)
     # convert the reduced-basis labels back to h and to the x_w positions
     a = np.rint(np.linalg.solve(hr, (xr - x_w).T).T).astype(np.int64)  # xr = x_w + hr a
@@ -71,7 +71,7 @@ def test_running_simulation_never_misses_a_contact_through_flips():
     for _ in range(14):
         sim.run(20_000)  # +0.12 shear strain per chunk
         hr = sim.H_reduced
-        x = wrap_positions(sim._x, hr)
+        x = wrap(sim._x, hr)[0]
         a = np.rint(np.linalg.solve(hr, (x - sim._x).T).T).astype(np.int64)
         ref = _contacts_brute(x, sim._rad, hr)
         # the engine's contacts, expressed at the wrapped positions

@@ -16,7 +16,7 @@ def sheared_cell(side: float, gamma: float) -> np.ndarray:
 def min_image(d: np.ndarray, cell: np.ndarray) -> np.ndarray:
     """Shortest periodic image of displacement vectors d (..., 2), brute force over +-3 cells
     of the reduced basis (enough for the cells used here)."""
-    from voidfabric.fabric.lattice import reduce_basis
+    from voidfabric.cell import reduce_basis
 
     hr, _ = reduce_basis(cell)
     s = np.linalg.solve(hr, d.reshape(-1, 2).T).T

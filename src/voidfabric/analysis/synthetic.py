@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..snapshot import Snapshot, wrap_positions
+from ..cell import wrap
+from ..snapshot import Snapshot
 
 __all__ = [
     "SyntheticRun",
@@ -222,7 +223,7 @@ def synthetic_snapshot(side: int = 12, *, z_target: float = 4.0, seed: int = 0,
     L, Hh = nx * a, ny * a * math.sqrt(3) / 2
     cell = np.array([[L, gamma * Hh], [0.0, Hh]])
     pos[:, 0] += gamma * pos[:, 1]
-    pos = wrap_positions(pos, cell)
+    pos = wrap(pos, cell)[0]
     s_frac = np.linalg.solve(cell, pos.T).T
     n = len(radii)
     pairs, shifts, forces = [], [], []

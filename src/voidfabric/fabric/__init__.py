@@ -11,6 +11,7 @@ r = r_theta(t, i, theta)                    # R_c(theta) / R_p of particle i
 
 from __future__ import annotations
 
+from ..cell import reduce_basis
 from .descriptors import (
     Description,
     GammaFit,
@@ -19,7 +20,6 @@ from .descriptors import (
     describe_tessellation,
     r_theta,
 )
-from .lattice import reduce_basis
 from .tessellation import Tessellation, tessellate
 
 __all__ = [

@@ -10,7 +10,7 @@ images included} (METHOD.md section 3). Two independent routes:
   (x, y, x^2 + y^2 - R^2), particles and enough periodic ghost images, lower hull = regular
   triangulation; each cell is the fan of power centres around its particle. Cost O(N log N).
 
-Both reduce the lattice basis first (:func:`voidfabric.fabric.lattice.reduce_basis`), so any
+Both reduce the lattice basis first (:func:`voidfabric.cell.reduce_basis`), so any
 equivalent cell H U gives the same cells, and merge consecutive vertices closer than RTOL (1e-10)
 times the polygon's largest vertex distance (co-circular points of perfect lattices give no
 duplicate vertices or zero-length edges). The fast route processes the particles in cell-list
@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..cell import cell_widths, reduce_basis, wrap_fractional
 from ..errors import DataError
 from ..snapshot import Snapshot
 from . import _kernels as K
-from .lattice import cell_widths, reduce_basis
 
 __all__ = ["Tessellation", "tessellate", "as_snapshot"]
 
@@ -151,11 +151,8 @@ def _outside_error(source: str, i: int, j: int, x, r) -> DataError:
 def _reduced_frame(x: np.ndarray, h: np.ndarray):
     """Reduced cell, U, positions wrapped into it and their integer offsets k (x' = x - Hr k)."""
     hr, u = reduce_basis(h)
-    s = np.linalg.solve(hr, x.T).T
-    k = np.floor(s)
-    s = s - k
-    s[s >= 1.0] = 0.0  # a value just below an integer can round up
-    return hr, u, s, s @ hr.T, k.astype(np.int64)
+    s, k = wrap_fractional(x, hr)
+    return hr, u, s, s @ hr.T, k
 
 
 # ----------------------------------------------------------------------------- fast route
