@@ -197,3 +197,25 @@ def test_sweep_cli_bad_cases_is_one_line(capsys):
     assert main(["sweep", "--cases", "Dr99:0.2", "--out", "unused"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown sample" in err[-1]
+
+
+def test_thread_policy_never_oversubscribes():
+    from voidfabric.sweep import thread_policy
+
+    assert thread_policy(2, cores=2) == 1
+    assert thread_policy(1, cores=2) == 2
+    assert thread_policy(3, cores=2) == 1
+    assert thread_policy(4, cores=16) == 4
+    for w in range(1, 9):
+        for cores in range(1, 9):
+            t = thread_policy(w, cores)
+            assert t >= 1 and (w * t <= cores or t == 1)
+
+
+def test_one_case_table():
+    import voidfabric.sweep as sw
+    from voidfabric.config import CASES
+
+    assert not hasattr(sw, "TABLE1") and not hasattr(sw, "remove_case")
+    assert [(c.sample, c.csr) for c in default_cases()] == [
+        (s, c) for s, csrs in CASES.items() for c in csrs]

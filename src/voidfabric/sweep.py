@@ -15,7 +15,9 @@ result = run_sweep(default_cases(seeds=1), "runs/sweep", workers=2, overrides={"
 * The cases run on a :class:`distributed.LocalCluster` of worker processes with one thread each
   (``workers``; default min(cases, CPU cores)), or on an existing cluster (``scheduler``
   address). Run folders must then be on a file system that the workers and this process share.
-  Each case runs its engine with one numba thread unless ``overrides`` say otherwise.
+  On a local cluster of W workers each case's engine gets max(1, cores // W) numba threads
+  (:func:`thread_policy`: never more threads than cores), on an existing cluster one,
+  unless ``overrides["threads"]`` says otherwise; the results do not depend on it.
 * Before the cases, e_max / e_min are computed once per cloud (seed) and each sample's density
   search once per sample and seed (the preparation cache of :mod:`voidfabric.protocols`), so
   the three CSRs of a sample do not repeat the same preparation in parallel.
@@ -33,7 +35,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import time
 import traceback
 import uuid
@@ -42,6 +43,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .config import CASES
 from .errors import ConfigError
 
 __all__ = [
@@ -51,14 +53,8 @@ __all__ = [
     "parse_cases",
     "run_case",
     "run_sweep",
+    "thread_policy",
 ]
-
-#: the study's nine loading cases (METHOD.md Table 1): sample -> CSRs
-TABLE1: dict[str, tuple[float, ...]] = {
-    "Dr46": (0.16, 0.18, 0.20),
-    "Dr62": (0.22, 0.25, 0.28),
-    "Dr74": (0.30, 0.35, 0.40),
-}
 
 _DASK_MISSING = ("voidfabric sweep needs dask[distributed], which is not installed: "
                  "pip install 'voidfabric[sweep]'")
@@ -80,7 +76,7 @@ class Case:
 
 def default_cases(seeds: int = 1, first_seed: int = 1) -> list[Case]:
     """The nine cases of Table 1, each with ``seeds`` sample seeds (first_seed, +1, ...)."""
-    return [Case(s, c, first_seed + k) for s, csrs in TABLE1.items() for c in csrs
+    return [Case(s, c, first_seed + k) for s, csrs in CASES.items() for c in csrs
             for k in range(seeds)]
 
 
@@ -101,14 +97,14 @@ def parse_cases(spec: str | Sequence[str] | None, seeds: int = 1, first_seed: in
     pairs: list[tuple[str, float]] = []
     for it in items:
         if it.lower() == "all":
-            pairs += [(s, c) for s, csrs in TABLE1.items() for c in csrs]
+            pairs += [(s, c) for s, csrs in CASES.items() for c in csrs]
             continue
         sample, _, csr = it.partition(":")
-        if sample not in TABLE1:
+        if sample not in CASES:
             raise ConfigError(f"--cases: {it!r}: unknown sample {sample!r}; choose one of "
-                              f"{', '.join(TABLE1)} (as Dr62 or Dr62:0.25)")
+                              f"{', '.join(CASES)} (as Dr62 or Dr62:0.25)")
         if not csr:
-            pairs += [(sample, c) for c in TABLE1[sample]]
+            pairs += [(sample, c) for c in CASES[sample]]
             continue
         try:
             value = float(csr)
@@ -167,6 +163,18 @@ def _publisher(queue_name: str | None, case: str, period: float = 1.0
             pass
 
     return send
+
+
+def thread_policy(workers: int, cores: int | None = None) -> int:
+    """Engine threads per run when ``workers`` runs share ``cores`` CPU cores (default: the
+    cores this process may use): max(1, cores // workers), so that a sweep never asks for
+    more threads than there are cores."""
+    if cores is None:
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            cores = os.cpu_count() or 1
+    return max(1, int(cores) // max(1, int(workers)))
 
 
 def case_config(case: Case, overrides: dict[str, Any] | None = None) -> Any:
@@ -312,7 +320,9 @@ class _Display:
     COLS = ("case", "state", "phase", "cycle", "post", "gamma (%)", "sigma'_v (kPa)",
             "tau (kPa)", "Z", "time (s)")
 
-    def __init__(self, cases: Sequence[Case], show: bool) -> None:
+    def __init__(self, cases: Sequence[Case], show: bool, title: str = "voidfabric sweep"
+                 ) -> None:
+        self.title = title
         self.rows: dict[str, dict[str, Any]] = {c.name: {"state": "queued"} for c in cases}
         self.t0 = time.monotonic()
         self.live = None
@@ -325,7 +335,7 @@ class _Display:
     def table(self) -> Any:
         from rich.table import Table
 
-        t = Table(title=f"voidfabric sweep — {time.monotonic() - self.t0:.0f} s",
+        t = Table(title=f"{self.title} — {time.monotonic() - self.t0:.0f} s",
                   title_justify="left")
         for c in self.COLS:
             t.add_column(c, justify="left" if c in ("case", "state", "phase") else "right")
@@ -371,6 +381,7 @@ def run_sweep(
     on_result: Callable[[dict[str, Any]], None] | None = None,
     prepare: bool | None = None,
     connect_timeout: float = 20.0,
+    title: str = "voidfabric sweep",
 ) -> SweepResult:
     """Run ``cases`` into ``out`` on Dask (see the module docstring); return a SweepResult.
 
@@ -378,7 +389,7 @@ def run_sweep(
     ``prepare`` (default: True with the default ``case_fn``) first fills the preparation cache
     once per cloud (e_max / e_min) and once per sample (the density search), so that the CSRs
     of a sample do not repeat that work in parallel; the cases then depend on it.
-    ``connect_timeout`` (s) bounds the connection to ``scheduler``.
+    ``connect_timeout`` (s) bounds the connection to ``scheduler``; ``title`` heads the table.
     ``on_result`` is called with each case's result as it completes. KeyboardInterrupt cancels
     the running cases (their folders keep their last checkpoint, so the next sweep resumes
     them), writes ``sweep.json`` and is raised again.
@@ -404,6 +415,9 @@ def run_sweep(
                                            dashboard_address=None, silence_logs=40)
         client = distributed.Client(cluster)
     n_workers = len(client.scheduler_info().get("workers", {}))
+    overrides = dict(overrides or {})
+    if overrides.get("threads") is None:  # results do not depend on it (engine contract)
+        overrides["threads"] = thread_policy(n_workers) if cluster is not None else 1
     worker_pids: list[int] = []
     if cluster is not None:  # ours: known now, killed at once on an interruption
         try:
@@ -412,7 +426,7 @@ def run_sweep(
             worker_pids = []
     qname = f"voidfabric-sweep-{uuid.uuid4().hex[:8]}"
     queue = distributed.Queue(qname, client=client)
-    display = _Display(cases, progress)
+    display = _Display(cases, progress, title)
     results: dict[str, dict[str, Any]] = {}
     interrupted = False
     futs: dict[Any, Case] = {}
@@ -533,8 +547,3 @@ def _compare(res: SweepResult, cases: Sequence[Case], formats: tuple[str, ...]) 
         res.comparison = res.out / "comparison"
     except Exception as exc:  # the sweep's results stand without the comparison
         res.comparison_error = f"{type(exc).__name__}: {exc}"[:300]
-
-
-def remove_case(out: str | Path, case: Case) -> None:
-    """Delete one case folder (to re-run it from scratch)."""
-    shutil.rmtree(Path(out) / case.name, ignore_errors=True)

@@ -1,0 +1,624 @@
+"""Statistics across the cases of a study (METHOD.md Table 1): pure functions on tables.
+
+A study is many runs, one per case (sample, CSR) and sample seed. :func:`case_tables` turns one
+run's :class:`~voidfabric.analysis.summary.RunAnalysis` into five small tables (pandas
+DataFrames, SI units, strains as fractions); :func:`concat_tables` stacks them over runs. Every
+other function here takes those tables and returns tables or small result objects, so the
+statistics are testable without any run:
+
+* ``cases`` -- one row per run: ``case`` (``Dr62:0.25``), ``sample``, ``dr`` (fraction),
+  ``csr``, ``seed``, ``liquefied``, ``N_L`` (continuous cycles to initial liquefaction; NaN if
+  not liquefied), ``N_reached`` (cycles completed), ``cycle_limit`` (``test.max_cycles``),
+  ``E_d_liq``, ``A_d_liq``, ``Z_cons`` (at the end of consolidation), ``Z_liq``,
+  ``gamma_0_max``, the run's own HSL ``E_0``, ``k``, ``E_0_se``, ``k_se``, ``hsl_n``, ``hsl_r2``;
+* ``jamming`` -- the jamming points: ``abs_A_d``, ``E_d``;
+* ``flow`` -- the post-liquefaction half cycles: ``A_d_at_unloading`` (signed), ``gamma_0``;
+* ``trajectory`` -- E_d and A_d against ``N_post`` = N - N_L (thinned);
+* ``stages`` -- the gamma shape ``a`` and scale ``b`` of e_d / E_d at the stages of :data:`STAGES`.
+
+Spread over seeds is a mean with a two-sided t interval (:func:`t_interval`; 95 % by default):
+mean +- t_{0.975, n-1} s / sqrt(n); one seed gives the value with no interval.
+
+Cross-case findings:
+
+* :func:`resistance_curve` / :func:`fit_resistance` -- CSR against N_L per density; a case that
+  did not liquefy within its cycle limit is kept as censored (N_L > N_reached), never dropped;
+  the fit CSR = A N_L^(-b) (least squares in log-log over the liquefied cases) and the CSR that
+  liquefies in 15 cycles;
+* :func:`hsl_uniqueness` -- separate HSLs per CSR against one pooled line: the extra-sum-of-
+  squares F-test F = [(RSS_pooled - RSS_sep) / (2g - 2)] / [RSS_sep / (n - 2g)] with g groups and
+  n points, p = P(F_{2g-2, n-2g} > F); a large p means one line serves every CSR;
+* :func:`density_lines` -- the pooled HSL per density, and E_0 against Dr;
+* :func:`flow_strain_fits` / :func:`largest_flow_strains` -- gamma_0 against |A_d| at unloading
+  per density and sign of A_d (all CSRs together), and the largest gamma_0 per case and density;
+* :func:`case_spread`, :func:`stage_spread` -- per case means and intervals over seeds;
+* :func:`validate_reference` / :func:`compare_reference` -- published values side by side with
+  the measured ones and their ratio.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from ..errors import ConfigError
+from ._json import plain
+from .fits import HSLFit, fit_flow_strain, fit_hsl
+
+__all__ = [
+    "CASE_QUANTITIES",
+    "SAMPLE_QUANTITIES",
+    "STAGES",
+    "Interval",
+    "Resistance",
+    "Uniqueness",
+    "case_key",
+    "case_spread",
+    "case_tables",
+    "compare_reference",
+    "concat_tables",
+    "density_lines",
+    "fit_resistance",
+    "flow_strain_fits",
+    "hsl_uniqueness",
+    "largest_flow_strains",
+    "measured_values",
+    "resistance_curve",
+    "stage_key",
+    "stage_spread",
+    "t_interval",
+    "validate_reference",
+]
+
+#: the fabric stages of a run, in time order: key -> label
+STAGES: dict[str, str] = {
+    "start": "start of shearing",
+    "before": "before initial liquefaction",
+    "liquefaction": "at initial liquefaction",
+    "jammed": "post-liquefaction, jammed",
+    "flowing": "post-liquefaction, flowing",
+}
+
+#: the per-case numbers a reference file may state (with their meaning and unit)
+CASE_QUANTITIES: dict[str, str] = {
+    "N_L": "cycles to initial liquefaction (-)",
+    "E_d_liq": "E_d at initial liquefaction (-)",
+    "A_d_liq": "A_d at initial liquefaction (-)",
+    "Z_cons": "Z at the end of consolidation (-)",
+    "Z_liq": "Z at initial liquefaction (-)",
+    "E_0": "HSL intercept E_0 of the case (-)",
+    "k": "HSL slope k of the case (-)",
+    "gamma_0_max": "largest flow strain gamma_0 (fraction)",
+    **{f"{p}_{s}": f"gamma {'shape a' if p == 'a' else 'scale b'} of e_d/E_d, {lab} (-)"
+       for s, lab in STAGES.items() for p in ("a", "b")},
+}
+
+#: the per-density numbers a reference file may state
+SAMPLE_QUANTITIES: dict[str, str] = {
+    "E_0": "pooled HSL intercept E_0 of the density (-)",
+    "k": "pooled HSL slope k of the density (-)",
+    "gamma_0_max": "largest flow strain gamma_0 of the density (fraction)",
+    "CSR_15": "CSR that liquefies in 15 cycles (-)",
+}
+
+_KEYS = ["case", "sample", "dr", "csr", "seed"]
+
+
+def case_key(sample: str, csr: float) -> str:
+    """The case's name in tables and reference files, as ``--cases`` writes it: ``Dr62:0.25``."""
+    return f"{sample}:{float(csr):g}"
+
+
+def stage_key(label: str) -> str | None:
+    """The :data:`STAGES` key of a stage label of :func:`analysis.summary.analyze` (None if the
+    label is not one of them, e.g. 'last snapshot')."""
+    s = label.lower()
+    if s.startswith("start"):
+        return "start"
+    if s.startswith("before"):
+        return "before"
+    if s.startswith("initial liquefaction") or s.startswith("at initial"):
+        return "liquefaction"
+    if "jammed" in s:
+        return "jammed"
+    if "flow" in s:
+        return "flowing"
+    return None
+
+
+def _cfg(config: dict[str, Any], *keys: str, default: Any = None) -> Any:
+    cur: Any = config
+    for k in keys:
+        if not isinstance(cur, dict) or k not in cur:
+            return default
+        cur = cur[k]
+    return cur
+
+
+def _num(v: Any) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return math.nan
+    return f
+
+
+# ------------------------------------------------------------------------------------------
+# one run -> tables
+# ------------------------------------------------------------------------------------------
+def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: float = math.nan,
+                max_points: int = 600) -> dict[str, pd.DataFrame]:
+    """The five study tables (module docstring) of one run's RunAnalysis.
+
+    ``consolidation_Z``: Z at the end of consolidation when known from the preparation record;
+    else the first record's Z (the consolidated state :func:`analyze` keeps before shearing).
+    ``max_points`` thins the trajectory table (every k-th record, the liquefaction record kept).
+    """
+    a = analysis
+    cfg = a.config or {}
+    sample = str(_cfg(cfg, "sample", "name", default=a.sample))
+    dr = _num(_cfg(cfg, "sample", "target_dr", default=math.nan))
+    csr = _num(_cfg(cfg, "test", "csr", default=math.nan))
+    seed = int(_cfg(cfg, "sample", "seed", default=0) or 0)
+    key = {"case": case_key(sample, csr), "sample": sample, "dr": dr, "csr": csr, "seed": seed}
+    s = a.series
+    ev = a.events
+    liq = ev.liquefaction
+    z = s["Z"].to_numpy(dtype=float) if "Z" in s.columns and len(s) else np.empty(0)
+    z_cons = _num(consolidation_Z) if consolidation_Z is not None else (
+        float(z[0]) if z.size else math.nan)
+    n_col = s["N"].to_numpy(dtype=float) if "N" in s.columns and len(s) else np.empty(0)
+    n_reached = float(np.nanmax(n_col)) if n_col.size and np.isfinite(n_col).any() else 0.0
+    hc = ev.half_cycles_frame()
+    g0 = hc["gamma_0"].to_numpy(dtype=float) if len(hc) else np.empty(0)
+    g0_fin = g0[np.isfinite(g0)]
+    hsl: HSLFit = a.hsl
+    row = {
+        **key, "run": a.label, "path": a.path, "state": str(a.status.get("state", "?")),
+        "wall_s": _num(wall_s if math.isfinite(_num(wall_s))
+                       else a.status.get("wall_elapsed", math.nan)),
+        "n_particles": _cfg(cfg, "sample", "n_particles"),
+        "liquefied": liq is not None,
+        "N_L": float(n_col[liq.index]) if liq is not None and n_col.size else math.nan,
+        "liq_cycle": liq.cycle if liq is not None else None,
+        "N_reached": n_reached,
+        "cycle_limit": _num(_cfg(cfg, "test", "max_cycles", default=math.nan)),
+        "E_d_liq": liq.E_d if liq is not None else math.nan,
+        "A_d_liq": liq.A_d if liq is not None else math.nan,
+        "Z_cons": z_cons,
+        "Z_liq": liq.Z if liq is not None else math.nan,
+        "gamma_0_max": float(g0_fin.max()) if g0_fin.size else math.nan,
+        "post_half_cycles": int(len(hc)),
+        "E_0": hsl.E_0, "k": hsl.k, "E_0_se": hsl.E_0_se, "k_se": hsl.k_se,
+        "hsl_n": hsl.n_points, "hsl_r2": hsl.r2,
+        "hsl_accuracy": a.classification.accuracy,
+    }
+    cases = pd.DataFrame([row])
+    jf = ev.jamming_frame()
+    jam = pd.DataFrame({
+        "abs_A_d": np.abs(jf["A_d"].to_numpy(dtype=float)) if len(jf) else np.empty(0),
+        "E_d": jf["E_d"].to_numpy(dtype=float) if len(jf) else np.empty(0)})
+    flow = pd.DataFrame({
+        "A_d_at_unloading": hc["A_d_at_unloading"].to_numpy(dtype=float) if len(hc)
+        else np.empty(0),
+        "gamma_0": g0})
+    flow = flow[np.isfinite(flow["gamma_0"]) & np.isfinite(flow["A_d_at_unloading"])]
+    if liq is not None and len(s):
+        step = max(1, math.ceil(len(s) / max_points))
+        idx = np.union1d(np.arange(0, len(s), step), [liq.index])
+        traj = pd.DataFrame({"N_post": n_col[idx] - n_col[liq.index],
+                             "E_d": s["E_d"].to_numpy(dtype=float)[idx],
+                             "A_d": s["A_d"].to_numpy(dtype=float)[idx]})
+    else:
+        traj = pd.DataFrame({"N_post": [], "E_d": [], "A_d": []})
+    st_rows = []
+    for st in a.stages:
+        k = stage_key(st.label)
+        if k is None:
+            continue
+        st_rows.append({"stage": k, "a": st.gamma_fit.a, "b": st.gamma_fit.b,
+                        "n": st.gamma_fit.n, "Z": st.Z, "N": st.cycles})
+    stages = pd.DataFrame(st_rows, columns=["stage", "a", "b", "n", "Z", "N"])
+    out = {"cases": cases}
+    for name, df in (("jamming", jam), ("flow", flow), ("trajectory", traj), ("stages", stages)):
+        df = df.reset_index(drop=True)
+        for i, (kk, v) in enumerate(key.items()):
+            df.insert(i, kk, v)
+        out[name] = df
+    return out
+
+
+TABLES = ("cases", "jamming", "flow", "trajectory", "stages")
+
+
+def concat_tables(parts: Iterable[dict[str, pd.DataFrame]]) -> dict[str, pd.DataFrame]:
+    """Stack the tables of many runs (each a :func:`case_tables` result)."""
+    parts = list(parts)
+    out = {}
+    for name in TABLES:
+        frames = [p[name] for p in parts if name in p and len(p[name])]
+        out[name] = (pd.concat(frames, ignore_index=True) if frames
+                     else pd.DataFrame(columns=_KEYS))
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# spread over seeds
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Interval:
+    """Mean of n values with a two-sided t confidence interval [lo, hi] (NaN bounds if n < 2)."""
+
+    mean: float
+    lo: float
+    hi: float
+    n: int
+    sd: float = math.nan
+    confidence: float = 0.95
+
+    @property
+    def half_width(self) -> float:
+        """(hi - lo) / 2."""
+        return 0.5 * (self.hi - self.lo)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (NaN as None)."""
+        return plain({"mean": self.mean, "lo": self.lo, "hi": self.hi, "n": self.n,
+                      "sd": self.sd, "confidence": self.confidence})
+
+
+def t_interval(values: Any, confidence: float = 0.95) -> Interval:
+    """Mean and t interval of the finite ``values``: mean +- t_{(1+c)/2, n-1} s / sqrt(n)."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return Interval(math.nan, math.nan, math.nan, 0, math.nan, confidence)
+    m = float(x.mean())
+    if n == 1:
+        return Interval(m, math.nan, math.nan, 1, math.nan, confidence)
+    sd = float(x.std(ddof=1))
+    h = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / math.sqrt(n)
+    return Interval(m, m - h, m + h, n, sd, confidence)
+
+
+def _spread(df: pd.DataFrame, by: Sequence[str], columns: Sequence[str],
+            confidence: float) -> pd.DataFrame:
+    """Per group: n_seeds and for each column its mean, lo, hi, n (``col``, ``col_lo`` ...)."""
+    rows = []
+    if not len(df):
+        return pd.DataFrame(columns=[*by, "n_seeds"])
+    for keys, g in df.groupby(list(by), sort=True, dropna=False):
+        keys = keys if isinstance(keys, tuple) else (keys,)
+        r: dict[str, Any] = dict(zip(by, keys, strict=True))
+        r["n_seeds"] = int(g["seed"].nunique()) if "seed" in g else len(g)
+        for c in columns:
+            iv = t_interval(g[c].to_numpy(dtype=float) if c in g else [], confidence)
+            r[c], r[f"{c}_lo"], r[f"{c}_hi"], r[f"{c}_n"] = iv.mean, iv.lo, iv.hi, iv.n
+        rows.append(r)
+    return pd.DataFrame(rows)
+
+
+_CASE_COLS = ("N_L", "E_d_liq", "A_d_liq", "Z_cons", "Z_liq", "gamma_0_max", "E_0", "k",
+              "hsl_n", "wall_s")
+
+
+def case_spread(cases: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
+    """Per case (sample, dr, csr): mean and t interval over its seeds of the per-run numbers
+    (N_L over the liquefied seeds only), ``n_seeds``, ``n_liquefied`` and ``N_reached_max``."""
+    out = _spread(cases, ["case", "sample", "dr", "csr"], _CASE_COLS, confidence)
+    if not len(out):
+        return out
+    g = cases.groupby("case")
+    out["n_liquefied"] = out["case"].map(g["liquefied"].sum()).astype(int)
+    out["N_reached_max"] = out["case"].map(g["N_reached"].max())
+    out["cycle_limit"] = out["case"].map(g["cycle_limit"].max())
+    return out.sort_values(["dr", "csr"]).reset_index(drop=True)
+
+
+def stage_spread(stages: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
+    """Per case and stage: mean and t interval over seeds of the gamma shape a and scale b;
+    rows in the order of :data:`STAGES`."""
+    if not len(stages):
+        return pd.DataFrame(columns=["case", "sample", "dr", "csr", "stage", "n_seeds", "a",
+                                     "b"])
+    out = _spread(stages, ["case", "sample", "dr", "csr", "stage"], ("a", "b"), confidence)
+    order = {k: i for i, k in enumerate(STAGES)}
+    out["_o"] = out["stage"].map(order)
+    return out.sort_values(["dr", "csr", "_o"]).drop(columns="_o").reset_index(drop=True)
+
+
+# ------------------------------------------------------------------------------------------
+# liquefaction resistance
+# ------------------------------------------------------------------------------------------
+def resistance_curve(cases: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
+    """CSR against N_L per case: ``N_L`` mean and interval over the liquefied seeds,
+    ``n_seeds``, ``n_liquefied``, ``censored`` (some seed did not liquefy) and ``N_bound``
+    (the most cycles a non-liquefied seed reached: N_L > N_bound for it; NaN if all liquefied).
+    """
+    rows = []
+    for (case, sample, dr, csr), g in cases.groupby(["case", "sample", "dr", "csr"]):
+        liq = g[g["liquefied"].astype(bool)]
+        iv = t_interval(liq["N_L"], confidence)
+        notl = g[~g["liquefied"].astype(bool)]
+        rows.append({"case": case, "sample": sample, "dr": dr, "csr": csr,
+                     "n_seeds": int(len(g)), "n_liquefied": int(len(liq)),
+                     "N_L": iv.mean, "N_L_lo": iv.lo, "N_L_hi": iv.hi,
+                     "censored": bool(len(notl)),
+                     "N_bound": float(notl["N_reached"].max()) if len(notl) else math.nan,
+                     "cycle_limit": float(g["cycle_limit"].max())})
+    cols = ["case", "sample", "dr", "csr", "n_seeds", "n_liquefied", "N_L", "N_L_lo", "N_L_hi",
+            "censored", "N_bound", "cycle_limit"]
+    return pd.DataFrame(rows, columns=cols).sort_values(["dr", "csr"]).reset_index(drop=True)
+
+
+@dataclass(frozen=True)
+class Resistance:
+    """CSR = A N_L^(-b) for one density, fitted in log-log over the liquefied cases (the mean
+    N_L of each), with ``CSR_15`` the CSR that liquefies in 15 cycles; NaN with < 2 cases."""
+
+    sample: str
+    dr: float
+    A: float
+    b: float
+    n: int
+    r2: float
+    CSR_15: float
+
+    def csr_at(self, N: Any) -> np.ndarray:
+        """CSR on the fitted curve at N cycles."""
+        return self.A * np.asarray(N, dtype=float) ** (-self.b)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict."""
+        return plain(self.__dict__)
+
+
+def fit_resistance(curve: pd.DataFrame) -> list[Resistance]:
+    """:class:`Resistance` per density of a :func:`resistance_curve` table (cases with a mean
+    N_L, i.e. at least one liquefied seed)."""
+    out = []
+    for (sample, dr), g in curve.groupby(["sample", "dr"], sort=False):
+        g = g[np.isfinite(g["N_L"].to_numpy(dtype=float)) & (g["N_L"] > 0)]
+        x = np.log(g["N_L"].to_numpy(dtype=float))
+        y = np.log(g["csr"].to_numpy(dtype=float))
+        if len(g) < 2 or np.ptp(x) == 0:
+            out.append(Resistance(str(sample), float(dr), math.nan, math.nan, int(len(g)),
+                                  math.nan, math.nan))
+            continue
+        slope, icpt = np.polyfit(x, y, 1)
+        yhat = icpt + slope * x
+        ss_tot = float(((y - y.mean()) ** 2).sum())
+        r2 = 1 - float(((y - yhat) ** 2).sum()) / ss_tot if ss_tot > 0 else math.nan
+        A, b = math.exp(icpt), -float(slope)
+        out.append(Resistance(str(sample), float(dr), A, b, int(len(g)), r2, A * 15.0 ** (-b)))
+    return sorted(out, key=lambda r: r.dr)
+
+
+# ------------------------------------------------------------------------------------------
+# hardening state lines
+# ------------------------------------------------------------------------------------------
+def _rss(f: HSLFit) -> float:
+    return f.n_points * f.rms_residual ** 2 if f.valid else math.nan
+
+
+@dataclass
+class Uniqueness:
+    """Separate HSLs per group (CSR) against one pooled line (the module docstring's F-test).
+
+    ``groups`` maps the group value to its fit (groups with fewer than 2 distinct |A_d| are
+    left out of both models and listed in ``left_out``); ``F`` and ``p`` are NaN when the test
+    has no degrees of freedom (fewer than 2 groups, or n <= 2 g) or both models fit exactly.
+    """
+
+    groups: dict[float, HSLFit]
+    pooled: HSLFit
+    rss_separate: float
+    rss_pooled: float
+    df1: int
+    df2: int
+    F: float
+    p: float
+    left_out: list[float] = field(default_factory=list)
+
+    @property
+    def unique(self) -> bool | None:
+        """p >= 0.05 (one line serves every group); None when untestable."""
+        return None if not math.isfinite(self.p) else bool(self.p >= 0.05)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict."""
+        return plain({"groups": [{"csr": g, **f.to_dict()} for g, f in self.groups.items()],
+                      "pooled": self.pooled.to_dict(), "rss_separate": self.rss_separate,
+                      "rss_pooled": self.rss_pooled, "df1": self.df1, "df2": self.df2,
+                      "F": self.F, "p": self.p, "unique": self.unique,
+                      "left_out": self.left_out})
+
+
+def hsl_uniqueness(jamming: pd.DataFrame, by: str = "csr") -> Uniqueness:
+    """The F-test of one HSL for the groups ``by`` of a jamming table (columns ``abs_A_d``,
+    ``E_d`` and ``by``; all seeds of a group pooled into it)."""
+    d = jamming[np.isfinite(jamming["abs_A_d"].to_numpy(dtype=float))
+                & np.isfinite(jamming["E_d"].to_numpy(dtype=float))]
+    groups: dict[float, HSLFit] = {}
+    left_out: list[float] = []
+    kept = []
+    for gv, g in d.groupby(by, sort=True):
+        f = fit_hsl(g["abs_A_d"].to_numpy(), g["E_d"].to_numpy())
+        if f.valid:
+            groups[float(gv)] = f
+            kept.append(g)
+        else:
+            left_out.append(float(gv))
+    if kept:
+        pool = pd.concat(kept)
+        pooled = fit_hsl(pool["abs_A_d"].to_numpy(), pool["E_d"].to_numpy())
+    else:
+        pooled = fit_hsl(d["abs_A_d"].to_numpy(), d["E_d"].to_numpy())
+    g_n = len(groups)
+    n = sum(f.n_points for f in groups.values())
+    rss_s = float(sum(_rss(f) for f in groups.values())) if groups else math.nan
+    rss_p = _rss(pooled) if groups else math.nan
+    df1, df2 = 2 * g_n - 2, n - 2 * g_n
+    F = p = math.nan
+    if g_n >= 2 and df2 > 0 and math.isfinite(rss_p):
+        extra = max(rss_p - rss_s, 0.0)
+        scale = max(1.0, rss_p)
+        if rss_s > 1e-14 * scale:
+            F = (extra / df1) / (rss_s / df2)
+            p = float(stats.f.sf(F, df1, df2))
+        elif extra <= 1e-14 * scale:  # every line exact and identical
+            F, p = 0.0, 1.0
+        else:  # exact separate lines that differ
+            F, p = math.inf, 0.0
+    return Uniqueness(groups, pooled, rss_s, rss_p, df1, df2, F, p, left_out)
+
+
+def density_lines(jamming: pd.DataFrame) -> pd.DataFrame:
+    """Per density: the pooled HSL over its CSRs and seeds (E_0, k, their standard errors, R^2,
+    points) and the uniqueness test across its CSRs (F, p, df1, df2)."""
+    rows = []
+    for (sample, dr), g in jamming.groupby(["sample", "dr"], sort=True):
+        u = hsl_uniqueness(g)
+        f = u.pooled
+        rows.append({"sample": sample, "dr": dr, "E_0": f.E_0, "E_0_se": f.E_0_se, "k": f.k,
+                     "k_se": f.k_se, "r2": f.r2, "n_points": f.n_points,
+                     "n_csr": len(u.groups), "F": u.F, "p": u.p, "df1": u.df1, "df2": u.df2})
+    cols = ["sample", "dr", "E_0", "E_0_se", "k", "k_se", "r2", "n_points", "n_csr", "F", "p",
+            "df1", "df2"]
+    return pd.DataFrame(rows, columns=cols).sort_values("dr").reset_index(drop=True)
+
+
+def e0_against_dr(lines: pd.DataFrame) -> dict[str, float]:
+    """E_0 = c0 + c1 Dr over the densities of :func:`density_lines` (Dr as a fraction):
+    ``c0``, ``c1``, ``c1_se`` (NaN with fewer than 3 densities), ``n``."""
+    d = lines[np.isfinite(lines["E_0"].to_numpy(dtype=float))]
+    x, y = d["dr"].to_numpy(dtype=float), d["E_0"].to_numpy(dtype=float)
+    if len(d) < 2 or np.ptp(x) == 0:
+        return {"c0": math.nan, "c1": math.nan, "c1_se": math.nan, "n": int(len(d))}
+    r = stats.linregress(x, y)
+    return {"c0": float(r.intercept), "c1": float(r.slope),
+            "c1_se": float(r.stderr) if len(d) > 2 else math.nan, "n": int(len(d))}
+
+
+# ------------------------------------------------------------------------------------------
+# flow strains
+# ------------------------------------------------------------------------------------------
+def flow_strain_fits(flow: pd.DataFrame) -> pd.DataFrame:
+    """gamma_0 = c0 + c1 |A_d| at unloading per density and sign of A_d (all CSRs and seeds of
+    the density together): ``sample``, ``dr``, ``sign``, ``c0``, ``c1``, ``r2``, ``n_points``."""
+    rows = []
+    for (sample, dr), g in flow.groupby(["sample", "dr"], sort=True):
+        for sign, f in fit_flow_strain(g, model="linear").items():
+            rows.append({"sample": sample, "dr": dr, "sign": sign, "c0": f.params["c0"],
+                         "c1": f.params["c1"], "r2": f.r2, "n_points": f.n_points})
+    return pd.DataFrame(rows, columns=["sample", "dr", "sign", "c0", "c1", "r2", "n_points"])
+
+
+def largest_flow_strains(cases: pd.DataFrame, confidence: float = 0.95
+                         ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The largest gamma_0 per case (mean and interval over seeds of each seed's largest) and
+    per density (the largest over its cases and seeds, and the case it came from)."""
+    per_case = _spread(cases, ["case", "sample", "dr", "csr"], ("gamma_0_max",), confidence)
+    rows = []
+    for (sample, dr), g in cases.groupby(["sample", "dr"], sort=True):
+        v = g["gamma_0_max"].to_numpy(dtype=float)
+        if np.isfinite(v).any():
+            i = int(np.nanargmax(v))
+            rows.append({"sample": sample, "dr": dr, "gamma_0_max": float(v[i]),
+                         "case": g["case"].iloc[i], "seed": int(g["seed"].iloc[i])})
+        else:
+            rows.append({"sample": sample, "dr": dr, "gamma_0_max": math.nan, "case": None,
+                         "seed": None})
+    per_density = pd.DataFrame(rows, columns=["sample", "dr", "gamma_0_max", "case", "seed"])
+    return per_case, per_density
+
+
+# ------------------------------------------------------------------------------------------
+# reference values
+# ------------------------------------------------------------------------------------------
+def validate_reference(data: dict[str, Any], source: str = "reference") -> dict[str, dict]:
+    """Check a parsed reference file: top-level tables named by case (``"Dr62:0.25"``) or by
+    density (``"Dr62"``), each mapping a quantity of :data:`CASE_QUANTITIES` (cases) or
+    :data:`SAMPLE_QUANTITIES` (densities) to a number. Returns ``{name: {quantity: value}}``.
+    Raises ConfigError naming the file, table and key."""
+    out: dict[str, dict] = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected tables of published values")
+    for name, table in data.items():
+        is_case = ":" in str(name)
+        if is_case:
+            sample, _, csr = str(name).partition(":")
+            try:
+                name = case_key(sample, float(csr))
+            except ValueError:
+                raise ConfigError(f"{source}: [{name!r}]: CSR {csr!r} is not a number"
+                                  ) from None
+        allowed = CASE_QUANTITIES if is_case else SAMPLE_QUANTITIES
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source}: {name!r} must be a table like [\"Dr62:0.25\"] "
+                              f"(a case) or [Dr62] (a density)")
+        vals = {}
+        for q, v in table.items():
+            if q not in allowed:
+                raise ConfigError(f"{source}: [{name}] {q}: unknown quantity; choose from "
+                                  f"{', '.join(allowed)}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"{source}: [{name}] {q} = {v!r}: must be a finite number")
+            vals[q] = float(v)
+        out[str(name)] = vals
+    return out
+
+
+def measured_values(spread: pd.DataFrame, stages: pd.DataFrame, lines: pd.DataFrame,
+                    largest: pd.DataFrame, resistance: Sequence[Resistance]
+                    ) -> dict[str, dict[str, dict[str, float]]]:
+    """{case or density name: {quantity: {"mean", "lo", "hi"}}}: the measured counterparts of
+    every reference quantity (from :func:`case_spread`, :func:`stage_spread`,
+    :func:`density_lines`, :func:`largest_flow_strains`'s per-density table and
+    :func:`fit_resistance`)."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for _, r in spread.iterrows():
+        d = out.setdefault(r["case"], {})
+        for q in ("N_L", "E_d_liq", "A_d_liq", "Z_cons", "Z_liq", "E_0", "k", "gamma_0_max"):
+            d[q] = {"mean": r[q], "lo": r[f"{q}_lo"], "hi": r[f"{q}_hi"]}
+    for _, r in stages.iterrows():
+        d = out.setdefault(r["case"], {})
+        for p in ("a", "b"):
+            d[f"{p}_{r['stage']}"] = {"mean": r[p], "lo": r[f"{p}_lo"], "hi": r[f"{p}_hi"]}
+    nan = math.nan
+    for _, r in lines.iterrows():
+        d = out.setdefault(r["sample"], {})
+        d["E_0"] = {"mean": r["E_0"], "lo": r["E_0"] - 1.96 * r["E_0_se"],
+                    "hi": r["E_0"] + 1.96 * r["E_0_se"]}
+        d["k"] = {"mean": r["k"], "lo": r["k"] - 1.96 * r["k_se"],
+                  "hi": r["k"] + 1.96 * r["k_se"]}
+    for _, r in largest.iterrows():
+        out.setdefault(r["sample"], {})["gamma_0_max"] = {"mean": r["gamma_0_max"], "lo": nan,
+                                                         "hi": nan}
+    for res in resistance:
+        out.setdefault(res.sample, {})["CSR_15"] = {"mean": res.CSR_15, "lo": nan, "hi": nan}
+    return out
+
+
+def compare_reference(measured: dict[str, dict[str, dict[str, float]]],
+                      reference: dict[str, dict[str, float]]) -> pd.DataFrame:
+    """One row per reference value: ``name`` (case or density), ``quantity``, ``reference``,
+    ``measured`` (mean), ``lo``, ``hi`` (its interval), ``ratio`` = measured / reference (NaN
+    where nothing was measured or the reference is 0)."""
+    rows = []
+    for name, vals in reference.items():
+        for q, ref in vals.items():
+            m = measured.get(name, {}).get(q, {})
+            mv = _num(m.get("mean", math.nan))
+            rows.append({"name": name, "quantity": q, "reference": ref, "measured": mv,
+                         "lo": _num(m.get("lo", math.nan)), "hi": _num(m.get("hi", math.nan)),
+                         "ratio": mv / ref if ref != 0 and math.isfinite(mv) else math.nan})
+    return pd.DataFrame(rows, columns=["name", "quantity", "reference", "measured", "lo", "hi",
+                                       "ratio"])
