@@ -11,6 +11,9 @@ line by exactly those offsets, returned in ``truth["jam_offsets"]``). A case wit
 
 from __future__ import annotations
 
+import json
+import shutil
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +23,8 @@ import numpy as np
 
 from .synthetic import SyntheticRun, synthetic_run, write_synthetic_run
 
-__all__ = ["SyntheticCase", "synthetic_case_run", "write_synthetic_study"]
+__all__ = ["SyntheticCase", "resistance_half_cycles", "synthetic_case_run", "synthetic_runner",
+           "write_synthetic_study"]
 
 
 @dataclass(frozen=True)
@@ -95,3 +99,38 @@ def write_synthetic_study(folder: str | Path, cases: Iterable[SyntheticCase]
         write_synthetic_run(folder / c.name, run)
         out[c.name] = run
     return out
+
+
+def resistance_half_cycles(csr: float, dr: float) -> int:
+    """The pre-liquefaction half cycles :func:`synthetic_runner` gives a case: a resistance
+    curve that falls with CSR and rises with Dr, n = round(2 (0.5 Dr / CSR)^4) (at least 1)."""
+    return max(1, int(round(2.0 * (0.5 * dr / csr) ** 4)))
+
+
+def synthetic_runner(config: Any = None, out: Any = None, *, resume: bool = False,
+                     progress: Any = False, delay: float = 0.15, **_: Any) -> Any:
+    """A stand-in for :func:`voidfabric.protocols.run_test` (same call) that writes the
+    synthetic run of the configured case (sample, Dr, CSR, seed; its pre-liquefaction half
+    cycles from :func:`resistance_half_cycles`) after ``delay`` seconds per half cycle, calling
+    ``progress`` as it goes; for sweeps and studies in tests. Nothing is written until the end,
+    so an interrupted case starts again; ``resume`` of a partial folder rewrites it."""
+    from ..store import load_run
+
+    folder = Path(out)
+    if resume:
+        cfg_d = json.loads((folder / "config.json").read_text())
+        shutil.rmtree(folder)
+        sample, dr = cfg_d["sample"]["name"], float(cfg_d["sample"]["target_dr"])
+        csr, seed = float(cfg_d["test"]["csr"]), int(cfg_d["sample"]["seed"])
+    else:
+        sample, dr = config.sample.name, float(config.sample.target_dr)
+        csr, seed = float(config.test.csr), int(config.sample.seed)
+    n_pre = resistance_half_cycles(csr, dr)
+    for k in range(n_pre):
+        time.sleep(delay)
+        if callable(progress):
+            progress({"phase": "shear", "cycle": 1 + k // 2, "gamma": 0.0})
+    case = SyntheticCase(sample, dr, csr, seed, n_pre_half=n_pre, n_post_half=6,
+                         records_per_half=25)
+    write_synthetic_run(folder, synthetic_case_run(case))
+    return load_run(folder, check_snapshots=False)

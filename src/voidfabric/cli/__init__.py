@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "report": ("voidfabric.cli.reportcmd", "report", "Events, fits, figures and report of a run."),
     "compare": ("voidfabric.cli.reportcmd", "compare", "Multi-run figures and a table."),
     "sweep": ("voidfabric.cli.sweepcmd", "sweep", "Run many cases on Dask (default: the nine)."),
+    "study": ("voidfabric.cli.studycmd", "study", "The nine cases, then the report across them."),
 }
 
 

@@ -1,0 +1,132 @@
+"""The study's figures from small hand-made tables: what a journal reviewer checks (axis
+labels with units, a log N_L axis, open markers and an arrow for cases that did not liquefy,
+every case drawn, legends outside the data)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.figure import Figure
+
+from voidfabric.analysis import study as st
+from voidfabric.plots import study as ps
+
+
+def _tables():
+    rng = np.random.default_rng(0)
+    cases, jam, flow, traj, stages = [], [], [], [], []
+    for sample, dr, csrs in (("Dr46", 0.46, (0.16, 0.18)), ("Dr74", 0.74, (0.30, 0.35))):
+        for csr in csrs:
+            never = (sample, csr) == ("Dr74", 0.30)
+            for seed in (1, 2) if csr == csrs[1] else (1,):
+                key = {"case": st.case_key(sample, csr), "sample": sample, "dr": dr,
+                       "csr": csr, "seed": seed}
+                nl = math.nan if never else 40 * (0.16 / csr) ** 4 + seed
+                cases.append({**key, "liquefied": not never, "N_L": nl,
+                              "N_reached": 50.0 if never else nl + 5, "cycle_limit": 50.0,
+                              "E_d_liq": 0.3 + 0.01 * seed, "A_d_liq": 0.02, "Z_cons": 4.1,
+                              "Z_liq": 2.2, "gamma_0_max": 0.2, "E_0": 0.3, "k": 0.1,
+                              "hsl_n": 6, "wall_s": 10.0})
+                if never:
+                    stages.append({**key, "stage": "start", "a": 3.0, "b": 0.33})
+                    continue
+                x = rng.uniform(0.05, 0.4, 6)
+                for xi in x:
+                    jam.append({**key, "abs_A_d": xi, "E_d": 0.32 - 0.1 * xi
+                                + rng.normal(0, 0.002)})
+                for a in rng.uniform(-0.4, 0.4, 6):
+                    flow.append({**key, "A_d_at_unloading": a, "gamma_0": 0.01 + 0.3 * abs(a)})
+                n = np.linspace(-nl, 5, 80)
+                for ni in n:
+                    traj.append({**key, "N_post": ni, "E_d": 0.3 + 0.01 * np.sin(ni),
+                                 "A_d": 0.1 * np.sin(3 * ni)})
+                for s_i, sk in enumerate(st.STAGES):
+                    stages.append({**key, "stage": sk, "a": 3 + 0.1 * s_i + 0.05 * seed,
+                                   "b": 0.3})
+    return {"cases": pd.DataFrame(cases), "jamming": pd.DataFrame(jam),
+            "flow": pd.DataFrame(flow), "trajectory": pd.DataFrame(traj),
+            "stages": pd.DataFrame(stages)}
+
+
+@pytest.fixture(scope="module")
+def figures():
+    t = _tables()
+    curve = st.resistance_curve(t["cases"])
+    uniq = {s: st.hsl_uniqueness(g) for s, g in t["jamming"].groupby("sample")}
+    lines = st.density_lines(t["jamming"])
+    figs = {
+        "resistance": ps.resistance_figure(curve, st.fit_resistance(curve)),
+        "hsl": ps.hsl_figure(t["jamming"], uniq),
+        "hsl_pooled": ps.pooled_hsl_figure(t["jamming"], lines, st.e0_against_dr(lines)),
+        "flow": ps.flow_strain_figure(t["flow"], st.flow_strain_fits(t["flow"])),
+        "state": ps.liquefaction_state_figure(st.case_spread(t["cases"])),
+        "descriptors": ps.descriptor_evolution_figure(t["trajectory"], {"Dr74": [0.3]}),
+        "gamma": ps.gamma_stage_figure(st.stage_spread(t["stages"])),
+    }
+    return t, curve, figs
+
+
+def test_every_axis_is_labelled_with_a_unit(figures):
+    _t, _c, figs = figures
+    for name, fig in figs.items():
+        assert isinstance(fig, Figure)
+        for ax in fig.axes:
+            if not ax.get_visible() or not ax.has_data():
+                continue
+            y = ax.get_ylabel()
+            if y:
+                assert "(" in y and ")" in y, (name, y)
+            x = ax.get_xlabel()
+            if x and name != "gamma":  # the gamma figure's x axis is the stage names
+                assert "(" in x and ")" in x, (name, x)
+
+
+def test_resistance_figure_log_axis_and_censored_case(figures):
+    _t, curve, figs = figures
+    ax = figs["resistance"].axes[0]
+    assert ax.get_xscale() == "log"
+    open_markers = [ln for ln in ax.lines if ln.get_markerfacecolor() in ("white", "w",
+                                                                           (1, 1, 1, 1))
+                    and len(ln.get_xdata()) == 1]
+    never = curve[curve["censored"]]
+    assert len(open_markers) == len(never) == 1
+    assert open_markers[0].get_xdata()[0] == pytest.approx(never["N_bound"].iloc[0])
+    arrows = [a for a in ax.texts if getattr(a, "arrow_patch", None) is not None]
+    assert arrows, "no arrow for the case that did not liquefy"
+    assert any("N_L" in a.get_text() and "50" in a.get_text() for a in ax.texts)
+    # every liquefied case is drawn, and the axis spans them all
+    lo, hi = ax.get_xlim()
+    liq = curve["N_L"].dropna()
+    assert lo < liq.min() and hi > 1.9 * never["N_bound"].iloc[0]
+
+
+def test_legends_are_below_the_axes(figures):
+    _t, _c, figs = figures
+    for name in ("hsl", "flow", "resistance"):
+        fig = figs[name]
+        fig.canvas.draw()
+        for ax in fig.axes:
+            leg = ax.get_legend()
+            if leg is None:
+                continue
+            lb = leg.get_window_extent()
+            ab = ax.get_window_extent()
+            assert lb.y1 <= ab.y0 + 1, name  # entirely under the axes: covers no data
+
+
+def test_hsl_figure_states_the_test(figures):
+    _t, _c, figs = figures
+    titles = [ax.get_title() for ax in figs["hsl"].axes]
+    assert "p = " in titles[0], titles  # Dr46: two CSRs with jamming points
+    assert "too few points" in titles[1], titles  # Dr74: one (the other never liquefied)
+
+
+def test_descriptor_figure_names_the_case_that_never_liquefied(figures):
+    _t, _c, figs = figures
+    texts = [t.get_text() for ax in figs["descriptors"].axes if ax.get_legend()
+             for t in ax.get_legend().get_texts()]
+    assert "CSR 0.3: not liquefied" in texts
+    assert any("mean of 2 seeds" in t for t in texts)
