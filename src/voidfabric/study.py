@@ -90,9 +90,7 @@ def collect_cases(out: str | Path, *, describe: bool = True,
         try:
             run = load_run_retrying(folder, tries=2, wait=0.5)
             a = analyze(run, describe=describe)
-            prep = getattr(run, "preparation", {}) or {}
-            z_cons = _find_number(prep, ("Z", "coordination_number"))
-            t = case_tables(a, consolidation_Z=z_cons)
+            t = case_tables(a)  # Z at consolidation: the record just before shearing
         except (VoidfabricError, OSError, KeyError, ValueError) as exc:
             problems.append(f"{folder.name}: {type(exc).__name__}: {exc}"[:300])
             continue
@@ -100,20 +98,6 @@ def collect_cases(out: str | Path, *, describe: bool = True,
         for m in a.missing:
             problems.append(f"{folder.name}: {m}")
     return concat_tables(parts), problems
-
-
-def _find_number(d: Any, keys: tuple[str, ...]) -> float | None:
-    """A number under one of ``keys`` at the top of ``d`` or in its 'equilibrium' /
-    'consolidation' entry (the preparation record), else None."""
-    if not isinstance(d, dict):
-        return None
-    for where in (d, d.get("equilibrium"), d.get("consolidation"), d.get("final")):
-        if isinstance(where, dict):
-            for k in keys:
-                v = where.get(k)
-                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-                    return float(v)
-    return None
 
 
 @dataclass
