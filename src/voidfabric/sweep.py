@@ -470,11 +470,7 @@ def run_sweep(
         _stop_now(client, list(futs), worker_pids)
     finally:
         display.close()
-        try:
-            client.close(timeout=10)
-        finally:
-            if cluster is not None:
-                cluster.close(timeout=10)
+        _close_quietly(client, cluster)
     ordered = [results.get(c.name, {"case": c.name, "path": str(out / c.name),
                                     "state": "interrupted" if interrupted else "failed",
                                     "reason": "not completed", "wall_s": math.nan})
@@ -488,6 +484,18 @@ def run_sweep(
     if interrupted:
         raise KeyboardInterrupt
     return res
+
+
+def _close_quietly(client: Any, cluster: Any, timeout: float = 30.0) -> None:
+    """Close the client and our local cluster; a slow close (a loaded machine, workers
+    already killed on an interruption) is not an error of the sweep: its results stand."""
+    for obj in (client, cluster):
+        if obj is None:
+            continue
+        try:
+            obj.close(timeout=timeout)
+        except (TimeoutError, OSError, RuntimeError):
+            pass
 
 
 def _submit_preparation(client: Any, cases: Sequence[Case], out: Path,
