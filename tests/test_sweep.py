@@ -122,7 +122,16 @@ def test_sweep_interrupted_then_resumed(tmp_path, by_value):
     fn = functools.partial(run_case, runner=stub_run_test)
 
     def interrupt(result):
-        raise KeyboardInterrupt  # Ctrl-C as soon as the first case completes
+        # Ctrl-C once the first case has completed and another has made progress (waited
+        # for: on a loaded machine the second worker may start late)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            done = [json.loads((tmp_path / c.name / "work.json").read_text())["done"]
+                    for c in cases[1:3] if (tmp_path / c.name / "work.json").exists()]
+            if any(0 < n < 10 for n in done):
+                break
+            time.sleep(0.05)
+        raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
         run_sweep(cases, tmp_path, workers=2, progress=False, compare=False, case_fn=fn,
