@@ -60,9 +60,10 @@ def test_resume_missing_folder(tmp_path, capsys):
 
 def test_export_vtk(tmp_path, capsys):
     from voidfabric import Snapshot
+    from voidfabric.protocols.writers import SERIES_COLUMNS
     from voidfabric.store import RunWriter
 
-    w = RunWriter.create(tmp_path / "run", {"name": "x"})
+    w = RunWriter.create(tmp_path / "run", {"name": "x"}, SERIES_COLUMNS)
     w.append_records([{"t": 0.0, "step": 0}])
     cell = np.eye(2) * 1e-2
     snap = Snapshot(cell, np.random.default_rng(0).uniform(0, 1e-2, (5, 2)), np.full(5, 1e-3))

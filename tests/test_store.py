@@ -11,6 +11,7 @@ import pytest
 
 from voidfabric import Snapshot
 from voidfabric.errors import RunStoreError
+from voidfabric.protocols.writers import SERIES_COLUMNS
 from voidfabric.store import RunWriter, load_run, read_snapshot_h5, write_snapshot_h5
 
 
@@ -33,7 +34,7 @@ def _row(k: int) -> dict:
 
 
 def _make(tmp_path, n_rows=5):
-    w = RunWriter.create(tmp_path / "run", {"name": "x", "test": {"csr": 0.2}})
+    w = RunWriter.create(tmp_path / "run", {"name": "x", "test": {"csr": 0.2}}, SERIES_COLUMNS)
     w.append_records([_row(k) for k in range(n_rows)])
     w.add_snapshot(_snap(), step=20, t=0.2, gamma=2e-3, reason="reversal", record=2)
     w.add_event({"kind": "reversal", "step": 20, "record": 2})
@@ -82,7 +83,7 @@ def test_series_readable_by_h5py_and_pandas(tmp_path):
 def test_create_refuses_to_overwrite(tmp_path):
     _make(tmp_path)
     with pytest.raises(RunStoreError, match="not empty"):
-        RunWriter.create(tmp_path / "run", {})
+        RunWriter.create(tmp_path / "run", {}, SERIES_COLUMNS)
 
 
 def test_checkpoint_restore_truncates(tmp_path):

@@ -127,7 +127,7 @@ class TestConfig:
 class RecordsConfig:
     """What is recorded, and how often."""
 
-    per_half_cycle_pre: int = 8  #: records per half cycle before liquefaction (>= 1)
+    per_half_cycle_pre: int = 30  #: records per half cycle before liquefaction (>= 1)
     per_half_cycle_post: int = 60  #: records per half cycle after liquefaction (>= 50)
     snapshot_every_post: int = 15  #: after liquefaction, a snapshot every this many records
     liquefaction_checks_per_half_cycle: int = 64  #: sigma'_v checks per half cycle before liq.

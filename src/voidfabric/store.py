@@ -43,8 +43,6 @@ from .errors import RunStoreError
 from .snapshot import Snapshot
 
 __all__ = [
-    "SERIES_COLUMNS",
-    "SERIES_DTYPE",
     "Run",
     "RunWriter",
     "SnapshotRef",
@@ -56,44 +54,6 @@ __all__ = [
 ]
 
 STORE_FORMAT = 1
-
-#: series columns and their HDF5 types (SI units; phase is an ASCII label)
-SERIES_COLUMNS: list[tuple[str, str, str]] = [
-    ("t", "f8", "time since the start of shearing (s); preparation rows: engine time"),
-    ("step", "i8", "engine step count"),
-    ("phase", "S12", "phase label: 'consolidated', 'shear'"),
-    ("gamma", "f8", "shear strain H_xy/H_yy change since shearing began (-)"),
-    ("gamma_dot", "f8", "imposed shear rate L_xy (1/s)"),
-    ("tau", "f8", "shear stress (Pa), positive when resisting positive gamma_dot"),
-    ("sigma_xx", "f8", "horizontal effective stress (Pa), compression positive"),
-    ("sigma_yy", "f8", "vertical effective stress sigma'_v (Pa), compression positive"),
-    ("sigma_xy", "f8", "Cauchy contact stress xy (Pa), compression positive (= -tau)"),
-    ("p", "f8", "mean stress (sigma_xx + sigma_yy)/2 (Pa)"),
-    ("Z", "f8", "coordination number 2 N_c / N_p (-)"),
-    ("Z_no_rattlers", "f8", "coordination number without rattlers (-)"),
-    ("n_contacts", "i8", "number of contacts"),
-    ("E_d", "f8", "mean particle-void shape factor (-)"),
-    ("A_d", "f8", "signed void-orientation anisotropy (-)"),
-    ("Theta_d", "f8", "principal void orientation (rad, [0, pi))"),
-    ("void_ratio", "f8", "2D void ratio (-)"),
-    ("inertial_number", "f8", "gamma_dot d50 sqrt(rho/p) at the current p (-)"),
-    ("unbalanced_force", "f8", "unbalanced-force ratio (-)"),
-    ("kinetic_energy", "f8", "kinetic energy of the fluctuations (J)"),
-    ("elastic_energy", "f8", "elastic energy in the contacts (J)"),
-    ("dt", "f8", "timestep (s)"),
-    ("H_xx", "f8", "cell matrix (m)"),
-    ("H_xy", "f8", "cell matrix (m)"),
-    ("H_yx", "f8", "cell matrix (m)"),
-    ("H_yy", "f8", "cell matrix (m)"),
-    ("cycle", "i8", "1-based index of the current loading cycle"),
-    ("post_cycle", "i8", "cycle - cycle of initial liquefaction; -1 before liquefaction"),
-    ("half_cycle", "i8", "number of reversals so far"),
-    ("direction", "i8", "sign of gamma_dot (+1 / -1)"),
-    ("liquefied", "i1", "1 from initial liquefaction on"),
-    ("reason", "S16", "why this record: 'spacing', 'reversal', 'cycle_end', 'liquefaction'..."),
-]
-SERIES_DTYPE = np.dtype([(name, typ) for name, typ, _ in SERIES_COLUMNS])
-_STRING_COLUMNS = [name for name, typ, _ in SERIES_COLUMNS if typ.startswith("S")]
 
 _INDEX_DTYPE = np.dtype([
     ("label", "S32"), ("step", "i8"), ("t", "f8"), ("gamma", "f8"), ("reason", "S24"),
@@ -275,13 +235,22 @@ def versions() -> dict[str, str]:
     return out
 
 
-def rows_to_array(rows: Sequence[dict[str, Any]]) -> np.ndarray:
-    """Records (dicts keyed by column) to a structured array of SERIES_DTYPE.
+#: a series schema as the store takes it: (name, numpy type, meaning with unit) per column; the
+#: run's schema is ``voidfabric.protocols.writers.SERIES_COLUMNS``
+Columns = Sequence[tuple[str, str, str]]
+
+
+def _dtype(columns: Columns) -> np.dtype:
+    return np.dtype([(name, typ) for name, typ, _ in columns])
+
+
+def rows_to_array(rows: Sequence[dict[str, Any]], columns: Columns) -> np.ndarray:
+    """Records (dicts keyed by column) to a structured array of the ``columns``' types.
 
     Missing numeric values become NaN (floats) or -1 (integers); strings are ASCII-encoded.
     """
-    arr = np.zeros(len(rows), dtype=SERIES_DTYPE)
-    for name, typ, _ in SERIES_COLUMNS:
+    arr = np.zeros(len(rows), dtype=_dtype(columns))
+    for name, typ, _ in columns:
         if typ.startswith("f"):
             arr[name] = [float(r.get(name, np.nan)) for r in rows]
         elif typ.startswith("S"):
@@ -302,22 +271,28 @@ class RunWriter:
         self.events: list[dict[str, Any]] = []
         self.n_records = 0
         self.status: dict[str, Any] = {}
+        self.columns: list[tuple[str, str, str]] = []
+
+    def close(self) -> None:
+        """Release the folder (nothing held open between writes)."""
 
     # ---- creation / reopening -----------------------------------------------------------
     @classmethod
-    def create(cls, path: str | Path, config: dict[str, Any]) -> RunWriter:
-        """Make a new run folder (it must not exist or be empty) and write config.json."""
+    def create(cls, path: str | Path, config: dict[str, Any], columns: Columns) -> RunWriter:
+        """Make a new run folder (it must not exist or be empty) and write config.json;
+        ``columns``: the series schema (name, type, meaning)."""
         p = Path(path)
         if p.exists() and (not p.is_dir() or any(p.iterdir())):
             raise RunStoreError(f"{p}: already exists and is not empty; refusing to overwrite")
         p.mkdir(parents=True, exist_ok=True)
         w = cls(p)
+        w.columns = [tuple(c) for c in columns]
         w.snap_dir.mkdir(exist_ok=True)
         cfg = dict(config)
         cfg["versions"] = versions()
         cfg["store_format"] = STORE_FORMAT
         atomic_write_json(p / "config.json", cfg)
-        w._write_series(np.zeros(0, dtype=SERIES_DTYPE))
+        w._write_series(np.zeros(0, dtype=_dtype(w.columns)))
         w._write_index()
         atomic_write_json(p / "events.json", [])
         w.set_status("running", "started")
@@ -331,6 +306,8 @@ class RunWriter:
             raise RunStoreError(f"{p / 'config.json'}: missing; {p} is not a run folder")
         w = cls(p)
         w.snap_dir.mkdir(exist_ok=True)
+        with contextlib.suppress(RunStoreError):  # a damaged series is rebuilt by restore()
+            w.columns = _read_columns(p / "series.h5")
         return w
 
     def read_config(self) -> dict[str, Any]:
@@ -350,7 +327,7 @@ class RunWriter:
             with h5py.File(tmp, "w") as f:
                 ds = f.create_dataset("series", data=arr, maxshape=(None,), chunks=(256,))
                 ds.attrs["units"] = "SI"
-                for name, _typ, doc in SERIES_COLUMNS:
+                for name, _typ, doc in self.columns:
                     ds.attrs[f"doc_{name}"] = doc
         self.n_records = len(arr)
 
@@ -358,7 +335,7 @@ class RunWriter:
         """Append records to series.h5 (open, resize, write, flush, close)."""
         import h5py
 
-        arr = rows if isinstance(rows, np.ndarray) else rows_to_array(rows)
+        arr = rows if isinstance(rows, np.ndarray) else rows_to_array(rows, self.columns)
         if len(arr) == 0:
             return
         with h5py.File(self.path / "series.h5", "a") as f:
@@ -457,11 +434,14 @@ class RunWriter:
         With ``checkpoint=None`` the folder is reset to an empty run (config.json kept).
         """
         if checkpoint is None:
-            series = np.zeros(0, dtype=SERIES_DTYPE)
+            series = np.zeros(0, dtype=_dtype(self.columns))
             events: list[dict[str, Any]] = []
             index: list[tuple] = []
         else:
             series = checkpoint["series"]
+            if not self.columns:
+                self.columns = [(n, series.dtype[n].str.lstrip("<>|="), "")
+                                for n in series.dtype.names]
             events = list(checkpoint["events"])
             index = list(checkpoint["snap_index"])
         self._write_series(series)
@@ -503,13 +483,24 @@ def _read_series(path: Path) -> np.ndarray:
     return arr
 
 
+def _read_columns(path: Path) -> list[tuple[str, str, str]]:
+    """The schema of an existing series.h5: (name, type, meaning) per column."""
+    import h5py
+
+    arr = _read_series(path)
+    with h5py.File(path, "r") as f:
+        attrs = dict(f["series"].attrs)
+    return [(n, arr.dtype[n].str.lstrip("<>|="), str(attrs.get(f"doc_{n}", "")))
+            for n in arr.dtype.names]
+
+
 def series_frame(arr: np.ndarray) -> Any:
     """A structured series array as a pandas DataFrame (strings decoded, liquefied as bool)."""
     import pandas as pd
 
     df = pd.DataFrame({name: arr[name] for name in arr.dtype.names})
-    for name in _STRING_COLUMNS:
-        if name in df:
+    for name in arr.dtype.names:
+        if arr.dtype[name].kind == "S":
             df[name] = df[name].str.decode("ascii")
     if "liquefied" in df:
         df["liquefied"] = df["liquefied"].astype(bool)
@@ -606,7 +597,8 @@ def load_run(path: str | Path, *, check_snapshots: bool = True) -> Run:
         raise RunStoreError(f"{p / 'config.json'}: not a JSON object")
     status = _read_json(p / "status.json")
     if not isinstance(status, dict) or status.get("state") not in ("running", "finished",
-                                                                     "stopped"):
+                                                                     "stopped", "interrupted",
+                                                                     "failed"):
         raise RunStoreError(f"{p / 'status.json'}: no valid 'state'")
     events = _read_json(p / "events.json")
     if not isinstance(events, list):

@@ -1,5 +1,6 @@
 """Crash safety: SIGKILL at a random moment + resume gives the same records bit for bit;
-Ctrl-C (SIGINT) writes a checkpoint and exits with 130; the run folder stays loadable."""
+SIGINT, SIGTERM and SIGHUP write a checkpoint, mark the run "interrupted" and exit with
+128 + the signal number (130, 143, 129); the folder stays loadable and resumes bit for bit."""
 
 from __future__ import annotations
 
@@ -85,24 +86,36 @@ def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
     _same_run(reference, resumed)
 
 
-@pytest.mark.slow  # two more subprocess runs: minutes on a loaded 2-core machine
-def test_sigint_checkpoints_and_exits_130(reference, tiny_toml, tmp_path):
-    out = tmp_path / "interrupted"
-    proc = _start(tiny_toml, out)
+def _interrupt_and_resume(reference, toml, out, signum):
+    proc = _start(toml, out)
     assert _wait_for(out / "checkpoint.pkl", proc), proc.communicate()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    time.sleep(random.uniform(0.0, 0.5))
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=300)
     if proc.returncode == 0:  # finished before the signal was seen: nothing to test
-        pytest.skip("the tiny run finished before SIGINT arrived")
-    assert proc.returncode == 130, err
-    assert "interrupted" in err and "voidfabric resume" in err
+        pytest.skip(f"the tiny run finished before {signum.name} arrived")
+    assert proc.returncode == 128 + signum, err
+    assert f"interrupted ({signum.name})" in err and "voidfabric resume" in err
     status = json.loads((out / "status.json").read_text())
-    assert status["state"] == "stopped" and status["reason"] == "interrupted"
+    assert status["state"] == "interrupted" and status["reason"] == signum.name
+    assert status["pid"] == proc.pid
     assert RunWriter.reopen(out).read_checkpoint() is not None
-    partial = load_run(out)  # a stopped run is a consistent, loadable folder
-    assert len(partial.series) >= 1
+    partial = load_run(out)  # an interrupted run is a consistent, loadable folder
+    assert 1 <= len(partial.series) < len(reference.series)
     resumed = run_test(out=out, resume=True)
+    assert resumed.status["state"] == "finished"
     _same_run(reference, resumed)
+
+
+def test_sigterm_checkpoints_exits_143_and_resumes_bit_identical(reference, tiny_toml, tmp_path):
+    _interrupt_and_resume(reference, tiny_toml, tmp_path / "term", signal.SIGTERM)
+
+
+@pytest.mark.slow  # more subprocess runs: minutes on a loaded 2-core machine
+@pytest.mark.parametrize("signum", [signal.SIGHUP, signal.SIGINT])
+def test_sighup_sigint_checkpoint_and_resume_bit_identical(reference, tiny_toml, tmp_path,
+                                                           signum):
+    _interrupt_and_resume(reference, tiny_toml, tmp_path / signum.name, signum)
 
 
 def test_resume_cli_refuses_nothing_and_finished(reference, tmp_path):

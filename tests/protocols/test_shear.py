@@ -1,73 +1,56 @@
-"""Cyclic loading on the tiny prepared sample: tau sign, constant area, reversals, liquefaction."""
+"""Cyclic loading on the tiny prepared samples, through the whole run (controller + writers):
+tau sign, constant area, reversals, liquefaction, records, snapshots, unphysical states."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
 
-from voidfabric.protocols import _engine as eng
-from voidfabric.protocols.cyclic import ShearLoop
-
-
-class Sink:
-    def __init__(self):
-        self.records, self.snapshots, self.events = [], [], []
-
-    def __call__(self, kind, payload):
-        {"record": self.records, "snapshot": self.snapshots, "event": self.events}[kind].append(
-            payload)
-
-
-def _shear(cfg, prepared):
-    sim = prepared.simulation()
-    sink = Sink()
-    loop = ShearLoop(cfg, sim, None, sink)
-    area0 = abs(np.linalg.det(sim.H))
-    areas = []
-    while not loop.state.done:
-        loop.advance()
-        areas.append(abs(np.linalg.det(sim.H)))
-    loop.finish()
-    return loop, sink, area0, np.array(areas)
+from voidfabric.protocols.cyclic import ShearController, UnphysicalState
+from voidfabric.protocols.runner import run_test
 
 
 @pytest.fixture(scope="module")
-def cycled(tiny_cfg, tiny_prepared):
+def cycled(tiny_cfg, tiny_prepared, tmp_path_factory):
     """The dense tiny sample through max_cycles = 4 cycles."""
-    return _shear(tiny_cfg, tiny_prepared)
+    return run_test(tiny_cfg, tmp_path_factory.mktemp("cycled") / "run")
 
 
 @pytest.fixture(scope="module")
-def liquefied(loose_cfg, loose_prepared):
+def liquefied(loose_cfg, loose_prepared, tmp_path_factory):
     """The loose tiny sample sheared until initial liquefaction (post_cycles = 0)."""
-    return _shear(loose_cfg, loose_prepared)
+    return run_test(loose_cfg, tmp_path_factory.mktemp("liq") / "run")
 
 
 def test_tau_sign(tiny_cfg, tiny_prepared):
-    """Loading from rest at gamma_dot > 0: tau and gamma both positive (METHOD.md sign)."""
+    """Loading from rest at gamma_dot > 0: tau and gamma both positive (METHOD.md sign, the
+    engine's Measurement.tau; the series' sigma_xy is the Cauchy component, -tau)."""
     sim = tiny_prepared.simulation()
     sim.L = [[0.0, tiny_cfg.shear_rate], [0.0, 0.0]]
-    tau0 = eng.measure(sim).tau
+    tau0 = sim.measure().tau
     sim.run(400)
-    m = eng.measure(sim)
+    m = sim.measure()
     assert sim.H[0, 1] > 0
     assert m.tau > tau0 + 100.0  # Pa
-    assert m.sxy == pytest.approx(-m.tau)
+    assert m.stress_tensor[0, 1] == pytest.approx(-m.tau)
 
 
 def test_area_constant_during_shear(cycled, liquefied):
-    for _, _, area0, areas in (cycled, liquefied):
-        assert len(areas) > 10
-        assert np.max(np.abs(areas / area0 - 1)) < 1e-12
-
+    for run in (cycled, liquefied):
+        s = run.series
+        area = np.abs(s.H_xx * s.H_yy - s.H_xy * s.H_yx).to_numpy()
+        assert len(area) > 10
+        assert np.max(np.abs(area / area[0] - 1)) < 1e-12
+        assert np.allclose(s.sigma_xy, -s.tau, rtol=0, atol=1e-9 * s.p.abs().max())
 
 
 def test_reversals_at_tau_cyc(cycled, tiny_cfg):
-    loop, sink, _, _ = cycled
     tau_cyc = tiny_cfg.tau_cyc
-    revs = [e for e in sink.events if e["kind"] == "reversal"]
+    revs = [e for e in cycled.events if e["kind"] == "reversal"]
     assert len(revs) == 2 * tiny_cfg.test.max_cycles
-    assert loop.state.stop_reason == "max_cycles"
+    assert cycled.status["reason"] == "max_cycles"
     for k, ev in enumerate(revs):
         sign = 1 if k % 2 == 0 else -1  # first reversal at +tau_cyc
         assert sign * ev["tau"] >= tau_cyc
@@ -75,48 +58,83 @@ def test_reversals_at_tau_cyc(cycled, tiny_cfg):
         assert sign * ev["tau"] - tau_cyc < 0.01 * tau_cyc
         assert ev["direction_after"] == -sign
         assert ev["half_cycle"] == k + 1
-    assert loop.state.max_abs_overshoot < 0.01 * tau_cyc
+        row = cycled.series.iloc[ev["record"]]
+        assert row["step"] == ev["step"] and row["reason"] == "reversal"
+        assert row["direction"] == -sign  # the record opens the new half cycle
+    assert cycled.status["max_reversal_overshoot"] < 0.01 * tau_cyc
 
 
 def test_liquefies_within_a_few_cycles(liquefied, loose_cfg):
-    loop, sink, _, _ = liquefied
-    liq = [e for e in sink.events if e["kind"] == "initial_liquefaction"]
+    liq = [e for e in liquefied.events if e["kind"] == "initial_liquefaction"]
     assert len(liq) == 1
     assert liq[0]["sigma_yy"] < loose_cfg.test.liquefaction_threshold
     assert liq[0]["cycle"] <= 3
-    assert loop.state.stop_reason == "post_cycles"  # post_cycles = 0: stop at liquefaction
-    # no earlier record below the threshold
-    before = [r for r in sink.records if not r["liquefied"]]
-    assert all(r["sigma_yy"] >= loose_cfg.test.liquefaction_threshold for r in before)
-    reasons = [s["reason"] for s in sink.snapshots]
-    assert "liquefaction" in reasons
+    assert liquefied.status["reason"] == "post_cycles"  # post_cycles = 0: stop at liquefaction
+    s = liquefied.series
+    before = s[~s.liquefied]
+    assert (before.sigma_yy >= loose_cfg.test.liquefaction_threshold).all()
+    assert s.iloc[liq[0]["record"]]["reason"] == "liquefaction"
+    assert any(r.step == liq[0]["step"] for r in liquefied.snapshots)
 
 
 def test_records_and_counters(cycled, tiny_cfg):
-    loop, sink, _, _ = cycled
-    rec = sink.records
-    assert rec[0]["phase"] == "consolidated" and rec[0]["gamma"] == 0.0
-    steps = [r["step"] for r in rec]
-    assert steps == sorted(steps)
-    for r in rec:
-        assert np.isfinite(r["E_d"]) and np.isfinite(r["A_d"])
-        assert r["direction"] in (1, -1)
-    # at least one record per cycle before liquefaction (cycle ends are records)
-    cycles = {r["cycle"] for r in rec}
-    assert cycles == set(range(1, max(cycles) + 1))
-    ends = [r for r in rec if r["reason"] == "cycle_end"]
-    assert all(abs(r["tau"]) < 0.05 * tiny_cfg.tau_cyc or r["tau"] >= 0 for r in ends)
+    s = cycled.series
+    assert s.phase.iloc[0] == "consolidated" and s.gamma.iloc[0] == 0.0
+    assert (np.diff(s.step) > 0).all()  # one record per step, in order
+    assert np.isfinite(s.E_d).all() and np.isfinite(s.A_d).all()
+    assert set(s.direction) <= {1, -1}
+    ends = s[s.reason == "cycle_end"]
     assert len(ends) == tiny_cfg.test.max_cycles
-    assert [r["half_cycle"] for r in ends] == [2 * k for k in range(1, len(ends) + 1)]
-    # snapshots: consolidated, every reversal, each cycle end before liquefaction, final
-    reasons = [s["reason"] for s in sink.snapshots]
+    assert list(ends.half_cycle) == [2 * k for k in range(1, len(ends) + 1)]
+    assert (ends.tau >= 0).all() and (ends.tau < 0.05 * tiny_cfg.tau_cyc).all()
+    # records per full loading cycle before liquefaction (issue 12.3: >= 50)
+    per_cycle = s[s.cycle.between(2, tiny_cfg.test.max_cycles)].groupby("cycle").size()
+    assert (per_cycle >= 50).all(), per_cycle.to_dict()
+    # snapshots: consolidated, every reversal, each cycle end before liquefaction; each points
+    # at the record of its step
+    reasons = [r.reason for r in cycled.snapshots]
     assert reasons[0] == "consolidated"
-    assert reasons.count("reversal") == sum(e["kind"] == "reversal" for e in sink.events)
+    assert reasons.count("reversal") == 2 * tiny_cfg.test.max_cycles
     assert reasons.count("cycle_end") == len(ends)
-    assert reasons[-1] in ("final", "cycle_end")
-    snap = sink.snapshots[1]["snapshot"]
+    for ref in cycled.snapshots:
+        assert s.step.iloc[ref.record] == ref.step
+    snap = cycled.snapshots[1].load()
     assert snap.contacts is not None and snap.contact_forces is not None
-    # gamma is H_xy / H_yy since shearing began
-    last = rec[-1]
-    assert last["gamma"] == pytest.approx(last["H_xy"] / last["H_yy"] - rec[0]["H_xy"]
-                                          / rec[0]["H_yy"], abs=1e-15)
+    last = s.iloc[-1]
+    assert last.gamma == pytest.approx(last.H_xy / last.H_yy - s.H_xy.iloc[0] / s.H_yy.iloc[0],
+                                       abs=1e-15)
+    schedule = cycled.config["records"]["schedule"]  # declarative, in config.json
+    assert set(schedule) == {"series", "snapshots", "events", "checkpoint"}
+    assert json.loads(json.dumps(schedule)) == schedule
+
+
+def test_energy_blow_up_stops_with_a_clear_error(tiny_cfg, tiny_prepared):
+    """A timestep far above the critical one: the energy balance breaks within a few hundred
+    steps and the controller says so (status "failed" in a run)."""
+    sim = tiny_prepared.simulation()
+    sim.dt = 4.0 * sim.critical_timestep()
+    ctl = ShearController(tiny_cfg, sim)
+    ctl.start()
+    with pytest.raises(UnphysicalState, match=r"^step \d+: energy balance broken"):
+        for _ in range(100):
+            ctl.advance(50)
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"void_ratio": -0.93}, r"void ratio e = -0.9300 < 0"),
+    ({"kinetic_energy": float("nan")}, r"the stress or energy is not finite"),
+    ({"energy_residual": 0.2}, r"energy balance broken: .* 20.0% of the energy turnover"),
+])
+def test_unphysical_states(change, needle):
+    from types import SimpleNamespace
+
+    m = dict(sigma_xx=1e5, sigma_yy=1e5, tau=0.0, kinetic_energy=0.1, elastic_energy=0.5,
+             energy_residual=1e-4, work_on_cell=0.4, dissipated_friction=0.0,
+             dissipated_damping=0.0, void_ratio=0.2)
+    ctl = ShearController.__new__(ShearController)
+    ctl.sim = SimpleNamespace(step_count=1234)
+    ctl.measurement = SimpleNamespace(**m)
+    ctl._check_physical()  # the unchanged state passes (residual 0.01 % of turnover 1 J)
+    ctl.measurement = SimpleNamespace(**dict(m, **change))
+    with pytest.raises(UnphysicalState, match="^step 1234: " + needle):
+        ctl._check_physical()

@@ -357,7 +357,7 @@ def analyze(run: Any, *, label: str | None = None, describe: bool = True,
     missing: list[str] = []
     if status.get("state") == "running":
         missing.append("the run is still running: results cover the records so far")
-    elif status.get("state") == "stopped":
+    elif status.get("state") in ("stopped", "interrupted", "failed"):
         missing.append(f"the run stopped early ({status.get('reason', 'no reason given')})")
     events = detect_events(series, run_events, liquefaction_threshold=thr)
     missing += events.notes

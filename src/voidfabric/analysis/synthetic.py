@@ -301,10 +301,11 @@ def write_synthetic_run(path: str | Path, run: SyntheticRun | None = None, **kwa
                         ) -> Path:
     """Write a synthetic run (``run``, else ``synthetic_run(**kwargs)``) as a run-store folder
     (``voidfabric.store`` layout: config, series, events, snapshots, status). The path."""
+    from ..protocols.writers import SERIES_COLUMNS
     from ..store import RunWriter
 
     run = run if run is not None else synthetic_run(**kwargs)
-    w = RunWriter.create(path, run.config)
+    w = RunWriter.create(path, run.config, SERIES_COLUMNS)
     w.append_records(run.series.to_dict("records"))
     for e in run.events:
         w.add_event(e)

@@ -70,7 +70,8 @@ def cli() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 2 user error, 130 interrupted)."""
     try:
-        cli.main(args=argv, prog_name="voidfabric", standalone_mode=False)
+        # with standalone_mode=False click returns a command's Exit code instead of exiting
+        code = cli.main(args=argv, prog_name="voidfabric", standalone_mode=False)
     except VoidfabricError as exc:
         click.echo(f"voidfabric: error: {exc}", err=True)
         return 2
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as exc:
         click.echo(f"voidfabric: error: {exc.filename}: no such file", err=True)
         return 2
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

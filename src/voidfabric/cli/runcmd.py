@@ -2,7 +2,9 @@
 
 ``voidfabric run`` with no options runs the study's headline case (Dr62, CSR 0.25, 4,000
 particles, 10 post-liquefaction cycles) into a new folder under ``runs/``. Ctrl-C writes a
-checkpoint and exits with status 130; ``voidfabric resume RUN`` continues it.
+checkpoint and exits with status 130 (SIGTERM: 143, SIGHUP: 129); ``voidfabric resume RUN``
+continues it. A run that fails (an unphysical state, a record that cannot be computed) prints one
+line and exits with status 2, its status "failed".
 """
 
 from __future__ import annotations
@@ -41,16 +43,16 @@ def _summary(run: Any) -> str:
 
 
 def _interrupted(exc: Any) -> None:
+    """Say how to continue; exit with 128 + the signal number (130, 143, 129)."""
     where = exc.path
+    what = f"interrupted ({exc.signal_name})"
     if exc.checkpoint:
-        click.echo(f"voidfabric: interrupted; checkpoint written. Continue with: "
+        click.echo(f"voidfabric: {what}; checkpoint written. Continue with: "
                    f"voidfabric resume {where}", err=True)
     else:
-        click.echo(f"voidfabric: interrupted during preparation (cached steps are kept). "
+        click.echo(f"voidfabric: {what} during preparation (cached steps are kept). "
                    f"Continue with: voidfabric resume {where}", err=True)
-    # Abort: voidfabric.cli.main prints "voidfabric: interrupted" and returns 130 (an Exit
-    # would be swallowed by click's standalone_mode=False)
-    raise click.exceptions.Abort()
+    raise click.exceptions.Exit(exc.exit_code)
 
 
 @click.command("run")

@@ -1,61 +1,78 @@
-"""Undrained (constant-volume) cyclic simple shear (METHOD.md section 2, steps 2-4).
+"""Undrained (constant-volume) cyclic simple shear: the controller (METHOD.md 2, steps 2-4).
+
+The controller sets the cell's velocity gradient L and emits events; it records nothing.
+Writers with triggers (:mod:`.writers`, :mod:`.triggers`) record what the run keeps.
 
 Loading. The cell deforms under L = [[0, d gamma_dot], [0, 0]] (d = +1 or -1), which keeps its
 area constant (the undrained condition). Starting with d = +1, the direction reverses each time
-tau reaches +tau_cyc (while d = +1) or -tau_cyc (while d = -1), tau_cyc = CSR sigma'_v0. The
-reversal uses the engine's per-step stop condition, so it happens after the first step at which
-tau crossed the threshold: the overshoot is at most one step's stress increment,
-|tau - tau_cyc| <= max |d tau / d step|, i.e. a strain overshoot of at most gamma_dot dt.
+tau reaches +tau_cyc (while d = +1) or -tau_cyc (while d = -1), tau_cyc = CSR sigma'_v0. tau is
+the engine's ``Measurement.tau`` (``voidfabric.dem``; its sign is defined there, once: positive
+when the sample resists a positive shear rate, METHOD.md 1), and the engine's per-step stop
+condition ``("xy", threshold, sense)`` acts on the same quantity, so the reversal happens after
+the first step at which tau crossed the threshold: the overshoot is at most one step's stress
+increment, i.e. a strain overshoot of at most gamma_dot dt.
 
 Counting.
 * ``half_cycle``: number of reversals so far (half cycle k runs from reversal k to k+1).
 * ``cycle``: 1-based index of the current loading cycle 0 -> +tau_cyc -> -tau_cyc -> 0. A cycle
   ends when, after the reversal at -tau_cyc, tau rises through 0 (also a per-step stop condition).
 * Initial liquefaction: the first check at which sigma'_v = sigma_yy < ``liquefaction_threshold``
-  (0.5 kPa). Before it, sigma'_v is checked ``liquefaction_checks_per_half_cycle`` times per
-  half cycle (spacing from the previous half cycle's length), so the detection lags the true
-  crossing by at most that spacing.
+  (0.5 kPa). Before it, sigma'_v is checked at every segment end and at least
+  ``records.liquefaction_checks_per_half_cycle`` times per half cycle (spacing from the previous
+  half cycle's length in steps), so the detection lags the true crossing by at most that spacing.
 * ``post_cycle`` = cycle - (cycle of initial liquefaction): 0 in the cycle where it happened,
   1 in the first full cycle after it, ...; -1 before liquefaction.
 
 Stop: when ``post_cycles`` cycles after the liquefaction cycle are complete (at that cycle end),
 when |gamma| >= ``max_strain``, or when cycle ``max_cycles`` ends, whichever comes first.
 
-Records (one row of the series each): the consolidated state; every reversal, cycle end and the
-initial liquefaction; and in between, records every k steps, k = (steps of the previous half
-cycle) / n with n = ``records.per_half_cycle_pre`` before liquefaction and
-1.2 x ``records.per_half_cycle_post`` after (the 20 % margin keeps >= the requested number when a
-half cycle is shorter than the previous one; as the post-liquefaction amplitude grows, the
-spacing adapts at each reversal). Strain is proportional to steps at a constant rate, so this is a
-spacing by strain increment. E_d, A_d, Theta_d come from :func:`voidfabric.fabric.describe` at
-every record.
+Events (:meth:`ShearController.advance` returns them, in this order within one step):
+``start`` (the consolidated state, once), ``reversal`` (after the flip: the new direction and
+half cycle), ``cycle_end``, ``initial_liquefaction``, ``stop`` (with the reason).
 
-Snapshots (with contacts and forces): the consolidated state, each cycle end before liquefaction,
-every reversal, the initial liquefaction, every ``records.snapshot_every_post`` spacing records
-after it, and the final state.
+Unphysical state: at every segment end the controller raises :class:`UnphysicalState` (the run
+stops with status "failed") when a measured stress or energy is not finite, when the void ratio
+is negative (the disks' area exceeds the cell's: overlaps no contact law can sustain), or when
+the energy balance is broken: |energy_residual| > ``ENERGY_TOLERANCE`` x (work on the cell +
+elastic + kinetic energy + energy dissipated), all since the shearing simulation was created
+(the engine's ``Measurement.energy_residual``). A stable integration keeps the residual at the
+level of the time-integration error (well below 1 % of that turnover); an unstable timestep
+makes it grow without bound.
 
 Strain: gamma = H_xy / H_yy - (its value when shearing began), H the engine's physical cell
-(integrated from dH/dt = L H, never re-mapped: the engine's internal cell flips do not touch it).
+(integrated from dH/dt = L H, never re-mapped); ``strain_path`` = sum |d gamma| travelled.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from ..config import RunConfig
-from . import _engine as eng
+from ..errors import VoidfabricError
+from .triggers import Tick
 
-__all__ = ["ShearState", "ShearLoop"]
+__all__ = ["ShearState", "ShearController", "RunFailed", "UnphysicalState", "ENERGY_TOLERANCE"]
+
+#: the energy balance is broken when |residual| exceeds this fraction of the energy turnover
+ENERGY_TOLERANCE = 0.05
+
+
+class RunFailed(VoidfabricError):
+    """The run cannot go on (one line saying why and at which step); status "failed"."""
+
+
+class UnphysicalState(RunFailed):
+    """The simulated state became unphysical (negative void ratio, energy blow-up, NaN)."""
 
 
 @dataclass
 class ShearState:
-    """The protocol's bookkeeping; with the engine state it determines the continuation."""
+    """The controller's bookkeeping (plain data); with the engine state it determines the
+    continuation."""
 
     direction: int = 1
     target: str = "peak"  # "peak" (reversal at +-tau_cyc) or "zero" (cycle end, tau up through 0)
@@ -65,25 +82,27 @@ class ShearState:
     cycle_liq: int = -1
     gamma: float = 0.0
     gamma0: float = 0.0  # H_xy / H_yy when shearing began
+    strain_path: float = 0.0  # sum |d gamma| since shearing began
+    half_start_path: float = 0.0  # strain_path at the last reversal
     t0: float = 0.0  # engine time at the start of shearing (s)
     step0: int = 0  # engine step at the start of shearing
-    t_last: float = 0.0  # engine time at the last gamma update (s)
     half_start_step: int = 0
-    prev_half_steps: int = 0
-    record_every: int = 250
-    check_every: int = 25
-    next_record: int = 0
+    check_every: int = 25  # steps between sigma'_v checks before liquefaction
     next_check: int = 0
-    post_records: int = 0  # spacing records since liquefaction
-    records: int = 0  # rows written
+    started: bool = False
     done: bool = False
     stop_reason: str = ""
     max_abs_overshoot: float = 0.0  # largest |tau| - tau_cyc at a reversal (Pa)
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able copy."""
+        """Plain-data copy (for checkpoints)."""
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ShearState:
+        """Rebuild from :meth:`to_dict` output (unknown keys ignored)."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
 
     @property
     def post_cycle(self) -> int:
@@ -91,42 +110,32 @@ class ShearState:
         return self.cycle - self.cycle_liq if self.liquefied else -1
 
 
-Sink = Callable[[str, dict[str, Any]], None]
+class ShearController:
+    """Drives a ``voidfabric.dem.Simulation`` through the cyclic test and emits events.
 
-
-class ShearLoop:
-    """Drives a Simulation through the cyclic test, emitting records, snapshots and events.
-
-    ``sink(kind, payload)`` receives ``("record", row)``, ``("snapshot", {...})`` and
-    ``("event", {...})`` in order; the caller writes them to the run store.
+    ``advance(max_steps)`` runs one segment (at most ``max_steps`` steps, fewer when tau reaches
+    the next threshold, a liquefaction check is due or the strain limit is near) and returns the
+    events at its end as dicts ``{"kind": ..., ...}``. :meth:`tick` describes the state for
+    triggers.
     """
 
-    def __init__(self, cfg: RunConfig, sim: Any, state: ShearState | None, sink: Sink) -> None:
+    def __init__(self, cfg: RunConfig, sim: Any, state: ShearState | None = None) -> None:
         self.cfg = cfg
         self.sim = sim
-        self.sink = sink
         self.rate = cfg.shear_rate
         self.tau_cyc = cfg.tau_cyc
-        self.d50 = cfg.d50
-        self.rho = cfg.material.density
-        self.last_meas: eng.Meas | None = None
         if state is None:
             state = ShearState()
-            state.t0 = state.t_last = float(sim.time)
+            state.t0 = float(sim.time)
             H0 = sim.H
             state.gamma0 = float(H0[0, 1] / H0[1, 1])
             state.step0 = state.half_start_step = int(sim.step_count)
-            n0 = max(1, cfg.numerics.chunk_steps // 8)
-            state.record_every = n0
-            state.check_every = max(1, n0 // 10)
-            state.next_record = state.step0 + state.record_every
+            state.check_every = max(1, cfg.numerics.chunk_steps // 80)
             state.next_check = state.step0 + state.check_every
-            self.state = state
-            self._set_L()
-            self._record("consolidated", phase="consolidated", snapshot=True)
-        else:
-            self.state = state
-            self._set_L()
+        self.state = state
+        self.half_path = 0.0  # strain of the half cycle closed by the last reversal
+        self._set_L()
+        self.measurement = sim.measure(self.rate)
 
     # ---- helpers ---------------------------------------------------------------------------
     def _set_L(self) -> None:
@@ -137,182 +146,128 @@ class ShearLoop:
     def _update_gamma(self) -> None:
         st = self.state
         H = self.sim.H
-        st.gamma = float(H[0, 1] / H[1, 1]) - st.gamma0
-        st.t_last = float(self.sim.time)
+        gamma = float(H[0, 1] / H[1, 1]) - st.gamma0
+        st.strain_path += abs(gamma - st.gamma)
+        st.gamma = gamma
 
-    def _row(self, meas: eng.Meas, reason: str, phase: str) -> dict[str, Any]:
-        from ..fabric import describe
+    def tick(self, events: tuple[str, ...], serial: int, wall: float = 0.0) -> Tick:
+        """The state as triggers see it, with the kinds of ``events`` just emitted."""
+        st = self.state
+        return Tick(serial=serial, step=int(self.sim.step_count), strain_path=st.strain_path,
+                    strain_per_step=self.rate * float(self.sim.dt), events=events,
+                    half_cycle=st.half_cycle, half_path=self.half_path, liquefied=st.liquefied,
+                    wall=wall)
 
-        sim, st = self.sim, self.state
-        snap = sim.to_snapshot()
-        try:
-            d = describe(snap)
-            e_d, a_d, th = float(d.E_d), float(d.A_d), float(d.Theta_d)
-        except Exception as exc:  # noqa: BLE001 - a failed tessellation must not kill the run
-            e_d = a_d = th = math.nan
-            st.extra.setdefault("describe_failures", []).append(
-                {"step": int(sim.step_count), "error": str(exc)[:200]})
-        p = meas.p
-        inertial = (self.rate * self.d50 * math.sqrt(self.rho / p)) if p > 0 else math.inf
-        H = np.asarray(sim.H, dtype=float)
-        row = {
-            "t": float(sim.time) - st.t0, "step": int(sim.step_count), "phase": phase,
-            "gamma": st.gamma, "gamma_dot": st.direction * self.rate, "tau": meas.tau,
-            "sigma_xx": meas.sxx, "sigma_yy": meas.syy, "sigma_xy": meas.sxy, "p": p,
-            "Z": meas.Z, "Z_no_rattlers": meas.Z_nr, "n_contacts": meas.n_contacts,
-            "E_d": e_d, "A_d": a_d, "Theta_d": th, "void_ratio": snap.void_ratio,
-            "inertial_number": inertial, "unbalanced_force": meas.unbalanced,
-            "kinetic_energy": meas.kinetic, "elastic_energy": meas.elastic,
-            "dt": float(sim.dt), "H_xx": H[0, 0], "H_xy": H[0, 1], "H_yx": H[1, 0],
-            "H_yy": H[1, 1], "cycle": st.cycle, "post_cycle": st.post_cycle,
-            "half_cycle": st.half_cycle, "direction": st.direction,
-            "liquefied": int(st.liquefied), "reason": reason,
-        }
-        self._snap_cache = snap
-        return row
+    def _check_physical(self) -> None:
+        m, step = self.measurement, int(self.sim.step_count)
+        values = (m.sigma_xx, m.sigma_yy, m.tau, m.kinetic_energy, m.elastic_energy,
+                  m.energy_residual)
+        if not all(math.isfinite(v) for v in values):
+            raise UnphysicalState(f"step {step}: the stress or energy is not finite "
+                                  f"(sigma'_v = {m.sigma_yy!r} Pa, kinetic energy "
+                                  f"{m.kinetic_energy!r} J): the integration blew up")
+        if m.void_ratio < 0:
+            raise UnphysicalState(f"step {step}: void ratio e = {m.void_ratio:.4f} < 0: the "
+                                  "disks overlap more than the cell's area allows (particles "
+                                  "far too soft, or radii given as diameters?)")
+        turnover = (abs(m.work_on_cell) + m.elastic_energy + m.kinetic_energy
+                    + m.dissipated_friction + m.dissipated_damping)
+        if turnover > 0 and abs(m.energy_residual) > ENERGY_TOLERANCE * turnover:
+            raise UnphysicalState(
+                f"step {step}: energy balance broken: residual {m.energy_residual:.3e} J is "
+                f"{abs(m.energy_residual) / turnover:.1%} of the energy turnover {turnover:.3e} J "
+                f"(limit {ENERGY_TOLERANCE:.0%}): the timestep is too large for the contacts")
 
-    def _record(self, reason: str, *, phase: str = "shear", snapshot: bool = False,
-                meas: eng.Meas | None = None) -> dict[str, Any]:
-        if meas is None:
-            meas = eng.measure(self.sim)
-        self.last_meas = meas
-        row = self._row(meas, reason, phase)
-        index = self.state.records
-        self.sink("record", row)
-        self.state.records += 1
-        if snapshot:
-            self.sink("snapshot", {"snapshot": self._snap_cache, "step": row["step"],
-                                   "t": row["t"], "gamma": row["gamma"], "reason": reason,
-                                   "record": index})
-        self._last_row = row
-        return row
-
-    def _event(self, kind: str, row: dict[str, Any]) -> None:
-        ev = {"kind": kind, "step": row["step"], "t": row["t"], "gamma": row["gamma"],
-              "tau": row["tau"], "sigma_yy": row["sigma_yy"], "cycle": row["cycle"],
-              "post_cycle": row["post_cycle"], "half_cycle": row["half_cycle"],
-              "record": self.state.records - 1}
-        if kind == "reversal":
-            ev["direction_after"] = self.state.direction
-        self.sink("event", ev)
-
-    def _spacing(self) -> None:
-        """Record / check spacing from the previous half cycle's length (steps)."""
-        st, r = self.state, self.cfg.records
-        n = st.prev_half_steps
-        if st.liquefied:
-            st.record_every = max(1, int(n / math.ceil(1.2 * r.per_half_cycle_post)))
-            st.check_every = st.record_every
-        else:
-            st.record_every = max(1, int(n / r.per_half_cycle_pre))
-            st.check_every = max(1, int(n / r.liquefaction_checks_per_half_cycle))
-
-    def _stop(self, reason: str) -> None:
+    def _stop(self, reason: str, events: list[dict[str, Any]]) -> None:
         self.state.done = True
         self.state.stop_reason = reason
+        events.append({"kind": "stop", "reason": reason})
 
     # ---- events ------------------------------------------------------------------------------
-    def _on_reversal(self, meas: eng.Meas) -> None:
-        st = self.state
-        st.max_abs_overshoot = max(st.max_abs_overshoot, abs(meas.tau) - self.tau_cyc)
+    def start(self) -> list[dict[str, Any]]:
+        """The ``start`` event (the consolidated state) on a new run; [] when resumed."""
+        self._check_physical()
+        if self.state.started:
+            return []
+        self.state.started = True
+        return [{"kind": "start"}]
+
+    def _on_reversal(self, events: list[dict[str, Any]]) -> None:
+        st, m = self.state, self.measurement
+        st.max_abs_overshoot = max(st.max_abs_overshoot, abs(m.tau) - self.tau_cyc)
         step = int(self.sim.step_count)
         half_steps = step - st.half_start_step
         if st.half_cycle == 0:
             half_steps *= 2  # the first "half cycle" runs from 0 to +tau_cyc only
-        st.prev_half_steps = max(1, half_steps)
+        self.half_path = st.strain_path - st.half_start_path
         st.half_start_step = step
+        st.half_start_path = st.strain_path
         st.direction = -st.direction
         st.half_cycle += 1
         st.target = "zero" if st.direction > 0 else "peak"
-        # the record is taken after the flip: it opens the new half cycle
-        row = self._record("reversal", snapshot=True, meas=meas)
-        self._event("reversal", row)
         self._set_L()
-        self._spacing()
-        st.next_record = step + st.record_every
-        st.next_check = step + st.check_every
+        if not st.liquefied:
+            n = self.cfg.records.liquefaction_checks_per_half_cycle
+            st.check_every = max(1, int(max(1, half_steps) / n))
+            st.next_check = step + st.check_every
+        events.append({"kind": "reversal", "direction_after": st.direction,
+                       "half_path": self.half_path})
 
-    def _on_cycle_end(self, meas: eng.Meas) -> None:
+    def _on_cycle_end(self, events: list[dict[str, Any]]) -> None:
         st = self.state
         st.cycle += 1
         st.target = "peak"
-        self._record("cycle_end", snapshot=not st.liquefied, meas=meas)
+        events.append({"kind": "cycle_end"})
         if st.liquefied and st.post_cycle > self.cfg.test.post_cycles:
-            self._stop("post_cycles")
+            self._stop("post_cycles", events)
         elif st.cycle > self.cfg.test.max_cycles:
-            self._stop("max_cycles")
+            self._stop("max_cycles", events)
 
-    def _on_liquefaction(self, meas: eng.Meas) -> None:
+    def _on_liquefaction(self, events: list[dict[str, Any]]) -> None:
         st = self.state
         st.liquefied = True
         st.cycle_liq = st.cycle
-        row = self._record("liquefaction", snapshot=True, meas=meas)
-        self._event("initial_liquefaction", row)
-        self._spacing()
-        step = int(self.sim.step_count)
-        st.next_record = step + st.record_every
-        st.next_check = st.next_record
+        events.append({"kind": "initial_liquefaction"})
         if self.cfg.test.post_cycles == 0:
-            self._stop("post_cycles")
+            self._stop("post_cycles", events)
 
-    # ---- the loop ------------------------------------------------------------------------------
-    def advance(self, max_steps: int | None = None) -> int:
-        """One segment: run to the next scheduled point or event; handle it. Returns steps."""
+    # ---- one segment -------------------------------------------------------------------------
+    def advance(self, max_steps: int | None = None) -> list[dict[str, Any]]:
+        """Run one segment of at most ``max_steps`` steps; return the events at its end."""
         st, sim, cfg = self.state, self.sim, self.cfg
+        events: list[dict[str, Any]] = []
         if st.done:
-            return 0
+            return events
+        self.half_path = 0.0
         step = int(sim.step_count)
-        n = min(st.next_record - step, cfg.numerics.chunk_steps)
+        n = cfg.numerics.chunk_steps
         if not st.liquefied:
             n = min(n, st.next_check - step)
-        # do not run far past the strain limit
         dgam = self.rate * float(sim.dt)
-        if dgam > 0:
+        if dgam > 0:  # do not run far past the strain limit
             left = cfg.test.max_strain - abs(st.gamma)
             n = min(n, max(1, int(math.ceil(left / dgam))))
         if max_steps is not None:
-            n = min(n, max_steps)
+            n = min(n, int(max_steps))
         n = max(1, n)
         if st.target == "peak":
             thr, sense = st.direction * self.tau_cyc, st.direction
         else:
             thr, sense = 0.0, +1
-        done = int(sim.run(n, stop_when=eng.stop_tau(thr, sense)))
+        sim.run(n, stop_when=("xy", thr, sense))
         self._update_gamma()
-        meas = eng.measure(sim)
-        self.last_meas = meas
+        self.measurement = m = sim.measure(self.rate)
+        self._check_physical()
         step = int(sim.step_count)
-        reached = eng.tau_reached(meas, thr, sense)
-        if reached:
+        if (m.tau >= thr) if sense > 0 else (m.tau <= thr):
             if st.target == "peak":
-                self._on_reversal(meas)
+                self._on_reversal(events)
             else:
-                self._on_cycle_end(meas)
-        if not st.done and not st.liquefied and meas.syy < cfg.test.liquefaction_threshold:
-            self._on_liquefaction(meas)
-        if st.done:
-            return done
-        if abs(st.gamma) >= cfg.test.max_strain:
-            self._record("max_strain", snapshot=False, meas=meas)
-            self._stop("max_strain")
-            return done
-        if step >= st.next_record:
-            self._record("spacing", meas=meas, snapshot=st.liquefied and (
-                (st.post_records + 1) % cfg.records.snapshot_every_post == 0))
-            if st.liquefied:
-                st.post_records += 1
-            st.next_record = step + st.record_every
-        if step >= st.next_check:
+                self._on_cycle_end(events)
+        if not st.done and not st.liquefied and m.sigma_yy < cfg.test.liquefaction_threshold:
+            self._on_liquefaction(events)
+        if not st.done and abs(st.gamma) >= cfg.test.max_strain:
+            self._stop("max_strain", events)
+        if not st.liquefied and step >= st.next_check:
             st.next_check = step + st.check_every
-        return done
-
-    def finish(self) -> None:
-        """Final snapshot of the stopped test."""
-        row = self._last_row if hasattr(self, "_last_row") else None
-        meas = eng.measure(self.sim)
-        if row is None or row["step"] != int(self.sim.step_count):
-            row = self._record("final", meas=meas, snapshot=True)
-        else:
-            self.sink("snapshot", {"snapshot": self.sim.to_snapshot(), "step": row["step"],
-                                   "t": row["t"], "gamma": row["gamma"], "reason": "final",
-                                   "record": self.state.records - 1})
+        return events

@@ -1,19 +1,30 @@
 """``run_test``: the whole undrained cyclic simple shear test, from nothing to a run folder.
 
-Order of work: create the run folder (config.json) -> e_max / e_min (cached) -> the sample at the
-target density (cached) -> preparation.json, the consolidated record and snapshot, a checkpoint
--> cyclic shear segments (:class:`voidfabric.protocols.cyclic.ShearLoop`), with a checkpoint every
-``checkpoint_every`` wall-clock seconds -> the final snapshot, status "finished".
+Order of work: create the run folder (config.json, with the record schedule) -> e_max / e_min
+(cached) -> the sample at the target density (cached) -> preparation.json -> the shear loop:
+the controller (:class:`voidfabric.protocols.cyclic.ShearController`) runs engine segments and
+emits events; after each segment the writers (:mod:`.writers`) whose triggers fire record the
+series, snapshots, events and checkpoints -> status "finished".
 
-Checkpoints are taken only between segments, and segments are scheduled from the simulation
-state alone (never from the wall clock), so a resumed run performs exactly the same engine
-calls from the checkpoint on and writes the same records, bit for bit, as a run never
+The loop, like HOOMD-blue's ``Simulation.run`` over its operations: each segment ends at the
+smallest horizon of the writers' triggers, at a controller event, or after
+``numerics.chunk_steps`` steps. Segment ends depend on the simulation state and the triggers'
+(checkpointed) state only, never on the wall clock, so a resumed run performs exactly the same
+engine calls from its checkpoint on and writes the same records, bit for bit, as a run never
 interrupted. On resume, records, events and snapshots written after the checkpoint are dropped
 and regenerated. A run killed before its first checkpoint restarts from the preparation (which
 is deterministic and cached).
 
-SIGINT (Ctrl-C) sets a flag; the loop then writes a checkpoint, marks the run "stopped"
-(reason "interrupted") and raises :class:`RunInterrupted`. A second Ctrl-C interrupts at once.
+Signals: SIGINT (Ctrl-C), SIGTERM (a scheduler's stop) and SIGHUP (a closed terminal) set a flag;
+at the end of the current segment the loop writes a checkpoint, marks the run "interrupted"
+(reason: the signal's name) and raises :class:`RunInterrupted` (the CLI exits 128 + the signal
+number: 130, 143, 129). A second signal interrupts at once. During the preparation the flag is
+checked between the preparation's own steps.
+
+Failures: an unphysical state (:class:`voidfabric.protocols.cyclic.UnphysicalState`) or a
+record that cannot be computed (:class:`voidfabric.protocols.writers.RecordError`) stops the run
+with status "failed" and its one-line message; the records before it stay. The run folder's
+writer is closed in every case.
 """
 
 from __future__ import annotations
@@ -28,20 +39,44 @@ from typing import Any
 from ..config import RunConfig
 from ..errors import ConfigError, RunStoreError
 from ..store import Run, RunWriter, load_run
-from . import _engine as eng
-from .cyclic import ShearLoop, ShearState
+from .cyclic import RunFailed, ShearController, ShearState
 from .prepare import prepare_sample
+from .writers import (
+    SERIES_COLUMNS,
+    CheckpointWriter,
+    EventWriter,
+    Frame,
+    SeriesWriter,
+    SnapshotWriter,
+    Writer,
+    default_schedule,
+    schedule_triggers,
+)
 
 __all__ = ["RunInterrupted", "run_test", "default_out"]
 
+#: the signals handled like Ctrl-C
+SIGNALS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP"))
+                if s is not None)
+
 
 class RunInterrupted(KeyboardInterrupt):
-    """The run was interrupted (SIGINT); ``path`` is its folder, ``checkpoint`` whether saved."""
+    """The run was interrupted by ``signum``; ``path`` is its folder, ``checkpoint`` whether a
+    checkpoint was saved. ``exit_code`` = 128 + signum."""
 
-    def __init__(self, path: Path, checkpoint: bool) -> None:
+    def __init__(self, path: Path, checkpoint: bool, signum: int = signal.SIGINT) -> None:
         super().__init__(str(path))
         self.path = path
         self.checkpoint = checkpoint
+        self.signum = int(signum)
+
+    @property
+    def signal_name(self) -> str:
+        return signal.Signals(self.signum).name
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
 
 
 def default_out(cfg: RunConfig, root: str | Path = "runs") -> Path:
@@ -78,89 +113,29 @@ def _as_config(config: Any, overrides: dict[str, Any]) -> RunConfig:
     return cfg
 
 
-class _Interrupt:
-    """SIGINT -> a flag (main thread only); a second SIGINT raises KeyboardInterrupt."""
+class _Signals:
+    """SIGINT / SIGTERM / SIGHUP -> a flag holding the signal (main thread only); a second
+    signal raises KeyboardInterrupt at once."""
 
     def __init__(self) -> None:
-        self.flag = False
-        self._old: Any = None
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
 
-    def __enter__(self) -> _Interrupt:
+    def __enter__(self) -> _Signals:
         if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handler)
+            for s in SIGNALS:
+                self._old[s] = signal.signal(s, self._handler)
         return self
 
     def _handler(self, signum: int, frame: Any) -> None:
-        if self.flag:
+        if self.signum is not None:
             raise KeyboardInterrupt
-        self.flag = True
+        self.signum = signum
 
     def __exit__(self, *exc: Any) -> None:
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-
-
-class _Session:
-    """Glue between the shear loop and the run store (buffered records, checkpoints)."""
-
-    def __init__(self, writer: RunWriter, cfg: RunConfig, report: Callable | None) -> None:
-        self.writer = writer
-        self.cfg = cfg
-        self.buffer: list[dict[str, Any]] = []
-        self.last_flush = time.monotonic()
-        self.report = report
-        self.wall0 = time.monotonic()
-        self.wall_before = 0.0  # wall seconds spent in earlier sessions of this run
-        self.loop: ShearLoop | None = None
-        self.sim: Any = None
-        self.prep_info: dict[str, Any] = {}
-
-    # sink of the shear loop
-    def sink(self, kind: str, payload: dict[str, Any]) -> None:
-        if kind == "record":
-            self.buffer.append(payload)
-            if len(self.buffer) >= 64 or time.monotonic() - self.last_flush > 2.0:
-                self.flush()
-        elif kind == "snapshot":
-            self.flush()
-            self.writer.add_snapshot(payload["snapshot"], step=payload["step"], t=payload["t"],
-                                     gamma=payload["gamma"], reason=payload["reason"],
-                                     record=payload["record"])
-        elif kind == "event":
-            self.flush()
-            self.writer.add_event(payload)
-
-    def flush(self) -> None:
-        if self.buffer:
-            self.writer.append_records(self.buffer)
-            self.buffer = []
-        self.last_flush = time.monotonic()
-
-    def wall(self) -> float:
-        return self.wall_before + time.monotonic() - self.wall0
-
-    def checkpoint(self) -> None:
-        assert self.loop is not None
-        self.flush()
-        self.writer.write_checkpoint({
-            "engine": eng.state_of(self.sim),
-            "shear": self.loop.state,
-            "wall_elapsed": self.wall(),
-            "preparation": self.prep_info,
-        })
-        self.status("running", "checkpoint")
-
-    def status(self, state: str, reason: str, **extra: Any) -> None:
-        loop = self.loop
-        info: dict[str, Any] = {"wall_elapsed": self.wall()}
-        if loop is not None:
-            st = loop.state
-            info.update(step=int(self.sim.step_count), cycle=st.cycle, post_cycle=st.post_cycle,
-                        half_cycle=st.half_cycle, gamma=st.gamma, liquefied=st.liquefied,
-                        cycles_to_liquefaction=st.cycle_liq if st.liquefied else None,
-                        records=st.records, max_reversal_overshoot=st.max_abs_overshoot)
-        info.update(extra)
-        self.writer.set_status(state, reason, **info)
+        for s, old in self._old.items():
+            signal.signal(s, old)
+        self._old = {}
 
 
 def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Path | None = None,
@@ -175,8 +150,8 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
     folder under ``runs/`` named after the case; an existing non-empty folder is refused). With
     ``resume=True``, ``out`` is the folder to continue and ``config``/``overrides`` must be empty.
     ``progress``: True for the terminal display, or a callable receiving progress dicts.
-    Raises RunInterrupted on SIGINT (after a checkpoint), ConfigError / RunStoreError on bad
-    input.
+    Raises RunInterrupted on SIGINT / SIGTERM / SIGHUP (after a checkpoint), RunFailed when the
+    run cannot go on (status "failed"), ConfigError / RunStoreError on bad input.
     """
     if callable(progress):
         report: Callable | None = progress
@@ -195,6 +170,113 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
             reporter.close()
 
 
+def _schedule_of(cfgd: dict[str, Any]) -> dict[str, Any] | None:
+    """The record schedule stored in a resolved configuration (removed from ``cfgd``)."""
+    records = cfgd.get("records")
+    if isinstance(records, dict):
+        return records.pop("schedule", None)
+    return None
+
+
+class _Session:
+    """One run: the store, the controller, the writers, the wall clock."""
+
+    def __init__(self, store: RunWriter, cfg: RunConfig, schedule: dict[str, Any],
+                 report: Callable | None) -> None:
+        self.store = store
+        self.cfg = cfg
+        self.report = report
+        self.wall0 = time.monotonic()
+        self.wall_before = 0.0  # wall seconds spent in earlier sessions of this run
+        self.prep_info: dict[str, Any] = {}
+        self.controller: ShearController | None = None
+        triggers = schedule_triggers(schedule)
+        self.series = SeriesWriter(triggers["series"], store.append_records,
+                                   n_records=store.n_records)
+        self.checkpointer = CheckpointWriter(triggers["checkpoint"], store.write_checkpoint,
+                                             self.payload, self.series)
+        self.writers: list[Writer] = [
+            self.series,
+            SnapshotWriter(triggers["snapshots"], store.add_snapshot, self.series),
+            EventWriter(triggers["events"], store.add_event, self.series),
+            self.checkpointer,
+        ]
+        self.serial = 0
+
+    def wall(self) -> float:
+        return self.wall_before + time.monotonic() - self.wall0
+
+    def payload(self) -> dict[str, Any]:
+        """The checkpoint: plain data only."""
+        ctl = self.controller
+        assert ctl is not None
+        return {"engine": ctl.sim.get_state(), "shear": ctl.state.to_dict(),
+                "writers": {w.name: w.state() for w in self.writers},
+                "wall_elapsed": self.wall(), "preparation": self.prep_info}
+
+    def restore_writers(self, states: dict[str, Any]) -> None:
+        for w in self.writers:
+            w.load_state(states.get(w.name, {}))
+
+    def status(self, state: str, reason: str, **extra: Any) -> None:
+        info: dict[str, Any] = {"wall_elapsed": self.wall()}
+        ctl = self.controller
+        if ctl is not None:
+            st = ctl.state
+            info.update(step=int(ctl.sim.step_count), cycle=st.cycle, post_cycle=st.post_cycle,
+                        half_cycle=st.half_cycle, gamma=st.gamma, liquefied=st.liquefied,
+                        cycles_to_liquefaction=st.cycle_liq if st.liquefied else None,
+                        records=self.series.n_records,
+                        max_reversal_overshoot=st.max_abs_overshoot)
+        info.update(extra)
+        self.store.set_status(state, reason, **info)
+
+    def emit(self, events: list[dict[str, Any]]) -> None:
+        """Build the frame of the current state and run the writers whose triggers fire."""
+        from ..fabric import describe
+
+        ctl = self.controller
+        assert ctl is not None
+        self.serial += 1
+        tick = ctl.tick(tuple(e["kind"] for e in events), self.serial, self.wall())
+        frame = Frame(tick, ctl, events, describe)
+        frame.ensure_record = self.series.write
+        for w in self.writers:
+            if w.trigger(tick):
+                w.write(frame)
+
+    def loop(self, interrupted: Callable[[], int | None]) -> None:
+        """Run the shear to its end: segments, writers. ``interrupted()`` returns the number
+        of a signal received (then: checkpoint, status "interrupted", RunInterrupted)."""
+        ctl = self.controller
+        assert ctl is not None
+        events = ctl.start()
+        if events:
+            self.emit(events)  # the consolidated state: record, snapshot, checkpoint
+        last_report = 0.0
+        while not ctl.state.done:
+            self.emit(ctl.advance(self.horizon()))
+            signum = interrupted()
+            if signum is not None and not ctl.state.done:
+                self.checkpointer.write()
+                self.status("interrupted", signal.Signals(signum).name)
+                raise RunInterrupted(self.store.path, checkpoint=True, signum=signum)
+            now = time.monotonic()
+            if self.report is not None and now - last_report > 0.25:
+                last_report = now
+                self.report(_progress_info(self))
+        for w in self.writers:
+            w.flush()
+
+    def horizon(self) -> int | None:
+        """Steps to the next segment end the writers' triggers ask for (None: no bound)."""
+        ctl = self.controller
+        assert ctl is not None
+        tick = ctl.tick((), self.serial)
+        hs = [h for h in (w.trigger.horizon(tick) for w in self.writers) if h is not None]
+        return min(hs) if hs else None
+
+
 def _run(config: Any, out: Any, resume: bool, report: Callable | None,
          overrides: dict[str, Any]) -> Run:
     checkpoint = None
@@ -204,28 +286,44 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
         if config is not None or overrides:
             raise ConfigError("resume: the configuration comes from the run folder; "
                               "give no config or overrides")
-        writer = RunWriter.reopen(out)
-        cfgd = writer.read_config()
-        try:
-            cfg = RunConfig.from_resolved({k: v for k, v in cfgd.items()})
-        except ConfigError as exc:
-            raise RunStoreError(f"{Path(out) / 'config.json'}: {exc}") from None
-        checkpoint = writer.read_checkpoint()
-        writer.restore(checkpoint)
+        store = RunWriter.reopen(out)
     else:
         cfg = _as_config(config, overrides)
         path = Path(out) if out is not None else default_out(cfg)
-        writer = RunWriter.create(path, cfg.resolved())
-    sess = _Session(writer, cfg, report)
-    path = writer.path
-    if checkpoint is not None:
-        sess.wall_before = float(checkpoint.get("wall_elapsed", 0.0))
+        schedule = default_schedule(cfg.records, cfg.checkpoint_every)
+        resolved = cfg.resolved()
+        resolved["records"]["schedule"] = schedule
+        store = RunWriter.create(path, resolved, SERIES_COLUMNS)
+    try:
+        if resume:
+            cfgd = store.read_config()
+            schedule_ = _schedule_of(cfgd)
+            try:
+                cfg = RunConfig.from_resolved(cfgd)
+            except ConfigError as exc:
+                raise RunStoreError(f"{Path(out) / 'config.json'}: {exc}") from None
+            schedule = schedule_ if schedule_ is not None else default_schedule(
+                cfg.records, cfg.checkpoint_every)
+            checkpoint = store.read_checkpoint()
+            store.restore(checkpoint)
+        sess = _Session(store, cfg, schedule, report)
+        if checkpoint is not None:
+            sess.wall_before = float(checkpoint.get("wall_elapsed", 0.0))
+        _shear(sess, checkpoint)
+    finally:
+        store.close()
+    return load_run(store.path)
 
-    with _Interrupt() as intr:
+
+def _shear(sess: _Session, checkpoint: dict[str, Any] | None) -> None:
+    cfg, store, report = sess.cfg, sess.store, sess.report
+    path = store.path
+    with _Signals() as sig:
         def check() -> None:
-            if intr.flag:
-                sess.status("stopped", "interrupted during preparation")
-                raise RunInterrupted(path, checkpoint=False)
+            if sig.signum is not None:
+                sess.status("interrupted", f"{signal.Signals(sig.signum).name} during "
+                                           "preparation")
+                raise RunInterrupted(path, checkpoint=False, signum=sig.signum)
 
         def prep_progress(info: dict[str, Any]) -> None:
             if report is not None:
@@ -233,65 +331,53 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
 
         try:
             if checkpoint is None:
-                writer.set_status("running", "preparation")
+                store.set_status("running", "preparation")
                 prepared = prepare_sample(cfg, progress=prep_progress, check=check)
                 sess.prep_info = prepared.info
-                writer.write_preparation(prepared.info)
-                sess.sim = prepared.simulation(cfg.numerics.threads)
-                sess.loop = ShearLoop(cfg, sess.sim, None, sess.sink)
-                sess.checkpoint()  # phase end: prepared, before shearing
+                store.write_preparation(prepared.info)
+                sim = prepared.simulation(cfg.numerics.threads)
+                sess.controller = ShearController(cfg, sim)
             else:
+                from ..dem import Simulation
+
                 sess.prep_info = checkpoint.get("preparation", {})
-                sess.sim = eng.restore(checkpoint["engine"], cfg.numerics.threads)
-                state: ShearState = checkpoint["shear"]
-                sess.loop = ShearLoop(cfg, sess.sim, state, sess.sink)
+                sim = Simulation.from_state(checkpoint["engine"], threads=cfg.numerics.threads)
+                state = ShearState.from_dict(checkpoint["shear"])
+                sess.controller = ShearController(cfg, sim, state)
+                sess.restore_writers(checkpoint.get("writers", {}))
                 sess.status("running", "resumed")
-            loop = sess.loop
-            last_ck = time.monotonic()
-            last_report = 0.0
-            while not loop.state.done:
-                loop.advance()
-                if intr.flag:
-                    sess.checkpoint()
-                    sess.status("stopped", "interrupted")
-                    raise RunInterrupted(path, checkpoint=True)
-                now = time.monotonic()
-                if now - last_ck >= cfg.checkpoint_every:
-                    sess.checkpoint()
-                    last_ck = now
-                if report is not None and now - last_report > 0.25:
-                    last_report = now
-                    report(_progress_info(sess))
-            loop.finish()
-            sess.flush()
-            sess.status("finished", loop.state.stop_reason)
+            ctl = sess.controller
+            sess.loop(lambda: sig.signum)
+            sess.status("finished", ctl.state.stop_reason)
             if report is not None:
                 report(dict(_progress_info(sess), phase="finished"))
         except RunInterrupted:
-            sess.flush()
+            sess.series.flush()
+            raise
+        except RunFailed as exc:
+            sess.series.flush()
+            sess.status("failed", str(exc))
             raise
         except BaseException as exc:
-            sess.flush()
-            if not isinstance(exc, KeyboardInterrupt):
-                try:
-                    sess.status("stopped", f"error: {type(exc).__name__}: {exc}"[:300])
-                except Exception:  # noqa: BLE001
-                    pass
+            try:
+                sess.series.flush()
+                if isinstance(exc, KeyboardInterrupt):
+                    sess.status("interrupted", "KeyboardInterrupt")
+                else:
+                    sess.status("failed", f"error: {type(exc).__name__}: {exc}"[:300])
+            except Exception:  # noqa: BLE001 - keep the original error
+                pass
             raise
-    return load_run(path)
 
 
 def _progress_info(sess: _Session) -> dict[str, Any]:
-    loop = sess.loop
-    assert loop is not None
-    st, m = loop.state, loop.last_meas
-    info: dict[str, Any] = {
+    ctl = sess.controller
+    assert ctl is not None
+    st, m = ctl.state, ctl.measurement
+    return {
         "phase": "shear" if not st.liquefied else "post-liquefaction",
         "cycle": st.cycle, "post_cycle": st.post_cycle, "half_cycle": st.half_cycle,
         "gamma": st.gamma, "liquefied": st.liquefied, "elapsed": sess.wall(),
-        "post_cycles": sess.cfg.test.post_cycles, "step": int(sess.sim.step_count),
-        "sigma0": sess.cfg.test.sigma_v0,
+        "post_cycles": sess.cfg.test.post_cycles, "step": int(ctl.sim.step_count),
+        "sigma0": sess.cfg.test.sigma_v0, "sigma_yy": m.sigma_yy, "tau": m.tau, "Z": m.Z,
     }
-    if m is not None:
-        info.update(sigma_yy=m.syy, tau=m.tau, Z=m.Z)
-    return info
