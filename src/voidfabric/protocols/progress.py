@@ -17,7 +17,7 @@ import sys
 import time
 from typing import Any
 
-__all__ = ["Reporter", "format_duration", "estimate_left"]
+__all__ = ["Reporter", "format_duration"]
 
 log = logging.getLogger("voidfabric.run")
 
@@ -74,15 +74,6 @@ class _Eta:
         est = max(per_half, in_current)  # half cycles grow after liquefaction
         after = max(0, total_half - done_half - 1) * est
         return after + max(0.0, est - in_current)
-
-
-def estimate_left(history: list[dict[str, Any]]) -> float | None:
-    """Time left (s) after feeding ``history`` (progress dicts) to a fresh estimator."""
-    e = _Eta()
-    out = None
-    for h in history:
-        out = e.update(h)
-    return out
 
 
 class Reporter:
