@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import pickle
+import json
 
 import numba
 import numpy as np
@@ -26,6 +26,34 @@ def _fingerprint(sim):
     return {k: v for k, v in st.items() if isinstance(v, np.ndarray)}
 
 
+def _plain_round_trip(state, folder):
+    """Store the state as arrays (npz without pickle) plus JSON, and read it back: only
+    plain data survives this."""
+    arrays = {k: v for k, v in state.items() if isinstance(v, np.ndarray)}
+    rest = {k: v for k, v in state.items() if k not in arrays}
+    np.savez(folder / "state.npz", **arrays)
+    (folder / "state.json").write_text(json.dumps(rest))
+    with np.load(folder / "state.npz", allow_pickle=False) as z:
+        back = {k: z[k] for k in z.files}
+    back.update(json.loads((folder / "state.json").read_text()))
+    return back
+
+
+def test_state_is_plain_data():
+    """get_state holds numpy arrays of numbers, numbers, bools, strings and dicts of those:
+    what the versioned data files store (no objects, no pickle)."""
+    def plain(v):
+        if isinstance(v, np.ndarray):
+            return v.dtype.kind in "biuf"
+        if isinstance(v, dict):
+            return all(isinstance(k, str) and plain(x) for k, x in v.items())
+        return isinstance(v, (bool, int, float, str)) or v is None
+
+    st = _sim(1).get_state()
+    bad = [k for k, v in st.items() if not plain(v)]
+    assert not bad
+
+
 def _same(a, b):
     assert a.keys() == b.keys()
     for k in a:
@@ -43,15 +71,15 @@ def test_identical_bits_with_one_and_two_threads():
     _same(_fingerprint(s1), _fingerprint(s2))
 
 
-def test_chunked_runs_and_restarts_are_bit_identical():
+def test_chunked_runs_and_restarts_are_bit_identical(tmp_path):
     a = _sim(None)
     a.run(5000)
     b = _sim(None)
     for k in (1, 999, 1, 1500, 2499):
         b.run(k)
     _same(_fingerprint(a), _fingerprint(b))
-    # restart from a saved state (through pickle) and continue with a servo and a stop
-    state = pickle.loads(pickle.dumps(a.get_state()))
+    # restart from a saved state (through plain data files, no pickle) and continue
+    state = _plain_round_trip(a.get_state(), tmp_path)
     c = Simulation.from_state(state, threads=1)
     servo = StressServo(110e3, 90e3, max_rate=50.0)
     na = a.run(3000, servo=servo)

@@ -19,7 +19,7 @@ def test_gas_under_L_keeps_zero_fluctuation_and_H_follows_LH():
     pos = rng.random((n, 2)) * side
     rad = np.full(n, 1e-5)  # far apart: no contact
     snap = Snapshot(np.eye(2) * side, pos, rad)
-    sim = Simulation(snap, MAT, dt=1e-7, threads=1)
+    sim = Simulation(snap, MAT, dt=1.5e-8, threads=1)  # below the critical step of 10 um disks
     rate = 50.0
     sim.L = [[0.0, rate], [0.0, 0.0]]
     h0 = sim.H

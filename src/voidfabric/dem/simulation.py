@@ -262,6 +262,7 @@ class Simulation:
             self._seed_springs(snapshot)
         self._check_overlaps(src)
         if dt is not None:
+            self._check_fixed_dt(dt)
             self._par[K.P_DT] = dt
         s = self._eval_forces(0.0)
         self._acc[K.A_SXX:K.A_SYY + 1] = s
@@ -317,6 +318,7 @@ class Simulation:
     def dt(self, value: float) -> None:
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"Simulation: dt = {value!r} must be > 0 (s)")
+        self._check_fixed_dt(value)
         self._par[K.P_DT] = float(value)
         self._auto_dt = False
 
@@ -565,6 +567,15 @@ class Simulation:
         with a safety factor 0.5 it gives 1.46e-8 s for METHOD.md's material."""
         return float(self._rad.min() * math.sqrt(self.material.density / self.material.young))
 
+    def _check_fixed_dt(self, dt: float) -> None:
+        """Refuse a fixed timestep (s) above the critical estimate: the explicit scheme is
+        unstable there (overlaps grow without bound)."""
+        crit = self.critical_timestep()
+        if dt > crit:
+            raise ConfigError(f"Simulation: dt = {dt:.4g} s exceeds the critical timestep "
+                              f"estimate {crit:.4g} s of this packing; use dt <= {crit:.4g} s "
+                              "or dt = None (automatic)")
+
     def _auto_timestep(self) -> float:
         return self.dt_safety * self.critical_timestep()
 
@@ -754,14 +765,15 @@ class Simulation:
                      "_lg", "_par", "_acc", "_x0", "_href_inv", "_pidx", "_ft", "_inc")
 
     def get_state(self) -> dict:
-        """Everything needed for a bit-exact continuation, as a dict of numpy arrays and
-        plain values (picklable; ``np.savez`` can store it)."""
+        """Everything needed for a bit-exact continuation, as plain data: numpy arrays of
+        numbers, Python numbers, bools and a dict of floats (no objects; the run store writes
+        it without pickle)."""
         st = {name.lstrip("_"): getattr(self, name).copy() for name in self._STATE_ARRAYS}
         st.update(version=STATE_VERSION, material=self.material.to_dict(),
-                  auto_dt=self._auto_dt, dt_safety=self.dt_safety,
-                  flip_threshold=self.flip_threshold, n_rebuilds=self.n_rebuilds,
-                  n_flips=self.n_flips, lost_springs=self.lost_springs, e0=self._e0,
-                  phase=self._phase)
+                  auto_dt=bool(self._auto_dt), dt_safety=float(self.dt_safety),
+                  flip_threshold=float(self.flip_threshold), n_rebuilds=int(self.n_rebuilds),
+                  n_flips=int(self.n_flips), lost_springs=int(self.lost_springs),
+                  e0=float(self._e0), phase=int(self._phase))
         return st
 
     @classmethod
