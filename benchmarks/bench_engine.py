@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 
 from voidfabric.dem import Material, Simulation  # noqa: E402
 from voidfabric.dem.compare_lammps import lammps_module, run_lammps_shear  # noqa: E402
-from voidfabric.dem.packing import dense_packing  # noqa: E402
+from voidfabric.protocols.prepare import dense_packing  # noqa: E402
 from voidfabric.snapshot import Snapshot  # noqa: E402
 
 DEFAULT_DT = 1.46e-8

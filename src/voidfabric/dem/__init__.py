@@ -13,10 +13,9 @@ Public API (docs/CONTRACTS.md, "Engine")::
 Modules: :mod:`.simulation` (state, run loop, measurements, snapshots, checkpoints),
 :mod:`.material`, :mod:`._kernels` (compiled step loop; the documented order of work in a
 step is in :func:`._kernels.run_steps`), :mod:`.neighbors` (cell lists in a sheared cell,
-re-mapping, brute-force reference), :mod:`._measure`, :mod:`.packing` (random clouds and
-servo compression for tests and benchmarks), :mod:`.compare_lammps` (optional LAMMPS run of
-the same shear). Units are SI throughout; the stress sign convention is stated in
-:mod:`.simulation`.
+re-mapping, brute-force reference), :mod:`._measure`, :mod:`.compare_lammps` (optional
+LAMMPS run of the same shear). Clouds and servo consolidation: :mod:`voidfabric.protocols`.
+Units are SI throughout; the stress sign convention is stated in :mod:`.simulation`.
 """
 
 from .material import Material

@@ -1,33 +1,49 @@
-"""Sample preparation: consolidation, e_max / e_min, and a sample at a target relative density.
+"""Sample preparation: consolidation, e_max / e_min, and a sample at a target density.
 
 The procedure (all of it deterministic for a given configuration; SI units):
 
 1. **Cloud.** :func:`voidfabric.protocols.cloud.make_cloud` with ``sample.n_particles``,
    ``sample.r_min``/``r_max``, ``sample.cloud_fraction`` and ``sample.seed``.
-2. **Consolidation** (:func:`consolidate`): the engine's stress servo on the diagonal of L drives
-   sigma_xx and sigma_yy to the consolidation stress p0 (default sigma'_v0 = 100 kPa), with its
-   strain rate capped at ``prep_strain_rate`` (default: inertial number 1e-2 at p0, a fast
-   compaction; the servo slows down within 10 % of the target stress) and the
-   preparation local damping (``sample.prep_local_damping``, 0.3, a numerical device for a
-   faster static equilibrium). It ends when |sigma_ii / p0 - 1| < ``stress_tolerance`` (0.5 %)
-   for both axes *and* the unbalanced-force ratio is below ``unbalanced_tolerance`` (1e-3),
-   both checked every ``numerics.chunk_steps`` steps; then L is set to zero.
+2. **Consolidation** (:func:`consolidate`, the one servo loop of the package): the engine's
+   stress servo on the diagonal of L drives sigma_xx and sigma_yy to the consolidation stress p0
+   (default sigma'_v0 = 100 kPa), with its strain rate capped at ``prep_strain_rate`` (default:
+   inertial number 1e-2 at p0) and the preparation local damping (``sample.prep_local_damping``,
+   0.3, a numerical device for a faster static equilibrium). While the cloud carries no load
+   (mean stress below 1 % of p0, no force network yet) the cap is raised ``GAS_RATE_FACTOR``
+   times: free flight is not sheared granular flow and its rate does not shape the packing.
+   It ends when |sigma_ii / p0 - 1| < ``stress_tolerance`` (0.5 %) for both axes *and* the
+   unbalanced-force ratio is below ``unbalanced_tolerance`` (1e-3), both checked every
+   ``numerics.chunk_steps`` steps; then L is set to zero. A negative or non-finite void ratio
+   or stress stops it with :class:`PreparationError` (an unphysical state: contacts overlapping
+   beyond the range of the Hertz law, for instance a far too small ``material.young``).
 3. **e_max / e_min** (:func:`void_ratio_limits`): the cloud consolidated with a very high friction
    ``sample.emax_friction`` (1.0) gives the loosest state e_max; with ``sample.emin_friction``
    (0.0) the densest, e_min. Both are cached per (size distribution, N, seed, material, procedure).
-4. **Density search** (:func:`prepare_sample`): the consolidated void ratio e(mu) of the same cloud
-   grows with the preparation friction mu from e_min (mu = emin_friction) to e_max
-   (mu = emax_friction). The target is e(Dr) = e_max - Dr (e_max - e_min). The search works in
+   A sample whose e_max - e_min is below ``MIN_RANGE_TOLERANCES`` x ``e_tolerance`` cannot
+   resolve a relative density and is refused (too few particles).
+4. **Density search** (:func:`prepare_sample`): the target void ratio is ``sample.void_ratio``
+   when stated, else e_max - Dr (e_max - e_min) with the stated ``sample.e_max``/``e_min`` when
+   given, else with the simulated limits of step 3. The consolidated void ratio e(mu) of the same
+   cloud grows with the preparation friction mu from e_min (mu = emin_friction) to e_max
+   (mu = emax_friction); a target outside that range is refused. The search works in
    s = sqrt((mu - mu_min) / (mu_max - mu_min)) (e(mu) is steep at small mu and flat at large, so
    e is closer to linear in s) with the bracket [0, 1] known from step 3, and narrows it by the
    Illinois variant of regula falsi (a secant through the bracket ends, with the retained end's
    residual halved when the same end is kept twice), safeguarded to stay at least 5 % of the
-   bracket inside it (else bisection). It stops when |e - e(Dr)| <= ``e_tolerance`` (0.002) or
-   after ``max_search_iterations`` evaluations (then the closest is used and the record says
-   ``converged: false``).
+   bracket inside it (else bisection). It stops when |e - e_target| <= ``e_tolerance`` (0.002)
+   or after ``max_search_iterations`` evaluations: then the closest is used, the record says
+   ``search_converged: false`` and a :class:`PreparationWarning` is issued.
 5. **Shearing material**: friction restored to ``material.friction`` (0.5) and the damping to the
    shearing values; the servo re-equilibrates at p0 with the same two tolerances. The state is
    cached, keyed by every parameter it depends on, and reused by later runs with the same sample.
+
+**Progress inside the stages.** Every ``checkpoint_every`` wall-clock seconds (the run's
+``--checkpoint-every``), at the end of every stage, and when a callback (``check``,
+``progress``) raises, the progress is saved in the cache folder as a versioned data file
+(``<kind>/<key>.partial``: the engine state of the stage under way, its step count, the finished
+stages and the search's bracket). A later preparation of the same sample continues from there
+and ends in the same state bit for bit, because every decision is taken at chunk boundaries from
+the simulation state alone, never from the wall clock.
 
 Cache folder: ``$VOIDFABRIC_CACHE`` if set, else ``$XDG_CACHE_HOME/voidfabric`` or
 ``~/.cache/voidfabric``. Keys include a hash of the engine's source, so an engine change never
@@ -41,6 +57,8 @@ import json
 import math
 import os
 import pickle
+import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,21 +67,33 @@ from typing import Any
 import numpy as np
 
 from ..config import RunConfig
+from ..dem import Material, Simulation, StressServo
 from ..errors import VoidfabricError
 from ..snapshot import Snapshot
-from . import _engine as eng
 from .cloud import make_cloud
 
-__all__ = ["PreparationError", "Prepared", "cache_dir", "consolidate", "void_ratio_limits",
-           "prepare_sample", "void_ratio_of"]
+__all__ = ["PreparationError", "PreparationWarning", "Prepared", "ServoSettings", "cache_dir",
+           "consolidate", "void_ratio_limits", "prepare_sample", "void_ratio_of",
+           "dense_packing"]
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
+#: the servo's rate cap is multiplied by this while the mean stress is below GAS_STRESS x p0
+GAS_RATE_FACTOR = 1.0
+GAS_STRESS = 0.01
+#: e_max - e_min must span at least this many e_tolerance (else Dr cannot be resolved)
+MIN_RANGE_TOLERANCES = 5.0
+PARTIAL_KIND = "voidfabric-preparation-progress"
+PARTIAL_VERSION = 1
 Progress = Callable[[dict[str, Any]], None] | None
 Check = Callable[[], None] | None
 
 
 class PreparationError(VoidfabricError):
     """The preparation could not reach its targets (stress, equilibrium, void ratio)."""
+
+
+class PreparationWarning(UserWarning):
+    """The preparation finished short of a target (e.g. an unconverged density search)."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -119,70 +149,306 @@ def _cache_write(kind: str, h: str, obj: Any, info: dict[str, Any]) -> Path:
 
 
 # --------------------------------------------------------------------------------------------
+# progress saved inside the stages (versioned data files in the cache folder)
+# --------------------------------------------------------------------------------------------
+def _data_io() -> tuple[Callable[..., None], Callable[..., dict[str, Any]]]:
+    """(write_data, read_data) of the versioned data format (``voidfabric.io.datafile``)."""
+    try:
+        from ..io import datafile
+    except ImportError:  # until the data-file module lands: the same interface, NPZ + JSON
+        return _interim_write, _interim_read
+    return datafile.write_data, datafile.read_data
+
+
+def _interim_write(path: Path, payload: dict[str, Any], *, kind: str, version: int) -> None:
+    arrays: dict[str, np.ndarray] = {}
+
+    def flat(obj: Any) -> Any:
+        if isinstance(obj, np.ndarray):
+            arrays[f"a{len(arrays)}"] = obj
+            return {"__array__": f"a{len(arrays) - 1}"}
+        if isinstance(obj, dict):
+            return {k: flat(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [flat(v) for v in obj]
+        return obj
+
+    tree = json.dumps({"kind": kind, "version": version, "payload": flat(payload)})
+    digest = _interim_digest(tree, arrays)
+    with open(path, "wb") as fh:
+        np.savez(fh, __tree__=np.array(tree), __sha__=np.array(digest), **arrays)
+
+
+def _interim_digest(tree: str, arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256(tree.encode())
+    for k in sorted(arrays):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(arrays[k]).tobytes())
+    return h.hexdigest()
+
+
+def _interim_read(path: Path, *, kind: str, versions: tuple[int, ...]) -> dict[str, Any]:
+    from ..errors import DataError
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            tree = str(z["__tree__"])
+            sha = str(z["__sha__"])
+            arrays = {k: z[k] for k in z.files if not k.startswith("__")}
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is a DataError
+        raise DataError(f"{path}: not a readable data file ({type(exc).__name__})") from None
+    if _interim_digest(tree, arrays) != sha:
+        raise DataError(f"{path}: checksum mismatch")
+    doc = json.loads(tree)
+    if doc.get("kind") != kind or doc.get("version") not in versions:
+        raise DataError(f"{path}: not a {kind} file of version {versions}")
+
+    def unflat(obj: Any) -> Any:
+        if isinstance(obj, dict):
+            if set(obj) == {"__array__"}:
+                return arrays[obj["__array__"]]
+            return {k: unflat(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [unflat(v) for v in obj]
+        return obj
+
+    return unflat(doc["payload"])
+
+
+def _plain(obj: Any) -> Any:
+    """``obj`` with numpy scalars as Python numbers and tuples as lists (data-file payload)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+class _Journal:
+    """The saved progress of one cached product ("limits" or "prepared"), keyed by its hash.
+
+    ``data``: ``done`` (finished stages: their plain results), ``search`` (the density search's
+    bracket and history), ``best`` (engine state of the closest search evaluation) and
+    ``current`` (the stage under way: its name, step count and engine state, or None).
+    """
+
+    def __init__(self, kind: str, h: str, every: float | None, threads: int | None,
+                 enabled: bool = True) -> None:
+        self.path = cache_dir() / kind / f"{h}.partial"
+        self.enabled = enabled
+        self.kind, self.h = kind, h
+        self.every = every
+        self.threads = threads
+        self.last_save = time.monotonic()
+        self.live: tuple[str, Simulation, int] | None = None
+        self.warned = False
+        self.data: dict[str, Any] = {"done": {}, "search": None, "best": None,
+                                     "current": None}
+        self.resumed = False
+        if enabled and self.path.exists():
+            self._load()
+
+    def _load(self) -> None:
+        _, read_data = _data_io()
+        try:
+            data = read_data(self.path, kind=PARTIAL_KIND, versions=(PARTIAL_VERSION,))
+        except (VoidfabricError, OSError, ValueError, KeyError) as exc:
+            warnings.warn(f"{self.path}: saved preparation progress not used ({exc}); "
+                          "starting the stage afresh", PreparationWarning, stacklevel=3)
+            return
+        if data.get("key") != self.h:
+            return
+        self.data = {k: data.get(k) for k in ("done", "search", "best", "current")}
+        self.data["done"] = self.data["done"] or {}
+        self.resumed = True
+
+    def resume(self, stage: str) -> tuple[Simulation, int] | None:
+        """The saved simulation and step count of ``stage`` when it was under way."""
+        cur = self.data["current"]
+        if cur is None or cur.get("stage") != stage:
+            return None
+        return Simulation.from_state(cur["engine"], threads=self.threads), int(cur["steps"])
+
+    def tick(self, stage: str, sim: Simulation, steps: int) -> None:
+        """A chunk boundary of ``stage``: remember it; save when ``every`` seconds passed."""
+        self.live = (stage, sim, steps)
+        due = self.every is not None and time.monotonic() - self.last_save >= self.every
+        if self.enabled and due:
+            self.save()
+
+    def finish(self, stage: str, result: dict[str, Any], **extra: Any) -> None:
+        """``stage`` is done with ``result``; ``extra`` updates search/best/current; save."""
+        self.data["done"][stage] = _plain(result)
+        self.data["current"] = None
+        self.data.update(extra)
+        self.live = None
+        self.save()
+
+    def save(self) -> None:
+        """Write the progress (the live stage's engine state included) atomically."""
+        if not self.enabled:
+            return
+        if self.live is not None:
+            stage, sim, steps = self.live
+            self.data["current"] = {"stage": stage, "steps": int(steps),
+                                    "engine": sim.get_state()}
+        write_data, _ = _data_io()
+        payload = _plain(dict(self.data, key=self.h))
+        tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            write_data(tmp, payload, kind=PARTIAL_KIND, version=PARTIAL_VERSION)
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            if not self.warned:
+                warnings.warn(f"{self.path}: preparation progress not saved ({exc})",
+                              PreparationWarning, stacklevel=2)
+                self.warned = True
+        self.last_save = time.monotonic()
+
+    def remove(self) -> None:
+        """The product is cached: its progress file is no longer needed."""
+        if self.enabled:
+            self.path.unlink(missing_ok=True)
+
+
+def _guarded(fn: Callable[..., Any] | None, journal: _Journal | None, *args: Any) -> None:
+    """Call a user callback; when it raises (an interruption), save the progress first."""
+    if fn is None:
+        return
+    try:
+        fn(*args)
+    except BaseException:
+        if journal is not None:
+            journal.save()
+        raise
+
+
+# --------------------------------------------------------------------------------------------
 # consolidation
 # --------------------------------------------------------------------------------------------
-def void_ratio_of(sim: Any) -> float:
-    """2D void ratio of the simulation's cell (-)."""
-    h = np.asarray(sim.H, dtype=float)
-    area = abs(float(np.linalg.det(h)))
-    solid = float(np.pi * np.sum(np.asarray(sim.radii if hasattr(sim, "radii")
-                                            else sim.to_snapshot().radii) ** 2))
+def void_ratio_of(sim: Simulation) -> float:
+    """2D void ratio of the simulation's cell (-): (cell area - disk area) / disk area."""
+    area = abs(float(np.linalg.det(np.asarray(sim.H, dtype=float))))
+    solid = float(np.pi * np.sum(np.asarray(sim.radii) ** 2))
     return (area - solid) / solid
 
 
-def consolidate(sim: Any, cfg: RunConfig, *, label: str = "consolidation",
-                max_steps: int = 20_000_000, progress: Progress = None, check: Check = None
-                ) -> dict[str, Any]:
-    """Servo the simulation to the isotropic consolidation stress and static equilibrium.
+@dataclass(frozen=True)
+class ServoSettings:
+    """The consolidation servo and its end criteria (SI).
 
-    The engine's StressServo on the diagonal of L with rate cap ``prep_strain_rate`` and gain
-    ``sample.servo_gain`` (1/s per unit relative stress error; default equal to the rate cap,
-    so the full rate applies only far from the target and the approach slows down in
-    proportion to the remaining error, without overshoot). It ends when both stresses are
-    within ``stress_tolerance`` of the target and the unbalanced-force ratio is below
-    ``unbalanced_tolerance``, checked every ``numerics.chunk_steps`` steps; then L = 0.
+    pressure : target isotropic stress p0 (Pa). max_rate : cap of |L_ii| (1/s). gain : servo
+    strain rate per unit relative stress error (1/s; None = max_rate). stress_tolerance :
+    |sigma_ii / p0 - 1| allowed (-). unbalanced_tolerance : unbalanced-force ratio (-).
+    chunk_steps : steps between checks. max_steps : give up after this many steps.
+    gas_rate_factor : multiplies max_rate and gain while the mean stress is below
+    ``gas_stress`` x p0 (1 = one rate throughout).
+    """
+
+    pressure: float
+    max_rate: float
+    gain: float | None = None
+    stress_tolerance: float = 0.005
+    unbalanced_tolerance: float = 1e-3
+    chunk_steps: int = 2000
+    max_steps: int = 20_000_000
+    gas_rate_factor: float = GAS_RATE_FACTOR
+    gas_stress: float = GAS_STRESS
+
+    @classmethod
+    def from_config(cls, cfg: RunConfig) -> ServoSettings:
+        """The settings of the run configuration's preparation."""
+        s = cfg.sample
+        return cls(pressure=cfg.consolidation_stress, max_rate=cfg.prep_strain_rate,
+                   gain=s.servo_gain, stress_tolerance=s.stress_tolerance,
+                   unbalanced_tolerance=s.unbalanced_tolerance,
+                   chunk_steps=cfg.numerics.chunk_steps)
+
+    def servo(self, mean_stress: float) -> StressServo:
+        """The servo for the next chunk, given the mean stress now (Pa)."""
+        gain = self.gain if self.gain is not None else self.max_rate
+        factor = self.gas_rate_factor if mean_stress < self.gas_stress * self.pressure else 1.0
+        return StressServo(self.pressure, self.pressure, max_rate=self.max_rate * factor,
+                           gain=gain * factor)
+
+
+def _check_physical(label: str, sim: Simulation, m: Any, e: float, steps: int) -> None:
+    sxx, syy = float(m.stress[0, 0]), float(m.stress[1, 1])
+    if not (e > 0 and math.isfinite(e) and math.isfinite(sxx) and math.isfinite(syy)):
+        mat = sim.material
+        raise PreparationError(
+            f"{label}: unphysical state at step {steps}: void ratio {e:.4g}, Z {m.Z:.3g}, "
+            f"sigma_xx {sxx / 1e3:.4g} kPa (disks overlap beyond the Hertz range; "
+            f"material.young = {mat.young:g} Pa is too soft for this stress?)")
+
+
+def consolidate(sim: Simulation, settings: ServoSettings | RunConfig, *,
+                label: str = "consolidation", progress: Progress = None, check: Check = None,
+                start_steps: int = 0, journal: _Journal | None = None,
+                stage: str | None = None) -> dict[str, Any]:
+    """Servo the simulation to the isotropic stress ``settings.pressure`` and static equilibrium.
+
+    The engine's StressServo on the diagonal of L (see :class:`ServoSettings`; a RunConfig
+    gives its preparation settings). It ends when both stresses are within
+    ``stress_tolerance`` of the target and the unbalanced-force ratio is below
+    ``unbalanced_tolerance``, checked every ``chunk_steps`` steps; then L = 0.
+    ``start_steps`` > 0 continues a saved stage (its end test is applied first, so the
+    continuation takes the same decisions as a run never stopped); ``journal`` is told of
+    every chunk boundary (as stage ``stage``, default ``label``), and ``check`` /
+    ``progress`` (called before / after each chunk) may raise to interrupt.
 
     Returns {"steps", "sigma_xx", "sigma_yy", "unbalanced_force", "void_ratio", "Z"} (SI).
-    Raises PreparationError after ``max_steps`` steps without convergence.
+    Raises PreparationError after ``max_steps`` steps without convergence or when the state
+    becomes unphysical (negative void ratio, non-finite stress).
     """
-    p0 = cfg.consolidation_stress
-    s = cfg.sample
-    tol = s.stress_tolerance
-    utol = s.unbalanced_tolerance
-    gain = s.servo_gain if s.servo_gain is not None else cfg.prep_strain_rate
-    servo = eng.make_servo(p0, p0, cfg.prep_strain_rate, gain=gain)
-    chunk = cfg.numerics.chunk_steps
-    steps = 0
-    m = eng.measure(sim)
-    while True:
-        if check is not None:
-            check()
-        steps += int(sim.run(chunk, servo=servo))
-        m = eng.measure(sim)
-        err = max(abs(m.sxx / p0 - 1.0), abs(m.syy / p0 - 1.0))
-        if progress is not None:
-            progress({"phase": label, "sigma_xx": m.sxx, "sigma_yy": m.syy, "Z": m.Z,
-                      "unbalanced": m.unbalanced, "void_ratio": void_ratio_of(sim),
-                      "steps": steps})
-        if err < tol and m.unbalanced < utol:
-            break
-        if steps >= max_steps:
-            raise PreparationError(
-                f"{label}: no equilibrium at {p0 / 1e3:g} kPa after {steps} steps "
-                f"(sigma_xx = {m.sxx / 1e3:.3f} kPa, sigma_yy = {m.syy / 1e3:.3f} kPa, "
-                f"unbalanced force ratio {m.unbalanced:.2e})"
-            )
+    st = settings if isinstance(settings, ServoSettings) else ServoSettings.from_config(settings)
+    p0 = st.pressure
+    steps = int(start_steps)
+    m = sim.measure()
+
+    def ended() -> bool:
+        err = max(abs(m.stress[0, 0] / p0 - 1.0), abs(m.stress[1, 1] / p0 - 1.0))
+        return err < st.stress_tolerance and m.unbalanced_force < st.unbalanced_tolerance
+
+    if not (steps > 0 and ended()):
+        while True:
+            _guarded(check, journal)
+            servo = st.servo(0.5 * (m.stress[0, 0] + m.stress[1, 1]))
+            steps += int(sim.run(st.chunk_steps, servo=servo))
+            m = sim.measure()
+            e = void_ratio_of(sim)
+            _check_physical(label, sim, m, e, steps)
+            if journal is not None:
+                journal.tick(stage or label, sim, steps)
+            _guarded(progress, journal, {
+                "phase": label, "sigma_xx": float(m.stress[0, 0]),
+                "sigma_yy": float(m.stress[1, 1]), "Z": float(m.Z),
+                "unbalanced": float(m.unbalanced_force), "void_ratio": e, "steps": steps})
+            if ended():
+                break
+            if steps >= st.max_steps:
+                raise PreparationError(
+                    f"{label}: no equilibrium at {p0 / 1e3:g} kPa after {steps} steps "
+                    f"(sigma_xx = {m.stress[0, 0] / 1e3:.3f} kPa, sigma_yy = "
+                    f"{m.stress[1, 1] / 1e3:.3f} kPa, unbalanced force ratio "
+                    f"{m.unbalanced_force:.2e})")
     sim.L = np.zeros((2, 2))
-    return {"steps": steps, "sigma_xx": m.sxx, "sigma_yy": m.syy,
-            "unbalanced_force": m.unbalanced, "void_ratio": void_ratio_of(sim), "Z": m.Z}
+    return {"steps": steps, "sigma_xx": float(m.stress[0, 0]),
+            "sigma_yy": float(m.stress[1, 1]), "unbalanced_force": float(m.unbalanced_force),
+            "void_ratio": void_ratio_of(sim), "Z": float(m.Z)}
 
 
-def _fresh(cfg: RunConfig, cloud: Snapshot, friction: float, local: float) -> Any:
+def _fresh(cfg: RunConfig, cloud: Snapshot, friction: float, local: float) -> Simulation:
     mat = cfg.material
-    material = eng.make_material(mat.young, mat.poisson, mat.density, friction, local,
-                                 mat.viscous_damping)
-    return eng.make_simulation(cloud, material, cfg.thickness, cfg.numerics.dt,
-                               cfg.numerics.dt_safety, cfg.numerics.threads)
+    material = Material(young=mat.young, poisson=mat.poisson, density=mat.density,
+                        friction=friction, local_damping=local,
+                        viscous_damping=mat.viscous_damping)
+    return Simulation(cloud, material, thickness=cfg.thickness, dt=cfg.numerics.dt,
+                      dt_safety=cfg.numerics.dt_safety, threads=cfg.numerics.threads)
 
 
 def _cloud(cfg: RunConfig) -> Snapshot:
@@ -190,22 +456,53 @@ def _cloud(cfg: RunConfig) -> Snapshot:
     return make_cloud(s.n_particles, s.r_min, s.r_max, s.cloud_fraction, s.seed)
 
 
-def _evaluate(cfg: RunConfig, cloud: Snapshot, friction: float, label: str,
-              progress: Progress, check: Check) -> tuple[float, Any, dict[str, Any]]:
-    sim = _fresh(cfg, cloud, friction, cfg.sample.prep_local_damping)
-    info = consolidate(sim, cfg, label=label, progress=progress, check=check)
-    info["friction"] = friction
-    return info["void_ratio"], sim, info
+class _Stages:
+    """Runs the consolidations of one cached product, continuing saved progress."""
+
+    def __init__(self, cfg: RunConfig, journal: _Journal, progress: Progress,
+                 check: Check) -> None:
+        self.cfg, self.journal = cfg, journal
+        self.progress, self.check = progress, check
+        self.settings = ServoSettings.from_config(cfg)
+        self._cloud: Snapshot | None = None
+
+    def cloud(self) -> Snapshot:
+        if self._cloud is None:
+            self._cloud = _cloud(self.cfg)
+        return self._cloud
+
+    def compaction(self, stage: str, friction: float) -> tuple[Simulation, dict[str, Any]]:
+        """The cloud consolidated with ``friction`` and the preparation damping."""
+        saved = self.journal.resume(stage)
+        if saved is None:
+            sim = _fresh(self.cfg, self.cloud(), friction, self.cfg.sample.prep_local_damping)
+            saved = (sim, 0)
+        return self.run(stage, *saved)
+
+    def run(self, stage: str, sim: Simulation, start: int) -> tuple[Simulation, dict[str, Any]]:
+        label = stage.split("/")[0]
+        info = consolidate(sim, self.settings, label=label, progress=self.progress,
+                           check=self.check, start_steps=start, journal=self.journal,
+                           stage=stage)
+        return sim, info
+
+
+def _checkpoint_every(cfg: RunConfig, value: float | None) -> float:
+    return float(value) if value is not None else float(cfg.checkpoint_every)
 
 
 # --------------------------------------------------------------------------------------------
 # e_max / e_min
 # --------------------------------------------------------------------------------------------
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
-                      use_cache: bool = True) -> dict[str, Any]:
+                      use_cache: bool = True, checkpoint_every: float | None = None
+                      ) -> dict[str, Any]:
     """e_max and e_min of the configuration's sample (cached); see the module docstring.
 
-    Returns {"e_max", "e_min", "emax": info, "emin": info, "cached", "cache_file"}.
+    ``checkpoint_every``: wall-clock seconds between saves of the progress inside a stage
+    (default ``cfg.checkpoint_every``). Returns {"e_max", "e_min", "emax": info,
+    "emin": info, "cached", "cache_file"}. Raises PreparationError when e_max - e_min is too
+    small to resolve a relative density (too few particles).
     """
     key = cfg.sample_key()
     h = _key_hash("limits", key)
@@ -216,131 +513,255 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
             out["cached"] = True
             out["cache_file"] = str(cache_dir() / "limits" / f"{h}.pkl")
             return out
-    cloud = _cloud(cfg)
     s = cfg.sample
-    e_max, _, imax = _evaluate(cfg, cloud, s.emax_friction, "e_max", progress, check)
-    e_min, _, imin = _evaluate(cfg, cloud, s.emin_friction, "e_min", progress, check)
-    if not e_max > e_min:
-        raise PreparationError(
-            f"e_max = {e_max:.4f} (friction {s.emax_friction}) is not above e_min = {e_min:.4f}"
-            f" (friction {s.emin_friction}); the sample is too small or the procedure failed"
-        )
+    journal = _Journal("limits", h, _checkpoint_every(cfg, checkpoint_every),
+                       cfg.numerics.threads, enabled=use_cache)
+    stages = _Stages(cfg, journal, progress, check)
+    done = journal.data["done"]
+    for stage, friction in (("e_max", s.emax_friction), ("e_min", s.emin_friction)):
+        if stage not in done:
+            _, info = stages.compaction(stage, friction)
+            info["friction"] = friction
+            journal.finish(stage, info)
+    imax, imin = done["e_max"], done["e_min"]
+    e_max, e_min = imax["void_ratio"], imin["void_ratio"]
+    _check_range(cfg, e_max, e_min)
     out = {"e_max": e_max, "e_min": e_min, "emax": imax, "emin": imin, "key": key}
     path = _cache_write("limits", h, out, out)
+    journal.remove()
     out = dict(out)
     out["cached"] = False
     out["cache_file"] = str(path)
     return out
 
 
+def _check_range(cfg: RunConfig, e_max: float, e_min: float) -> None:
+    """Refuse limits too close to resolve a relative density (too few particles)."""
+    s = cfg.sample
+    if not e_max - e_min >= MIN_RANGE_TOLERANCES * s.e_tolerance:
+        raise PreparationError(
+            f"sample.n_particles = {s.n_particles}: too small a sample for distinct e_max and "
+            f"e_min (e_max = {e_max:.4f} at friction {s.emax_friction:g}, e_min = {e_min:.4f} "
+            f"at friction {s.emin_friction:g}; need e_max - e_min >= "
+            f"{MIN_RANGE_TOLERANCES:g} x sample.e_tolerance = "
+            f"{MIN_RANGE_TOLERANCES * s.e_tolerance:g}); use more particles")
+
+
 # --------------------------------------------------------------------------------------------
-# the sample at a target relative density
+# the sample at a target density
 # --------------------------------------------------------------------------------------------
 @dataclass
 class Prepared:
     """A consolidated sample at the target density, ready to shear."""
 
-    state: Any  #: engine state (bit-exact, for Simulation.from_state)
+    state: dict[str, Any]  #: engine state, plain data (bit-exact, for Simulation.from_state)
     info: dict[str, Any] = field(default_factory=dict)  #: preparation record (JSON-able)
 
-    def simulation(self, threads: int | None = None) -> Any:
+    def simulation(self, threads: int | None = None) -> Simulation:
         """A Simulation continuing the prepared state."""
-        return eng.restore(self.state, threads)
+        return Simulation.from_state(self.state, threads=threads)
 
 
-def _search(cfg: RunConfig, cloud: Snapshot, limits: dict[str, Any], e_target: float,
-            progress: Progress, check: Check) -> tuple[float, Any, list[dict[str, Any]], bool]:
+def _target(cfg: RunConfig, limits: dict[str, Any]) -> dict[str, Any]:
+    """The target void ratio and how it was stated (see the module docstring, step 4)."""
     s = cfg.sample
+    e_stated = getattr(s, "void_ratio", None)
+    emax_stated, emin_stated = getattr(s, "e_max", None), getattr(s, "e_min", None)
+    if emax_stated is not None and emin_stated is not None:
+        e_max, e_min, basis = float(emax_stated), float(emin_stated), "stated"
+    else:
+        e_max, e_min, basis = limits["e_max"], limits["e_min"], "simulated"
+    if e_stated is not None:
+        e_target = float(e_stated)
+        how, field_name = "void_ratio", f"sample.void_ratio = {e_stated!r}"
+    else:
+        e_target = e_max - s.target_dr * (e_max - e_min)
+        how = "relative_density"
+        field_name = f"sample.target_dr = {s.target_dr!r}"
+        if basis == "stated":
+            field_name += f" with sample.e_max/e_min = {e_max:g}/{e_min:g}"
+    lo, hi = limits["e_min"] - s.e_tolerance, limits["e_max"] + s.e_tolerance
+    if not lo <= e_target <= hi:
+        raise PreparationError(
+            f"{field_name}: target void ratio {e_target:.4f} lies outside the range this "
+            f"preparation reaches ({limits['e_min']:.4f} .. {limits['e_max']:.4f}, frictions "
+            f"{s.emin_friction:g} .. {s.emax_friction:g})")
+    return {"e_target": e_target, "stated_by": how, "limits_basis": basis,
+            "e_max_used": e_max, "e_min_used": e_min,
+            "dr_target": (e_max - e_target) / (e_max - e_min)}
+
+
+def _next_point(sr: dict[str, Any]) -> float:
+    a, fa, b, fb = sr["a"], sr["fa"], sr["b"], sr["fb"]
+    x = b - fb * (b - a) / (fb - fa)
+    lo, hi = a + 0.05 * (b - a), b - 0.05 * (b - a)
+    if not math.isfinite(x) or not lo <= x <= hi:
+        x = 0.5 * (a + b)
+    return x
+
+
+def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: float
+            ) -> tuple[float, Simulation, list[dict[str, Any]], bool]:
+    """Friction search (module docstring, step 4); returns (mu, sim, history, converged)."""
+    s = cfg.sample
+    journal = stages.journal
     mu_lo, mu_hi = s.emin_friction, s.emax_friction
     tol = s.e_tolerance
-    history: list[dict[str, Any]] = [
-        {"friction": mu_lo, "void_ratio": limits["e_min"], "s": 0.0},
-        {"friction": mu_hi, "void_ratio": limits["e_max"], "s": 1.0},
-    ]
 
     def mu_of(x: float) -> float:
         return mu_lo + (mu_hi - mu_lo) * x * x
 
-    # ends of the bracket: already known from the limits
-    a, fa = 0.0, limits["e_min"] - e_target
-    b, fb = 1.0, limits["e_max"] - e_target
-    if abs(fa) <= tol or abs(fb) <= tol:
-        x = 0.0 if abs(fa) <= abs(fb) else 1.0
-        e, sim, _ = _evaluate(cfg, cloud, mu_of(x), "density search", progress, check)
-        return mu_of(x), sim, history, True
-    best: tuple[float, float, Any] | None = None  # (|f|, mu, sim)
-    kept = 0  # +1 when a was kept last, -1 when b
-    for _ in range(s.max_search_iterations - 2):
-        x = b - fb * (b - a) / (fb - fa)
-        lo, hi = a + 0.05 * (b - a), b - 0.05 * (b - a)
-        if not lo <= x <= hi or not math.isfinite(x):
-            x = 0.5 * (a + b)
-        mu = mu_of(x)
-        e, sim, _ = _evaluate(cfg, cloud, mu, "density search", progress, check)
-        f = e - e_target
-        history.append({"friction": mu, "void_ratio": e, "s": x})
-        if best is None or abs(f) < best[0]:
-            best = (abs(f), mu, sim)
-        if abs(f) <= tol:
-            return mu, sim, history, True
-        if f < 0:
-            a, fa = x, f
-            if kept == +1:
-                fb *= 0.5
-            kept = +1
+    sr = journal.data["search"]
+    if sr is None:
+        fa, fb = limits["e_min"] - e_target, limits["e_max"] - e_target
+        sr = {"a": 0.0, "fa": fa, "b": 1.0, "fb": fb, "kept": 0, "iteration": 0,
+              "converged": False, "finished": False, "best_error": None, "best_friction": None,
+              "history": [{"friction": mu_lo, "void_ratio": limits["e_min"], "s": 0.0},
+                          {"friction": mu_hi, "void_ratio": limits["e_max"], "s": 1.0}]}
+        if abs(fa) <= tol or abs(fb) <= tol:  # an end of the bracket is the target already
+            sr["end"] = 0.0 if abs(fa) <= abs(fb) else 1.0
+    while not sr["finished"]:
+        i = sr["iteration"]
+        if "end" in sr:
+            x = sr["end"]
+        elif i >= s.max_search_iterations - 2:
+            sr["finished"] = True
+            break
         else:
-            b, fb = x, f
-            if kept == -1:
-                fa *= 0.5
-            kept = -1
-    assert best is not None
-    return best[1], best[2], history, False
+            x = _next_point(sr)
+        mu = mu_of(x)
+        stage = f"density search/{i}"
+        sim, info = stages.compaction(stage, mu)
+        info["friction"] = mu
+        e = info["void_ratio"]
+        f = e - e_target
+        sr = dict(sr, iteration=i + 1)
+        extra: dict[str, Any] = {}
+        if "end" not in sr:
+            sr["history"] = [*sr["history"], {"friction": mu, "void_ratio": e, "s": x}]
+        if sr["best_error"] is None or abs(f) < sr["best_error"]:
+            sr.update(best_error=abs(f), best_friction=mu)
+            extra["best"] = sim.get_state()
+        if abs(f) <= tol or "end" in sr:
+            sr.update(converged=True, finished=True)
+        elif f < 0:
+            if sr["kept"] == +1:
+                sr["fb"] *= 0.5
+            sr.update(a=x, fa=f, kept=+1)
+        else:
+            if sr["kept"] == -1:
+                sr["fa"] *= 0.5
+            sr.update(b=x, fb=f, kept=-1)
+        journal.finish(stage, info, search=sr, **extra)
+    if journal.data["best"] is None:
+        raise PreparationError(f"sample.max_search_iterations = {s.max_search_iterations}: "
+                               "no friction was evaluated (need at least 3)")
+    best = Simulation.from_state(journal.data["best"], threads=cfg.numerics.threads)
+    return float(sr["best_friction"]), best, list(sr["history"]), bool(sr["converged"])
 
 
 def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
-                   use_cache: bool = True) -> Prepared:
-    """The consolidated, re-equilibrated sample at ``sample.target_dr`` (cached).
+                   use_cache: bool = True, checkpoint_every: float | None = None) -> Prepared:
+    """The consolidated, re-equilibrated sample at the target density (cached).
 
-    ``info`` holds e_max, e_min, e_target, the friction found and its search history, the void
-    ratio and stresses after re-equilibration at the shearing friction, and the cache files.
+    The target is ``sample.void_ratio``, or ``sample.target_dr`` relative to the stated
+    ``sample.e_max``/``e_min`` or to the simulated limits. ``info`` holds e_max, e_min
+    (simulated), the target and how it was stated, the friction found and its search history
+    (``search_converged``; ``warnings`` lists what fell short), the void ratio and stresses
+    after re-equilibration at the shearing friction, the steps of each stage and the cache
+    files. ``checkpoint_every`` as in :func:`void_ratio_limits`.
     """
-    limits = void_ratio_limits(cfg, progress=progress, check=check, use_cache=use_cache)
+    limits = void_ratio_limits(cfg, progress=progress, check=check, use_cache=use_cache,
+                               checkpoint_every=checkpoint_every)
     key = cfg.prepared_key()
     h = _key_hash("prepared", key)
     if use_cache:
         hit = _cache_read("prepared", h)
-        if isinstance(hit, Prepared):
-            hit.info = dict(hit.info, cached=True,
-                            cache_file=str(cache_dir() / "prepared" / f"{h}.pkl"))
-            hit.info["limits_cached"] = limits["cached"]
-            return hit
-    e_max, e_min = limits["e_max"], limits["e_min"]
-    dr = cfg.sample.target_dr
-    e_target = e_max - dr * (e_max - e_min)
-    cloud = _cloud(cfg)
-    mu, sim, history, converged = _search(cfg, cloud, limits, e_target, progress, check)
+        if isinstance(hit, dict) and "state" in hit and "info" in hit:
+            info = dict(hit["info"], cached=True,
+                        cache_file=str(cache_dir() / "prepared" / f"{h}.pkl"),
+                        limits_cached=limits["cached"])
+            return Prepared(state=hit["state"], info=info)
+    target = _target(cfg, limits)
+    e_max, e_min, e_target = limits["e_max"], limits["e_min"], target["e_target"]
+    journal = _Journal("prepared", h, _checkpoint_every(cfg, checkpoint_every),
+                       cfg.numerics.threads, enabled=use_cache)
+    stages = _Stages(cfg, journal, progress, check)
+    mu, sim, history, converged = _search(cfg, stages, limits, e_target)
     e_prep = void_ratio_of(sim)
-    # shearing material, re-equilibration
-    sim.set_friction(cfg.material.friction)
-    eng.set_damping(sim, cfg.material.local_damping, cfg.material.viscous_damping)
-    eq = consolidate(sim, cfg, label="re-equilibration", progress=progress, check=check)
+    notes: list[str] = []
+    if not converged:
+        msg = (f"density search: not converged in {cfg.sample.max_search_iterations} "
+               f"evaluations; the closest void ratio {e_prep:.4f} is "
+               f"{abs(e_prep - e_target):.4f} from the target {e_target:.4f} "
+               f"(sample.e_tolerance = {cfg.sample.e_tolerance:g})")
+        warnings.warn(msg, PreparationWarning, stacklevel=2)
+        notes.append(msg)
+    stage = "re-equilibration"
+    if stage not in journal.data["done"]:
+        saved = journal.resume(stage)
+        if saved is None:
+            sim.set_friction(cfg.material.friction)
+            sim.set_damping(local=cfg.material.local_damping,
+                            viscous=cfg.material.viscous_damping)
+            saved = (sim, 0)
+        sim, eq = stages.run(stage, *saved)
+        journal.finish(stage, eq, final=sim.get_state())
+    eq = journal.data["done"][stage]
+    state = journal.data["final"]
     e_final = eq["void_ratio"]
+    e_hi, e_lo = target["e_max_used"], target["e_min_used"]
+    done = journal.data["done"]
     info = {
-        "e_max": e_max, "e_min": e_min, "e_target": e_target, "target_dr": dr,
+        "e_max": e_max, "e_min": e_min, "e_target": e_target,
+        "target_dr": cfg.sample.target_dr, "target": target,
         "emax_friction": cfg.sample.emax_friction, "emin_friction": cfg.sample.emin_friction,
         "prep_friction": mu, "e_prepared": e_prep, "search_converged": converged,
         "search_history": history, "e_tolerance": cfg.sample.e_tolerance,
         "shear_friction": cfg.material.friction,
         "e_final": e_final,
-        "dr_final": (e_max - e_final) / (e_max - e_min),
+        "dr_final": (e_hi - e_final) / (e_hi - e_lo),
         "equilibrium": eq,
         "stress_tolerance": cfg.sample.stress_tolerance,
         "unbalanced_tolerance": cfg.sample.unbalanced_tolerance,
         "limits": {k: v for k, v in limits.items() if k not in ("key",)},
+        "steps": {"e_max": limits["emax"]["steps"], "e_min": limits["emin"]["steps"],
+                  "density search": [v["steps"] for k, v in done.items()
+                                     if k.startswith("density search/")],
+                  "re-equilibration": eq["steps"]},
+        "warnings": notes,
         "key": key,
     }
-    prepared = Prepared(state=eng.state_of(sim), info=info)
-    path = _cache_write("prepared", h, prepared, info)
-    prepared.info = dict(info, cached=False, cache_file=str(path),
-                         limits_cached=limits["cached"])
-    return prepared
+    info = _plain(info)
+    path = _cache_write("prepared", h, {"state": state, "info": info}, info)
+    journal.remove()
+    info = dict(info, cached=False, cache_file=str(path), limits_cached=limits["cached"])
+    return Prepared(state=state, info=info)
+
+
+# --------------------------------------------------------------------------------------------
+# dense packings for tests and benchmarks
+# --------------------------------------------------------------------------------------------
+def dense_packing(n: int, seed: int = 0, pressure: float = 100e3, friction: float = 0.5,
+                  prep_friction: float = 0.0, material: Material | None = None,
+                  threads: int | None = None, tol: float = 0.01, unbalanced: float = 1e-3,
+                  max_rate: float = 20.0, r_min: float = 0.15e-3, r_max: float = 0.45e-3,
+                  cloud_fraction: float = 0.45) -> Snapshot:
+    """A dense packing of ``n`` disks at ``pressure`` (Pa), for tests and benchmarks.
+
+    The study's cloud (:func:`make_cloud`, radii uniform in [r_min, r_max] m) consolidated by
+    :func:`consolidate` with ``prep_friction``, local damping 0.3, rate cap ``max_rate`` (1/s)
+    and the automatic timestep, then ``friction`` restored. Returns the snapshot at rest.
+    """
+    mat = material if material is not None else Material()
+    cloud = make_cloud(n, r_min, r_max, cloud_fraction, seed)
+    sim = Simulation(cloud, mat.replace(friction=prep_friction, local_damping=0.3), dt=None,
+                     threads=threads)
+    consolidate(sim, ServoSettings(pressure, max_rate, gain=10.0 * max_rate,
+                                   stress_tolerance=tol, unbalanced_tolerance=unbalanced))
+    sim.set_friction(friction)
+    out = sim.to_snapshot()
+    out.velocities = np.zeros_like(out.velocities)
+    out.angular_velocities = np.zeros_like(out.angular_velocities)
+    out.metadata.update(prep_friction=prep_friction, pressure=pressure, seed=seed)
+    return out
