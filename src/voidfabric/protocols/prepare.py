@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cell import void_ratio
 from ..config import RunConfig
 from ..dem import Material, Simulation, StressServo
 from ..errors import VoidfabricError
@@ -331,10 +332,8 @@ def _guarded(fn: Callable[..., Any] | None, journal: _Journal | None, *args: Any
 # consolidation
 # --------------------------------------------------------------------------------------------
 def void_ratio_of(sim: Simulation) -> float:
-    """2D void ratio of the simulation's cell (-): (cell area - disk area) / disk area."""
-    area = abs(float(np.linalg.det(np.asarray(sim.H, dtype=float))))
-    solid = float(np.pi * np.sum(np.asarray(sim.radii) ** 2))
-    return (area - solid) / solid
+    """2D void ratio of the simulation's cell (-), :func:`voidfabric.cell.void_ratio`."""
+    return void_ratio(np.asarray(sim.H, dtype=float), np.asarray(sim.radii))
 
 
 @dataclass(frozen=True)
