@@ -330,6 +330,8 @@ def test_unconverged_search_warns_and_is_recorded(tiny_cfg, tiny_prepared, tmp_p
     assert p.info["search_converged"] is False
     assert len(p.info["warnings"]) == 1 and "not converged" in p.info["warnings"][0]
     assert len(p.info["search_history"]) == 3
+    with pytest.warns(PreparationWarning, match="cached sample"):
+        assert prepare_sample(cfg).info["cached"]
 
 
 class _Sample:

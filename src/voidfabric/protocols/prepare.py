@@ -680,6 +680,8 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
             info = dict(hit["info"], cached=True,
                         cache_file=str(cache_dir() / "prepared" / f"{h}.pkl"),
                         limits_cached=limits["cached"])
+            for msg in info.get("warnings") or []:
+                warnings.warn(f"{msg} (cached sample)", PreparationWarning, stacklevel=2)
             return Prepared(state=hit["state"], info=info)
     target = _target(cfg, limits)
     e_max, e_min, e_target = limits["e_max"], limits["e_min"], target["e_target"]
