@@ -91,8 +91,8 @@ def collect_cases(out: str | Path, *, describe: bool = True,
             run = load_run_retrying(folder, tries=2, wait=0.5)
             a = analyze(run, describe=describe)
             t = case_tables(a)  # Z at consolidation: the record just before shearing
-        except (VoidfabricError, OSError, KeyError, ValueError) as exc:
-            problems.append(f"{folder.name}: {type(exc).__name__}: {exc}"[:300])
+        except Exception as exc:  # one unreadable case must not sink the study's report
+            problems.append(f"{folder.name}: not analysed: {type(exc).__name__}: {exc}"[:300])
             continue
         parts.append(t)
         for m in a.missing:

@@ -195,3 +195,19 @@ def test_cli_report_only(study, capsys, tmp_path):
     assert main(["study", "--report-only", "--out", str(out)]) == 0
     assert (out / "report" / "study.md").is_file()
     assert "report of 1 run(s)" in capsys.readouterr().out
+
+
+def test_an_unreadable_case_folder_is_listed_not_fatal(tmp_path):
+    from voidfabric.study import collect_cases
+
+    write_synthetic_study(tmp_path, [SyntheticCase("Dr62", 0.62, 0.25, records_per_half=20,
+                                                   n_post_half=3)])
+    bad = tmp_path / "Dr62_CSR0.28_s1"
+    bad.mkdir()
+    (bad / "config.json").write_text("{}")  # killed after its config: no series
+    (tmp_path / "Dr62_CSR0.22_s1.broken-1").mkdir()  # set aside by the sweep: ignored
+    tables, problems = collect_cases(tmp_path, describe=False)
+    assert list(tables["cases"]["case"]) == ["Dr62:0.25"]
+    assert tables["cases"]["liquefied"].iloc[0]
+    assert [p for p in problems if p.startswith("Dr62_CSR0.28_s1: not analysed")]
+    assert not [p for p in problems if "broken" in p]
