@@ -204,13 +204,17 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
         if r["n_liquefied"] < r["n_seeds"]:
             nl = (f"> {r['N_reached_max']:.0f} ({r['n_seeds'] - r['n_liquefied']} of "
                   f"{r['n_seeds']} not liquefied)" + ("" if nl == "–" else f"; liquefied: {nl}"))
-        rows.append([r["case"], f"{100 * r['dr']:.0f}", f"{r['csr']:g}", str(r["n_seeds"]), nl,
+        npart = sorted({int(v) for v in cases.loc[cases["case"] == r["case"], "n_particles"]
+                        if v is not None and v == v})
+        rows.append([r["case"], f"{100 * r['dr']:.0f}", f"{r['csr']:g}",
+                     "/".join(str(v) for v in npart) or "–", str(r["n_seeds"]), nl,
                      _fmt(r["cycle_limit"], ".0f"), _ci(r, "E_d_liq", ".4f"),
                      _ci(r, "A_d_liq", ".3f"), _ci(r, "Z_cons", ".2f"), _ci(r, "Z_liq", ".2f"),
                      _ci(r, "wall_s", ".0f")])
-    L.append(_table(["case", "Dr (%)", "CSR", "seeds", "N_L (cycles)", "cycle limit",
+    L.append(_table(["case", "Dr (%)", "CSR", "particles", "seeds", "N_L (cycles)",
+                     "cycle limit",
                      "E_d at liq.", "A_d at liq.", "Z consolidated", "Z at liq.",
-                     "wall (s)"], rows))
+                     "wall per run (s)"], rows))
     L.append("")
     # ---- resistance
     L += ["## Liquefaction resistance", "", "![resistance](resistance.png)", ""]
