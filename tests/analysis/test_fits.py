@@ -13,11 +13,10 @@ from voidfabric.analysis import (
     classify_records,
     detect_events,
     fit_flow_strain,
-    fit_gamma,
     fit_hsl,
-    orientation_histogram,
 )
 from voidfabric.analysis.synthetic import synthetic_run
+from voidfabric.fabric.descriptors import fit_gamma, orientation_histogram
 
 
 def test_hsl_recovers_known_line_exactly():
@@ -117,4 +116,4 @@ def test_orientation_histogram_integrates_and_fits():
     assert float((r.density * np.diff(r.edges)).sum()) == pytest.approx(0.5)
     assert r.abs_A_d == pytest.approx(0.6, abs=0.02) and r.Theta_d == pytest.approx(0.5, abs=0.02)
     mid = 0.5 * (r.edges[1:] + r.edges[:-1])
-    np.testing.assert_allclose(r.density, r.fit(mid), rtol=0.06)
+    np.testing.assert_allclose(r.density, r.law(mid), rtol=0.06)

@@ -47,7 +47,7 @@ def test_packing_values():
     assert d.n == len(r)
     assert d.E_d == pytest.approx(d.e_d.mean())
     assert d.void_ratio == pytest.approx(Snapshot(cell, pos, r).void_ratio, rel=1e-12)
-    np.testing.assert_allclose(d.e_L, d.cell_area / (math.pi * r**2) - 1, rtol=1e-12)
+    np.testing.assert_allclose(d.e_L, d.cell_areas / (math.pi * r**2) - 1, rtol=1e-12)
     assert d.e_L_mean == pytest.approx(d.e_L.mean()) and d.e_L_std == pytest.approx(d.e_L.std())
     # mean of e_L is not the void ratio (it weights small disks more), but area-weighted it is
     w = r**2 / (r**2).sum()
@@ -70,7 +70,7 @@ def test_second_harmonic_reproduces_r_squared():
     th = (np.arange(20000) + 0.5) * (2 * math.pi / 20000)
     for i in (1, 5):
         r2 = r_theta(d.tessellation, i, th) ** 2
-        a_r = d.cell_area[i] / r[i] ** 2
+        a_r = d.cell_areas[i] / r[i] ** 2
         fit = a_r / math.pi * (1 + d.e_d[i] * np.cos(2 * (th - d.theta_d[i])))
         for k in (0, 2):
             c = np.exp(2j * k * 0 + 1j * k * th)
@@ -97,12 +97,14 @@ def test_orientation_histogram():
     h = d.orientation_histogram(bins=12)
     assert len(h.edges) == 13 and len(h.density) == 12
     assert np.sum(h.density * np.diff(h.edges)) == pytest.approx(0.5)
-    assert 0 <= h.Theta_fit < math.pi
+    assert 0 <= h.Theta_d < math.pi and h.n == d.n
+    # the METHOD.md estimator: the packing's own A_d and Theta_d
+    assert h.A_d == pytest.approx(d.A_d) and h.Theta_d == pytest.approx(d.Theta_d)
     # a single family of orientations: the fit points at it
     pos, cell = rect_lattice(3, 3, 2e-3, 1e-3)
     h = describe(pos, np.full(9, 3e-4), cell).orientation_histogram(bins=9)
-    assert h.density[0] == pytest.approx(9 / (2 * math.pi)) and h.A_fit > 0
-    assert h.Theta_fit == pytest.approx(math.pi / 18, abs=1e-9)  # centre of the first bin
+    assert h.density[0] == pytest.approx(9 / (2 * math.pi))
+    assert h.A_d == pytest.approx(2.0) and h.Theta_d == pytest.approx(0.0, abs=1e-9)
 
 
 def test_to_dict_is_json():

@@ -51,7 +51,7 @@ def test_square_lattice(method):
     d = describe(pos, np.full(len(pos), 0.3e-3), cell, method=method)
     t = d.tessellation
     assert np.all(np.diff(t.offsets) == 4)  # no duplicate vertex at the 4-fold corners
-    np.testing.assert_allclose(d.cell_area, A * A, rtol=1e-12)
+    np.testing.assert_allclose(d.cell_areas, A * A, rtol=1e-12)
     for i in range(t.n):
         loc = t.local_polygon(i)
         np.testing.assert_allclose(np.abs(loc), A / 2, rtol=1e-12)
@@ -68,7 +68,7 @@ def test_hexagonal_lattice(method):
     d = describe(pos, np.full(len(pos), 0.3e-3), cell, method=method)
     t = d.tessellation
     assert np.all(np.diff(t.offsets) == 6)
-    np.testing.assert_allclose(d.cell_area, math.sqrt(3) / 2 * A * A, rtol=1e-12)
+    np.testing.assert_allclose(d.cell_areas, math.sqrt(3) / 2 * A * A, rtol=1e-12)
     for i in range(t.n):
         loc = t.local_polygon(i)
         np.testing.assert_allclose(np.hypot(loc[:, 0], loc[:, 1]), A / math.sqrt(3), rtol=1e-12)
@@ -88,7 +88,7 @@ def test_rectangular_lattice(method, a, b, theta):
     d = describe(pos, np.full(len(pos), r), cell, method=method)
     t = d.tessellation
     assert np.all(np.diff(t.offsets) == 4)  # the diagonal neighbours only touch the corners
-    np.testing.assert_allclose(d.cell_area, a * b, rtol=1e-12)
+    np.testing.assert_allclose(d.cell_areas, a * b, rtol=1e-12)
     np.testing.assert_allclose(d.S0, 2 * a * b, rtol=1e-12)
     s2 = 2 * (a * a * math.atan(b / a) - b * b * math.atan(a / b))
     np.testing.assert_allclose(d.S2.real, s2, rtol=1e-12)
@@ -110,7 +110,7 @@ def test_equivalent_cell_gives_identical_results(method, u):
     d0 = describe(pos, r, cell, method=method)
     d1 = describe(pos, r, cell @ u, method=method)
     np.testing.assert_allclose(d1.e_d, d0.e_d, rtol=1e-12)
-    np.testing.assert_allclose(d1.cell_area, d0.cell_area, rtol=1e-12)
+    np.testing.assert_allclose(d1.cell_areas, d0.cell_areas, rtol=1e-12)
     np.testing.assert_allclose(np.mod(d1.theta_d - d0.theta_d + 1, math.pi) - 1, 0, atol=1e-12)
     assert_same_cells(d0.tessellation, d1.tessellation, rtol=1e-12)
 

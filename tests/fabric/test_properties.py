@@ -50,7 +50,7 @@ def test_equivalent_cell_and_rotation(p, k, m, alpha):
     d0 = describe(pos, r, cell)
     d1 = describe(pos, r, cell @ u)
     np.testing.assert_allclose(d1.e_d, d0.e_d, rtol=1e-8, atol=1e-11)
-    np.testing.assert_allclose(d1.cell_area, d0.cell_area, rtol=1e-9)
+    np.testing.assert_allclose(d1.cell_areas, d0.cell_areas, rtol=1e-9)
     q = rotation(alpha)
     d2 = describe(pos @ q.T, r, q @ cell)
     np.testing.assert_allclose(d2.e_d, d0.e_d, rtol=1e-8, atol=1e-11)
@@ -75,6 +75,6 @@ def test_degenerate_rectangular_lattices_any_frame(ratio, alpha, k, m, method):
     d = describe(pos @ q.T, np.full(len(pos), 0.2e-3), q @ cell @ u, method=method)
     t = d.tessellation
     assert np.all(np.diff(t.offsets) == 4)
-    np.testing.assert_allclose(d.cell_area, a * b, rtol=1e-9)
+    np.testing.assert_allclose(d.cell_areas, a * b, rtol=1e-9)
     e = 2 * abs(a * a * math.atan(b / a) - b * b * math.atan(a / b)) / (a * b)
     np.testing.assert_allclose(d.e_d, e, rtol=1e-8, atol=1e-9)

@@ -80,7 +80,7 @@ def test_rotation_translation_rewrap(gamma):
     q = rotation(alpha)
     d1 = describe(pos @ q.T, r, q @ cell)
     np.testing.assert_allclose(d1.e_d, d0.e_d, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(d1.cell_area, d0.cell_area, rtol=1e-10)
+    np.testing.assert_allclose(d1.cell_areas, d0.cell_areas, rtol=1e-10)
     dth = np.mod(d1.theta_d - d0.theta_d - alpha + math.pi / 2, math.pi) - math.pi / 2
     np.testing.assert_allclose(dth, 0, atol=1e-8)
     dm = np.mod(d1.Theta_d - d0.Theta_d - alpha + math.pi / 2, math.pi) - math.pi / 2
@@ -91,7 +91,7 @@ def test_rotation_translation_rewrap(gamma):
     for p in (pos + shift, pos + jumps):
         d2 = describe(p, r, cell)
         np.testing.assert_allclose(d2.e_d, d0.e_d, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(d2.cell_area, d0.cell_area, rtol=1e-10)
+        np.testing.assert_allclose(d2.cell_areas, d0.cell_areas, rtol=1e-10)
         assert_same_cells(d0.tessellation, d2.tessellation, rtol=1e-10)
 
 

@@ -86,7 +86,7 @@ def test_snapshot_input_equals_arrays_and_outside_particles_are_wrapped():
     d2 = describe(far, r, cell)
     for d in (d1, d2):
         np.testing.assert_allclose(d.e_d, d0.e_d, rtol=1e-9, atol=1e-13)
-        np.testing.assert_allclose(d.cell_area, d0.cell_area, rtol=1e-9)
+        np.testing.assert_allclose(d.cell_areas, d0.cell_areas, rtol=1e-9)
     np.testing.assert_allclose(d2.tessellation.positions, d0.tessellation.positions, atol=1e-15)
 
 

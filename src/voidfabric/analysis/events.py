@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._json import to_plain
 from ..errors import DataError
-from ._json import plain as _jsonable
 
 __all__ = [
     "LIQUEFACTION_THRESHOLD",
@@ -236,7 +236,7 @@ class Events:
         for j in self.jamming:
             out.append({"kind": "jamming", **asdict(j)})
         out.sort(key=lambda d: (d["t"], 0 if d["kind"] != "jamming" else 1))
-        return [_jsonable(d) for d in out]
+        return [to_plain(d) for d in out]
 
 
 def _col(series: pd.DataFrame, name: str, default: float = math.nan) -> np.ndarray:

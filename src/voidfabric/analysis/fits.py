@@ -7,11 +7,10 @@
   and A_d < 0. The default model is linear, gamma_0 = c0 + c1 |A_d|; ``model="power"`` fits
   gamma_0 = c |A_d|^m by nonlinear least squares in linear space (start from the log-log fit).
   R^2 is always 1 - SS_res / SS_tot of gamma_0 in linear space, so the models compare.
-* :func:`fit_gamma` -- maximum-likelihood gamma density of x = e_d / E_d with location 0
-  (shape a, scale b, Kolmogorov-Smirnov statistic); :func:`gamma_fit_of` prefers the fabric
-  module's own ``describe(...).gamma_fit()``.
-* :func:`orientation_histogram` -- f(theta_d) on [0, pi) with its second-harmonic fit
-  1/(2 pi) [1 + |A_d| cos 2(theta - Theta_d)] (|A_d| and Theta_d from the mean of e^{2 i theta_d}).
+
+The gamma fit of e_d / E_d and f(theta_d) are fabric results:
+:func:`voidfabric.fabric.descriptors.fit_gamma` and
+:func:`voidfabric.fabric.descriptors.orientation_histogram`.
 """
 
 from __future__ import annotations
@@ -23,22 +22,17 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import optimize, stats
+from scipy import optimize
 
-from ._json import plain as _clean
+from .._json import to_plain
 
 __all__ = [
     "Classification",
     "FlowStrainFit",
-    "GammaFitResult",
     "HSLFit",
-    "RoseData",
     "classify_records",
     "fit_flow_strain",
-    "fit_gamma",
     "fit_hsl",
-    "gamma_fit_of",
-    "orientation_histogram",
 ]
 
 
@@ -68,7 +62,7 @@ class HSLFit:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict (NaN as None)."""
-        return _clean(asdict(self))
+        return to_plain(asdict(self))
 
 
 def fit_hsl(abs_A_d: Any, E_d: Any | None = None) -> HSLFit:
@@ -126,7 +120,7 @@ class Classification:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict with the accuracy and named confusion counts."""
-        return _clean({
+        return to_plain({
             "n_records": self.n, "accuracy": self.accuracy, "z_c": self.z_c,
             "confusion": {"hardening_as_hardening": self.tp, "flow_as_hardening": self.fp,
                           "flow_as_flow": self.tn, "hardening_as_flow": self.fn},
@@ -180,7 +174,7 @@ class FlowStrainFit:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict (NaN as None)."""
-        return _clean({"sign": self.sign, "model": self.model, **self.params, "r2": self.r2,
+        return to_plain({"sign": self.sign, "model": self.model, **self.params, "r2": self.r2,
                        "n_points": self.n_points})
 
 
@@ -231,84 +225,3 @@ def fit_flow_strain(half_cycles: pd.DataFrame, model: str = "linear") -> dict[in
         sel = ok & ((a > 0) if sgn > 0 else (a < 0))
         out[sgn] = _fit_one(np.abs(a[sel]), g[sel], model, sgn)
     return out
-
-
-@dataclass(frozen=True)
-class GammaFitResult:
-    """Gamma density fit of x = e_d / E_d (location 0): shape ``a``, scale ``b``."""
-
-    a: float
-    b: float
-    ks_statistic: float
-    ks_pvalue: float
-    n: int
-
-    def pdf(self, x: np.ndarray) -> np.ndarray:
-        """The fitted density at x."""
-        return stats.gamma.pdf(x, self.a, loc=0.0, scale=self.b)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-able dict."""
-        return _clean(asdict(self))
-
-
-def fit_gamma(e_d: np.ndarray, normalise: bool = True) -> GammaFitResult:
-    """Maximum-likelihood gamma fit (loc = 0) of e_d / mean(e_d) (or of e_d if not normalise).
-
-    Zero values (perfectly isotropic cells) are left out: the gamma log-likelihood is undefined
-    there.
-    """
-    x = np.asarray(e_d, dtype=float)
-    x = x[np.isfinite(x)]
-    if normalise and x.size and x.mean() > 0:
-        x = x / x.mean()
-    x = x[x > 0]
-    if x.size < 3:
-        return GammaFitResult(math.nan, math.nan, math.nan, math.nan, int(x.size))
-    a, _loc, b = stats.gamma.fit(x, floc=0.0)
-    ks = stats.kstest(x, "gamma", args=(a, 0.0, b))
-    return GammaFitResult(float(a), float(b), float(ks.statistic), float(ks.pvalue), int(x.size))
-
-
-def gamma_fit_of(descriptors: Any) -> GammaFitResult:
-    """The gamma fit of a ``describe`` result: its own ``gamma_fit()`` when it has one."""
-    gf = getattr(descriptors, "gamma_fit", None)
-    if callable(gf):
-        r = gf()
-        return GammaFitResult(float(r.a), float(r.b), float(getattr(r, "ks_statistic", math.nan)),
-                              float(getattr(r, "ks_pvalue", math.nan)),
-                              int(getattr(r, "n", len(descriptors.e_d))))
-    return fit_gamma(descriptors.e_d)
-
-
-@dataclass(frozen=True)
-class RoseData:
-    """f(theta_d) on [0, pi): bin ``edges`` (rad), ``density`` (1/rad, integrates to 1/2 over
-    [0, pi) like the METHOD.md f, which integrates to 1 over [0, 2 pi)), and the fit's
-    ``abs_A_d``, ``Theta_d`` (rad)."""
-
-    edges: np.ndarray
-    density: np.ndarray
-    abs_A_d: float
-    Theta_d: float
-    n: int
-
-    def fit(self, theta: np.ndarray) -> np.ndarray:
-        """The second-harmonic fit 1/(2 pi) [1 + |A_d| cos 2(theta - Theta_d)] (1/rad)."""
-        return (1.0 + self.abs_A_d * np.cos(2.0 * (np.asarray(theta) - self.Theta_d))) / (
-            2.0 * math.pi)
-
-
-def orientation_histogram(theta_d: np.ndarray, bins: int = 18) -> RoseData:
-    """Histogram of theta_d in [0, pi) (NaN left out) with the second-harmonic fit."""
-    t = np.asarray(theta_d, dtype=float)
-    t = np.mod(t[np.isfinite(t)], math.pi)
-    edges = np.linspace(0.0, math.pi, bins + 1)
-    if t.size == 0:
-        return RoseData(edges, np.zeros(bins), 0.0, math.nan, 0)
-    counts, _ = np.histogram(t, bins=edges)
-    density = counts / (t.size * np.diff(edges)) / 2.0
-    m = np.mean(np.exp(2j * t))
-    A = float(2.0 * abs(m))
-    Th = float(np.mod(0.5 * np.angle(m), math.pi)) if A > 1e-12 else math.nan
-    return RoseData(edges, density, A, Th, int(t.size))

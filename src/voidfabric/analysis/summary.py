@@ -23,19 +23,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._json import plain as _nan_none
+from .._json import to_plain
+from ..fabric.descriptors import GammaFit, OrientationHistogram
 from .events import Events, continuous_cycles, detect_events
 from .fits import (
     Classification,
     FlowStrainFit,
-    GammaFitResult,
     HSLFit,
-    RoseData,
     classify_records,
     fit_flow_strain,
     fit_hsl,
-    gamma_fit_of,
-    orientation_histogram,
 )
 
 __all__ = ["UNITS", "RunAnalysis", "Stage", "analyze", "compare_table", "load_run_retrying",
@@ -83,8 +80,8 @@ class Stage:
     A_d: float
     x: np.ndarray
     theta_d: np.ndarray
-    gamma_fit: GammaFitResult
-    rose: RoseData
+    gamma_fit: GammaFit
+    rose: OrientationHistogram
     description: Any = field(default=None, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -92,8 +89,7 @@ class Stage:
         d = {"stage": self.label, "snapshot": self.snapshot, "record": self.record,
              "gamma": self.gamma, "Z": self.Z, "cycles": self.cycles, "E_d": self.E_d,
              "A_d": self.A_d, **self.gamma_fit.to_dict()}
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in d.items()}
+        return to_plain(d)
 
 
 @dataclass
@@ -171,12 +167,12 @@ class RunAnalysis:
                     "classification": self.classification.to_dict()})
         flows = []
         for h in ev.half_cycles:
-            flows.append(_nan_none({
+            flows.append(to_plain({
                 "half_cycle": h.number, "post_cycle": h.post_cycle, "sign": h.sign,
                 "gamma_0": h.gamma_0, "gamma_d": h.gamma_d, "A_d_at_unloading": h.A_d_at_unloading,
                 "abs_A_d_at_unloading": abs(h.A_d_at_unloading),
                 "E_d_at_unloading": h.E_d_at_unloading,
-                "jamming": None if h.jamming is None else _nan_none({
+                "jamming": None if h.jamming is None else to_plain({
                     "gamma": h.jamming.gamma, "tau": h.jamming.tau, "E_d": h.jamming.E_d,
                     "A_d": h.jamming.A_d, "t": h.jamming.t}),
                 "complete": h.complete, "note": h.note,
@@ -187,14 +183,14 @@ class RunAnalysis:
             "run": self.label,
             "path": self.path,
             "status": self.status,
-            "case": _nan_none({"sample": self.sample, "target_dr": self.target_dr,
+            "case": to_plain({"sample": self.sample, "target_dr": self.target_dr,
                                "csr": self.csr, "tau_cyc": self.tau_cyc,
                                "n_particles": _get(self.config, "sample", "n_particles")}),
             "n_records": int(len(self.series)),
             "n_reversals": len(ev.reversals),
             "initial_liquefaction_cycle": liq.cycle if liq else None,
-            "cycles_to_liquefaction": _nan_none({"N": self.cycles_to_liquefaction})["N"],
-            "initial_liquefaction": None if liq is None else _nan_none(
+            "cycles_to_liquefaction": to_plain({"N": self.cycles_to_liquefaction})["N"],
+            "initial_liquefaction": None if liq is None else to_plain(
                 {k: getattr(liq, k) for k in ("index", "t", "gamma", "tau", "sigma_yy", "p", "Z",
                                               "E_d", "A_d", "cycle", "cycles",
                                               "reversals_before", "store_cycle", "threshold")}),
@@ -205,11 +201,7 @@ class RunAnalysis:
             "flow_strains": flows,
             "flow_strain_fit": ff,
             "gamma_fit": [s.to_dict() for s in self.stages],
-            "rose": [_nan_none({"stage": s.label, "abs_A_d": s.rose.abs_A_d,
-                                "Theta_d": s.rose.Theta_d, "n": s.rose.n,
-                                "edges": [float(e) for e in s.rose.edges],
-                                "density": [float(v) for v in s.rose.density]})
-                     for s in self.stages],
+            "rose": [{"stage": s.label, **s.rose.to_dict()} for s in self.stages],
             "event_parameters": ev.parameters,
             "missing": self.missing,
             "units": UNITS,
@@ -400,7 +392,7 @@ def analyze(run: Any, *, label: str | None = None, describe: bool = True,
                     gamma=float(series["gamma"].iloc[rec]), Z=z,
                     cycles=float(series["N"].iloc[rec]), E_d=E, A_d=float(d.A_d),
                     x=e_d / E if E > 0 else e_d, theta_d=np.asarray(d.theta_d, dtype=float),
-                    gamma_fit=gamma_fit_of(d), rose=orientation_histogram(d.theta_d),
+                    gamma_fit=d.gamma_fit(), rose=d.orientation_histogram(),
                     description=d,
                 ))
     return RunAnalysis(

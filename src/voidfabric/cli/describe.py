@@ -17,6 +17,7 @@ from typing import Any
 import click
 import numpy as np
 
+from .._json import to_plain
 from ..errors import ConfigError, DataError
 
 METHODS = ("fast", "qhull")
@@ -81,7 +82,7 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
         "x_m": snap.positions[:, 0],
         "y_m": snap.positions[:, 1],
         "radius_m": snap.radii,
-        "cell_area_m2": d.cell_area,
+        "cell_area_m2": d.cell_areas,
         "e_L": d.e_L,
         "e_d": d.e_d,
         "theta_d_rad": d.theta_d,
@@ -98,11 +99,6 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
     except OSError as exc:
         raise DataError(f"{path}: cannot write the per-particle table "
                         f"({exc.strerror or exc})") from None
-
-
-def _json_number(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 @click.command("describe")
@@ -139,9 +135,9 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
     if as_json:
         out: dict[str, Any] = {"file": str(file), "method": method}
         out.update(d.to_dict(per_particle=True))
-        out["Theta_d_deg"] = _json_number(math.degrees(d.Theta_d))
+        out["Theta_d_deg"] = math.degrees(d.Theta_d)
         out["time_s"] = timings
-        click.echo(json.dumps(out, allow_nan=False))
+        click.echo(json.dumps(to_plain(out), allow_nan=False))
         return
     fabric_time = timings.get("tessellation", timings["describe"])
     rows = [

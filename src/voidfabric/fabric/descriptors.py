@@ -14,16 +14,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
+from .._json import to_plain
+from ..cell import void_ratio
 from . import _kernels as K
 from .tessellation import Tessellation, _tessellate_snapshot, as_snapshot
 
 __all__ = ["Description", "GammaFit", "OrientationHistogram", "describe", "describe_tessellation",
-           "r_theta", "cell_moments", "packing_orientation"]
+           "r_theta", "cell_moments", "packing_orientation", "fit_gamma", "orientation_histogram"]
 
 DEGENERATE_S2 = 1e-12  # |S2| <= DEGENERATE_S2 * S0: theta_d undefined
 ANGLE_TOL = 1e-9  # Theta_d within this (rad) of 0, pi/2 or pi counts as on it
@@ -31,11 +33,12 @@ ANGLE_TOL = 1e-9  # Theta_d within this (rad) of 0, pi/2 or pi counts as on it
 
 @dataclass(frozen=True)
 class GammaFit:
-    """Maximum-likelihood gamma fit of x = e_d / E_d (location fixed at 0).
+    """Maximum-likelihood gamma fit of x = e_d / E_d with the location fixed at 0 (METHOD.md 3).
 
-    P(x | a, b) = x^(a-1) exp(-x/b) / (b^a Gamma(a)); ``ks_statistic`` and ``ks_pvalue`` are the
-    Kolmogorov-Smirnov test of the sample against the fitted law; ``n`` the sample size (particles
-    with e_d > 0). All dimensionless; NaN when fewer than two positive distinct values exist.
+    P(x | a, b) = x^(a-1) exp(-x/b) / (b^a Gamma(a)): shape ``a``, scale ``b``;
+    ``ks_statistic`` and ``ks_pvalue`` are the Kolmogorov-Smirnov test of the sample against the
+    fitted law; ``n`` the sample size (particles with e_d > 0). All dimensionless; NaN when
+    fewer than two distinct positive values exist.
     """
 
     a: float
@@ -44,20 +47,80 @@ class GammaFit:
     ks_pvalue: float
     n: int
 
+    def pdf(self, x: np.ndarray) -> np.ndarray:
+        """The fitted density P(x | a, b) at ``x``."""
+        from scipy import stats
+
+        return stats.gamma.pdf(x, self.a, loc=0.0, scale=self.b)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (NaN as None)."""
+        return to_plain(asdict(self))
+
+
+def fit_gamma(e_d: np.ndarray) -> GammaFit:
+    """Gamma fit (MLE, location 0) of x = e_d / E_d, E_d the mean of the finite ``e_d``.
+
+    Zero values (cells with no second harmonic) are left out of the fit: the gamma
+    log-likelihood is undefined there.
+    """
+    from scipy import stats
+
+    e = np.asarray(e_d, dtype=float)
+    e = e[np.isfinite(e)]
+    mean = float(e.mean()) if e.size else math.nan
+    if not mean > 0:
+        return GammaFit(math.nan, math.nan, math.nan, math.nan, 0)
+    x = e / mean
+    x = x[x > 0]
+    if x.size < 2 or np.ptp(x) <= 1e-12 * x.max():
+        return GammaFit(math.nan, math.nan, math.nan, math.nan, int(x.size))
+    a, _, b = stats.gamma.fit(x, floc=0.0)
+    ks = stats.kstest(x, "gamma", args=(a, 0.0, b))
+    return GammaFit(float(a), float(b), float(ks.statistic), float(ks.pvalue), int(x.size))
+
 
 @dataclass(frozen=True, eq=False)
 class OrientationHistogram:
-    """Histogram of theta_d over [0, pi) (rad) and its second-harmonic fit.
+    """f(theta_d): a histogram of theta_d over [0, pi) and the METHOD.md second-harmonic law.
 
-    ``density`` is normalised like f(theta) = 1/(2 pi) [1 + A cos 2(theta - Theta)] on the full
-    circle (theta_d and theta_d + pi), i.e. it integrates to 1/2 over [0, pi). ``A_fit`` (signed
-    like A_d) and ``Theta_fit`` (rad, [0, pi)) are the least-squares fit of that form to the bins.
+    ``edges`` (rad) and ``density`` (1/rad), normalised like f(theta) = 1/(2 pi) [1 + |A_d|
+    cos 2(theta - Theta_d)] on the full circle (theta_d and theta_d + pi), so it integrates to
+    1/2 over [0, pi). ``A_d`` (signed), ``abs_A_d`` and ``Theta_d`` (rad, [0, pi) or NaN) come
+    from the mean of e^{2 i theta_d} (see :func:`packing_orientation`), not from the bins;
+    ``n`` particles have a defined theta_d.
     """
 
     edges: np.ndarray
     density: np.ndarray
-    A_fit: float
-    Theta_fit: float
+    A_d: float
+    abs_A_d: float
+    Theta_d: float
+    n: int
+
+    def law(self, theta: np.ndarray) -> np.ndarray:
+        """1/(2 pi) [1 + |A_d| cos 2(theta - Theta_d)] at ``theta`` (rad), in 1/rad."""
+        theta = np.asarray(theta, dtype=float)
+        if not math.isfinite(self.Theta_d):
+            return np.full(theta.shape, 1.0 / (2.0 * math.pi))
+        return (1.0 + self.abs_A_d * np.cos(2.0 * (theta - self.Theta_d))) / (2.0 * math.pi)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict (NaN as None)."""
+        return to_plain({"edges": self.edges, "density": self.density, "A_d": self.A_d,
+                         "abs_A_d": self.abs_A_d, "Theta_d": self.Theta_d, "n": self.n})
+
+
+def orientation_histogram(theta_d: np.ndarray, bins: int = 18) -> OrientationHistogram:
+    """f(theta_d) of per-particle orientations ``theta_d`` (rad; NaN = undefined, left out)
+    with ``bins`` equal bins on [0, pi)."""
+    th = np.asarray(theta_d, dtype=float)
+    th = np.mod(th[np.isfinite(th)], math.pi)
+    edges = np.linspace(0.0, math.pi, bins + 1)
+    counts, _ = np.histogram(th, bins=edges)
+    density = counts / (2.0 * max(th.size, 1) * np.diff(edges))
+    a_d, abs_a, theta, _, _ = packing_orientation(th)
+    return OrientationHistogram(edges, density, a_d, abs_a, theta, int(th.size))
 
 
 def cell_moments(t: Tessellation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -117,7 +180,8 @@ class Description:
     """Particle-void descriptors of one packing (SI units; angles in rad).
 
     Per particle, input order, shape (N,): ``e_d``, ``theta_d`` (NaN where undefined), ``e_L``,
-    ``cell_area`` (m^2), ``S0`` (m^2), ``S2`` (complex, m^2). Packing: ``E_d``, ``A_d`` (signed),
+    ``cell_areas`` (m^2, the area of each particle's cell), ``S0`` (m^2), ``S2`` (complex,
+    m^2). Packing: ``E_d``, ``A_d`` (signed),
     ``abs_A_d``, ``Theta_d`` (rad in [0, pi) or NaN), ``fabric_tensor`` F (2x2), ``a_tensor``
     a = 4 (F - I/2) (F = I/2, a = 0 when no particle has a defined theta_d), ``void_ratio``
     (cell area - disk area) / disk area, ``e_L_mean``, ``e_L_std``; ``tessellation``;
@@ -128,7 +192,7 @@ class Description:
     e_d: np.ndarray
     theta_d: np.ndarray
     e_L: np.ndarray
-    cell_area: np.ndarray
+    cell_areas: np.ndarray
     S0: np.ndarray
     S2: np.ndarray
     E_d: float
@@ -148,37 +212,12 @@ class Description:
         return int(self.e_d.shape[0])
 
     def gamma_fit(self) -> GammaFit:
-        """Gamma fit (MLE, loc = 0) of x = e_d / E_d with a KS goodness-of-fit test."""
-        from scipy import stats
-
-        if not self.E_d > 0:
-            return GammaFit(math.nan, math.nan, math.nan, math.nan, 0)
-        x = self.e_d / self.E_d
-        x = x[x > 0]
-        if x.size < 2 or np.ptp(x) <= 1e-12 * x.max():
-            return GammaFit(math.nan, math.nan, math.nan, math.nan, int(x.size))
-        a, _, b = stats.gamma.fit(x, floc=0.0)
-        ks = stats.kstest(x, "gamma", args=(a, 0.0, b))
-        return GammaFit(float(a), float(b), float(ks.statistic), float(ks.pvalue), int(x.size))
+        """Gamma fit (MLE, location 0) of x = e_d / E_d, see :func:`fit_gamma`."""
+        return fit_gamma(self.e_d)
 
     def orientation_histogram(self, bins: int = 18) -> OrientationHistogram:
-        """Histogram of theta_d on [0, pi) with ``bins`` bins and its second-harmonic fit."""
-        edges = np.linspace(0.0, math.pi, bins + 1)
-        th = self.theta_d[np.isfinite(self.theta_d)]
-        if th.size == 0:
-            return OrientationHistogram(edges, np.zeros(bins), 0.0, math.nan)
-        counts, _ = np.histogram(th, bins=edges)
-        width = edges[1] - edges[0]
-        density = counts / (2.0 * th.size * width)
-        mid = 0.5 * (edges[:-1] + edges[1:])
-        design = np.column_stack([np.cos(2 * mid), np.sin(2 * mid)])
-        coef, *_ = np.linalg.lstsq(design, 2 * math.pi * density - 1.0, rcond=None)
-        abs_a = float(math.hypot(*coef))
-        theta = 0.5 * math.atan2(coef[1], coef[0])
-        if theta < 0:
-            theta += math.pi
-        signed, theta = _signed(abs_a, theta) if abs_a > 0 else (0.0, math.nan)
-        return OrientationHistogram(edges, density, signed, theta)
+        """f(theta_d) with ``bins`` bins on [0, pi), see :func:`orientation_histogram`."""
+        return orientation_histogram(self.theta_d, bins)
 
     def e_L_histogram(self, bins: int = 30) -> tuple[np.ndarray, np.ndarray]:
         """Distribution of the local void ratio: (edges, probability density) over ``bins``
@@ -192,38 +231,26 @@ class Description:
     def to_dict(self, per_particle: bool = True) -> dict[str, Any]:
         """JSON-able dict (NaN -> None). Packing keys: n_particles, void_ratio, E_d, A_d, abs_A_d,
         Theta_d, fabric_tensor, a_tensor, e_L_mean, e_L_std, e_L_quantiles (percent -> value),
-        method; per particle (input order):
-        e_d, theta_d, e_L, cell_area."""
-
-        def num(v: float) -> float | None:
-            v = float(v)
-            return v if math.isfinite(v) else None
-
-        def arr(a: np.ndarray) -> list:
-            return [num(v) for v in np.asarray(a, dtype=float).ravel()]
-
+        method; per particle (input order): e_d, theta_d, e_L, cell_areas."""
         out: dict[str, Any] = {
             "n_particles": self.n,
-            "void_ratio": num(self.void_ratio),
-            "E_d": num(self.E_d),
-            "A_d": num(self.A_d),
-            "abs_A_d": num(self.abs_A_d),
-            "Theta_d": num(self.Theta_d),
-            "fabric_tensor": [arr(row) for row in self.fabric_tensor],
-            "a_tensor": [arr(row) for row in self.a_tensor],
-            "e_L_mean": num(self.e_L_mean),
-            "e_L_std": num(self.e_L_std),
+            "void_ratio": self.void_ratio,
+            "E_d": self.E_d,
+            "A_d": self.A_d,
+            "abs_A_d": self.abs_A_d,
+            "Theta_d": self.Theta_d,
+            "fabric_tensor": self.fabric_tensor,
+            "a_tensor": self.a_tensor,
+            "e_L_mean": self.e_L_mean,
+            "e_L_std": self.e_L_std,
             "e_L_quantiles": dict(zip(["5", "25", "50", "75", "95"],
-                                      arr(np.percentile(self.e_L, [5, 25, 50, 75, 95])),
-                                      strict=True)),
+                                      np.percentile(self.e_L, [5, 25, 50, 75, 95]), strict=True)),
             "method": self.tessellation.method,
         }
         if per_particle:
-            out["e_d"] = arr(self.e_d)
-            out["theta_d"] = arr(self.theta_d)
-            out["e_L"] = arr(self.e_L)
-            out["cell_area"] = arr(self.cell_area)
-        return out
+            out.update(e_d=self.e_d, theta_d=self.theta_d, e_L=self.e_L,
+                       cell_areas=self.cell_areas)
+        return to_plain(out)
 
 
 def describe_tessellation(t: Tessellation) -> Description:
@@ -241,13 +268,11 @@ def describe_tessellation(t: Tessellation) -> Description:
     e_l = area / disk - 1.0
     unit = s2[defined] / abs_s2[defined]  # e^{2i theta_d}
     a_d, abs_a, big_theta, f, a = _orientation(unit.real, unit.imag)
-    cell_area = float(np.linalg.det(t.cell))
-    solid = float(disk.sum())
     dt = time.perf_counter() - t0
     return Description(
-        tessellation=t, e_d=e_d, theta_d=theta, e_L=e_l, cell_area=area, S0=s0, S2=s2,
+        tessellation=t, e_d=e_d, theta_d=theta, e_L=e_l, cell_areas=area, S0=s0, S2=s2,
         E_d=float(e_d.mean()), A_d=float(a_d), abs_A_d=float(abs_a), Theta_d=float(big_theta),
-        fabric_tensor=f, a_tensor=a, void_ratio=(cell_area - solid) / solid,
+        fabric_tensor=f, a_tensor=a, void_ratio=void_ratio(t.cell, t.radii),
         e_L_mean=float(e_l.mean()), e_L_std=float(e_l.std()), timings={"descriptors": dt})
 
 

@@ -19,7 +19,8 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from ..analysis.events import Events
-from ..analysis.fits import GammaFitResult, HSLFit, RoseData
+from ..analysis.fits import HSLFit
+from ..fabric.descriptors import GammaFit, OrientationHistogram
 from .response import _colored_line, _norm, cycle_coordinates, empty_figure
 from .style import (
     COLORS,
@@ -99,7 +100,7 @@ def plot_descriptor_evolution(runs: Sequence[Any]) -> Figure:
     return fig
 
 
-def plot_ed_density(stages: Sequence[tuple[str, np.ndarray, GammaFitResult]],
+def plot_ed_density(stages: Sequence[tuple[str, np.ndarray, GammaFit]],
                     bins: int = 30, title: str | None = None) -> Figure:
     """Probability density of x = e_d / E_d at several stages, with the gamma fits.
 
@@ -141,7 +142,7 @@ def plot_ed_density(stages: Sequence[tuple[str, np.ndarray, GammaFitResult]],
     return fig
 
 
-def plot_rose(stages: Sequence[tuple[str, RoseData]]) -> Figure:
+def plot_rose(stages: Sequence[tuple[str, OrientationHistogram]]) -> Figure:
     """f(theta_d) as rose diagrams (bars: data, line: second-harmonic fit), one per stage.
 
     f(theta + pi) = f(theta), so each histogram on [0, pi) is drawn on the whole circle.
@@ -166,8 +167,8 @@ def plot_rose(stages: Sequence[tuple[str, RoseData]]) -> Figure:
             for off in (0.0, math.pi):
                 ax.bar(left + off, r.density, width=w, align="edge", color=COLORS["flow"],
                        alpha=0.45, edgecolor=COLORS["flow"], lw=0.4)
-            ax.plot(th, r.fit(th), color=COLORS["hardening"], lw=1.0)
-            rmax = max(float(r.density.max()), float(r.fit(th).max())) * 1.1
+            ax.plot(th, r.law(th), color=COLORS["hardening"], lw=1.0)
+            rmax = max(float(r.density.max()), float(r.law(th).max())) * 1.1
             ax.set_ylim(0, rmax)
             ax.set_yticks(np.round(np.linspace(0, rmax, 4)[1:], 2))
             ax.tick_params(labelsize=6)

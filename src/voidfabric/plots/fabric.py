@@ -301,7 +301,7 @@ def plot_cells(
 def _approx(d: Any, i: int, theta: np.ndarray) -> np.ndarray:
     """Second-harmonic approximation of r(theta) of particle i."""
     t = d.tessellation
-    a_r = float(d.cell_area[i]) / float(t.radii[i]) ** 2  # A_r = 1/2 closed-integral r^2 dtheta
+    a_r = float(d.cell_areas[i]) / float(t.radii[i]) ** 2  # A_r = 1/2 closed-integral r^2 dtheta
     e = float(d.e_d[i])
     th = float(d.theta_d[i])
     harmonic = e * np.cos(2.0 * (theta - th)) if math.isfinite(th) else np.zeros_like(theta)
