@@ -71,3 +71,60 @@ def test_bad_run_folder_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no such run folder" in err[0]
     assert main(["compare", str(tmp_path / "missing")]) == 2
+
+
+def _empty_run(path):
+    """A run folder as the runner leaves it before its first record: config and status only."""
+    from voidfabric.store import RunWriter
+
+    writer = RunWriter.create(path, synthetic_run(seed=1).config)
+    writer.set_status("running", "preparing")
+    if hasattr(writer, "close"):
+        writer.close()
+    return path
+
+
+def test_report_of_a_run_without_records_writes_a_note(tmp_path, capsys):
+    run = _empty_run(tmp_path / "empty")
+    assert main(["report", str(run), "--no-pdf", "--dpi", "30"]) == 0
+    assert "no records yet" in capsys.readouterr().out
+    s = json.loads((run / "report" / "summary.json").read_text())
+    assert s["n_records"] == 0 and s["figures"] == {}
+    assert "no records yet" in (run / "report" / "report.md").read_text()
+
+
+def test_compare_skips_a_run_without_records_and_says_so(runs, tmp_path, capsys):
+    empty = _empty_run(tmp_path / "empty")
+    out = tmp_path / "cmp"
+    assert main(["compare", str(runs["dry"]), str(empty), "--out", str(out), "--no-pdf",
+                 "--dpi", "30", "--no-snapshots"]) == 0
+    err = capsys.readouterr().err
+    assert f"skipping {empty}: no records yet" in err
+    assert (out / "comparison.csv").read_text().count("\n") == 2  # header + the dry run
+    assert main(["compare", str(empty), "--out", str(out)]) == 2
+    assert "none of the 1 run folder(s) has records" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("table", "key", "value", "message"), [
+    ("test", "csr", "high", "test.csr is 'high' (str), expected a number"),
+    ("test", "tau_cyc", [1], "test.tau_cyc is [1] (list), expected a number"),
+    ("test", "liquefaction_threshold", "x", "test.liquefaction_threshold is 'x'"),
+    ("sample", "target_dr", True, "sample.target_dr is True (bool), expected a number"),
+    ("sample", "n_particles", 4.5, "sample.n_particles is 4.5 (float), expected an integer"),
+    ("sample", None, "Dr62", "'sample' is 'Dr62', expected a table"),
+])
+def test_wrong_types_in_config_json_are_one_line_exit_2(runs, tmp_path, capsys, table, key,
+                                                        value, message):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(runs["dry"], run, ignore=shutil.ignore_patterns("report", "*.lock"))
+    config = json.loads((run / "config.json").read_text())
+    if key is None:
+        config[table] = value
+    else:
+        config[table][key] = value
+    (run / "config.json").write_text(json.dumps(config))
+    assert main(["report", str(run), "--no-pdf", "--no-snapshots"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and str(run / "config.json") in err[0]

@@ -11,10 +11,9 @@ The public API is small and stable:
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 from typing import Any
 
+from ._version import __version__
 from .errors import ConfigError, DataError, RunStoreError, VoidfabricError
 from .snapshot import Snapshot
 

@@ -222,7 +222,7 @@ def versions() -> dict[str, str]:
 
     import numba
 
-    from . import __version__
+    from ._version import __version__
 
     out = {"voidfabric": __version__, "numpy": np.__version__, "numba": numba.__version__,
            "python": platform.python_version()}

@@ -58,12 +58,26 @@ __all__ = [
     "find_jamming",
     "find_liquefaction",
     "find_reversals",
+    "shear_mask",
 ]
 
 LIQUEFACTION_THRESHOLD = 500.0
 """sigma'_v below which the sample is initially liquefied (Pa)."""
 
 _INTERP = ("t", "gamma", "tau", "sigma_yy", "E_d", "A_d")
+
+SHEAR_PHASE = "shear"
+"""The ``phase`` of the records written while the sample is sheared (the others: before it)."""
+
+
+def shear_mask(series: pd.DataFrame) -> np.ndarray:
+    """Boolean mask of the shearing records (``phase`` == "shear"); all True when the series has
+    no ``phase`` column or no record in that phase (a series of shearing records only)."""
+    if "phase" in series.columns:
+        mask = (series["phase"].astype(str) == SHEAR_PHASE).to_numpy()
+        if mask.any():
+            return mask
+    return np.ones(len(series), dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -349,6 +363,8 @@ def continuous_cycles(series: pd.DataFrame, reversals: Sequence[Reversal]) -> np
     before shearing starts (rows with gamma = 0 before the first strain increment) N = 0.
     """
     n = len(series)
+    if n == 0:
+        return np.zeros(0)
     t = _col(series, "t")
     if not np.isfinite(t).all():
         t = np.arange(n, dtype=float)
@@ -388,13 +404,7 @@ def find_liquefaction(
             break
     if row is None:
         # only shear records count: consolidation starts from a loose cloud at zero stress
-        shear = np.ones(len(series), dtype=bool)
-        if "phase" in series.columns:
-            ph = series["phase"].astype(str).str.lower()
-            is_shear = ph.str.contains("shear") | ph.str.contains("cycl")
-            if is_shear.any():
-                shear = is_shear.to_numpy()
-        hits = np.flatnonzero((syy < threshold) & shear)
+        hits = np.flatnonzero((syy < threshold) & shear_mask(series))
         if hits.size == 0:
             return None
         row = int(hits[0])

@@ -24,8 +24,9 @@ import numpy as np
 import pandas as pd
 
 from .._json import to_plain
+from ..errors import RunStoreError
 from ..fabric.descriptors import GammaFit, OrientationHistogram
-from .events import Events, continuous_cycles, detect_events
+from .events import Events, continuous_cycles, detect_events, shear_mask
 from .fits import (
     Classification,
     FlowStrainFit,
@@ -34,6 +35,7 @@ from .fits import (
     fit_flow_strain,
     fit_hsl,
 )
+from .frames import FabricSeries
 
 __all__ = ["UNITS", "RunAnalysis", "Stage", "analyze", "compare_table", "load_run_retrying",
            "run_label"]
@@ -56,6 +58,30 @@ def _get(d: dict[str, Any], *keys: str, default: Any = None) -> Any:
             return default
         cur = cur[k]
     return cur
+
+
+#: the configuration values the analysis reads, (table, key) -> the type they must have
+_CONFIG_TYPES: dict[tuple[str, str], tuple[str, tuple[type, ...]]] = {
+    ("test", "csr"): ("a number", (int, float)),
+    ("test", "tau_cyc"): ("a number", (int, float)),
+    ("test", "liquefaction_threshold"): ("a number", (int, float)),
+    ("sample", "target_dr"): ("a number", (int, float)),
+    ("sample", "n_particles"): ("an integer", (int,)),
+    ("sample", "name"): ("a string", (str,)),
+}
+
+
+def check_config(config: dict[str, Any], where: str) -> None:
+    """RunStoreError (one line naming ``where``, the field and its value) when a configuration
+    value the analysis reads has the wrong type; missing values are allowed."""
+    for table in ("test", "sample"):
+        if table in config and not isinstance(config[table], dict):
+            raise RunStoreError(f"{where}: '{table}' is {config[table]!r}, expected a table")
+    for (table, key), (kind, types) in _CONFIG_TYPES.items():
+        value = config.get(table, {}).get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, types)):
+            raise RunStoreError(f"{where}: {table}.{key} is {value!r}"
+                                f" ({type(value).__name__}), expected {kind}")
 
 
 def run_label(config: dict[str, Any], path: str | Path | None = None) -> str:
@@ -145,12 +171,7 @@ class RunAnalysis:
     @property
     def shear(self) -> pd.DataFrame:
         """The shearing records only (phase 'shear' when the series has phases)."""
-        s = self.series
-        if "phase" in s.columns:
-            m = s["phase"].astype(str).str.contains("shear")
-            if m.any():
-                return s[m]
-        return s
+        return self.series[shear_mask(self.series)]
 
     @property
     def cycles_to_liquefaction(self) -> float:
@@ -242,11 +263,7 @@ def _snapshot_Z(series: pd.DataFrame, ref: Any, offset: int = 0) -> tuple[int, f
 def shear_records(series: pd.DataFrame) -> tuple[pd.DataFrame, int]:
     """The shearing records (phase 'shear'), preceded by the state just before shearing (the
     consolidated record) when there is one, re-indexed from 0; and the row offset."""
-    off = 0
-    if "phase" in series.columns and len(series):
-        m = series["phase"].astype(str).str.contains("shear").to_numpy()
-        if m.any():
-            off = max(int(np.argmax(m)) - 1, 0)
+    off = max(int(np.argmax(shear_mask(series))) - 1, 0) if len(series) else 0
     return series.iloc[off:].reset_index(drop=True), off
 
 
@@ -259,11 +276,8 @@ def choose_stages(series: pd.DataFrame, events: Events, snapshots: list, offset:
     info = [x for x in info if x[1] >= 0]
     if not info:
         return []
-    shear = info
-    if "phase" in series.columns:
-        ph = series["phase"].astype(str)
-        sh = [x for x in info if "shear" in ph.iloc[x[1]]]
-        shear = sh or info
+    in_shear = shear_mask(series)
+    shear = [x for x in info if in_shear[x[1]]] or info
     chosen: list[tuple[str, Any, int]] = [("start of shearing", shear[0][0], shear[0][1])]
     liq = events.liquefaction
     if liq is not None:
@@ -314,7 +328,6 @@ def load_run_retrying(path: str | Path, tries: int = 4, wait: float = 1.0):
     import json
     import time
 
-    from ..errors import RunStoreError
     from ..store import load_run
 
     for k in range(tries):
@@ -337,6 +350,7 @@ def analyze(run: Any, *, label: str | None = None, describe: bool = True,
     config = getattr(run, "config", {}) or {}
     status = dict(getattr(run, "status", {}) or {})
     path = getattr(run, "path", None)
+    check_config(config, f"{Path(path) / 'config.json'}" if path is not None else "config")
     series, offset = shear_records(run.series)
     series = series.copy()
     run_events = []
@@ -371,30 +385,22 @@ def analyze(run: Any, *, label: str | None = None, describe: bool = True,
     if not snaps:
         missing.append("no snapshots saved: no e_d / theta_d distributions, no force chains")
     elif describe:
-        try:
-            from ..fabric import describe as _describe
-        except ImportError:  # pragma: no cover - the fabric module is part of the package
-            _describe = None
-            missing.append("voidfabric.fabric is unavailable: no stage distributions")
-        if _describe is not None:
-            for lab, ref in choose_stages(series, events, snaps, offset):
-                try:
-                    snap = ref.load()
-                    d = _describe(snap, method=method)
-                except Exception as exc:  # a damaged snapshot must not sink the report
-                    missing.append(f"snapshot {getattr(ref, 'label', '?')}: {exc}")
-                    continue
-                rec, z = _snapshot_Z(series, ref, offset)
-                e_d = np.asarray(d.e_d, dtype=float)
-                E = float(d.E_d)
-                stages.append(Stage(
-                    label=lab, snapshot=str(getattr(ref, "label", "?")), record=rec,
-                    gamma=float(series["gamma"].iloc[rec]), Z=z,
-                    cycles=float(series["N"].iloc[rec]), E_d=E, A_d=float(d.A_d),
-                    x=e_d / E if E > 0 else e_d, theta_d=np.asarray(d.theta_d, dtype=float),
-                    gamma_fit=d.gamma_fit(), rose=d.orientation_histogram(),
-                    description=d,
-                ))
+        chosen = choose_stages(series, events, snaps, offset)
+        # a damaged snapshot must not sink the report: it is listed in ``missing``
+        fabric = FabricSeries([ref for _, ref in chosen], method=method, keep_descriptions=True,
+                              skip_unreadable=True).run()
+        missing += [f"snapshot {message}" for _, message in fabric.results.skipped]
+        for k, d in zip(fabric.results.frames, fabric.results.descriptions, strict=True):
+            lab, ref = chosen[k]
+            rec, z = _snapshot_Z(series, ref, offset)
+            E = float(d.E_d)
+            stages.append(Stage(
+                label=lab, snapshot=str(getattr(ref, "label", "?")), record=rec,
+                gamma=float(series["gamma"].iloc[rec]), Z=z,
+                cycles=float(series["N"].iloc[rec]), E_d=E, A_d=float(d.A_d),
+                x=d.e_d / E if E > 0 else d.e_d, theta_d=d.theta_d,
+                gamma_fit=d.gamma_fit(), rose=d.orientation_histogram(), description=d,
+            ))
     return RunAnalysis(
         label=label or run_label(config, path), path=None if path is None else str(path),
         config=config, status=status, series=series, events=events, hsl=hsl,

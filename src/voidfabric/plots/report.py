@@ -177,7 +177,8 @@ def write_report(a: RunAnalysis, out: str | Path, formats: Sequence[str] = ("png
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     missing = list(a.missing)
-    figs = _figures(a, missing, figures)
+    # a run without records yet gets its note (in ``missing``) and no empty figures
+    figs = _figures(a, missing, figures) if len(a.series) else {}
     written = {}
     for stem, fig in figs.items():
         paths = save_figure(fig, figdir / stem, formats, dpi)
@@ -324,8 +325,8 @@ def compare_folders(paths: Sequence[str | Path], out: str | Path, *,
                     warn: Callable[[str], None] | None = None) -> pd.DataFrame:
     """Load and analyse run folders and write their comparison into ``out``; the table.
 
-    A folder that cannot be read is reported through ``warn`` (one line) and left out; it is
-    an error (RunStoreError) only when none can be read.
+    A folder that cannot be read, or has no records yet, is reported through ``warn`` (one
+    line) and left out; it is an error (RunStoreError) only when none is left.
     """
     from ..analysis.summary import analyze, load_run_retrying
     from ..errors import RunStoreError
@@ -333,10 +334,15 @@ def compare_folders(paths: Sequence[str | Path], out: str | Path, *,
     analyses = []
     for p in paths:
         try:
-            analyses.append(analyze(load_run_retrying(p), describe=describe))
+            a = analyze(load_run_retrying(p), describe=describe)
         except RunStoreError as exc:
             if warn is not None:
                 warn(f"skipping {p}: {exc}")
+            continue
+        if len(a.series):
+            analyses.append(a)
+        elif warn is not None:
+            warn(f"skipping {p}: no records yet (status {a.status.get('state', '?')})")
     if not analyses:
-        raise RunStoreError(f"none of the {len(paths)} run folder(s) could be read")
+        raise RunStoreError(f"none of the {len(paths)} run folder(s) has records to compare")
     return write_comparison(analyses, out, formats=formats, dpi=dpi)

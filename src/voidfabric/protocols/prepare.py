@@ -121,7 +121,7 @@ def _engine_fingerprint() -> str:
 
 
 def _key_hash(kind: str, key: dict[str, Any]) -> str:
-    from .. import __version__
+    from .._version import __version__
 
     full = {"kind": kind, "key": key, "protocol": PROTOCOL_VERSION, "version": __version__,
             "engine": _engine_fingerprint()}
