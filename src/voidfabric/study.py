@@ -117,9 +117,9 @@ class StudyReport:
 
 
 def _records(df: pd.DataFrame) -> list[dict[str, Any]]:
-    from .analysis._json import plain
+    from ._json import to_plain
 
-    return [plain(r) for r in df.to_dict("records")] if len(df) else []
+    return [to_plain(r) for r in df.to_dict("records")] if len(df) else []
 
 
 def study_results(tables: dict[str, pd.DataFrame],
@@ -361,7 +361,7 @@ def write_study_report(out: str | Path, *, reference: str | Path | dict | None =
     """Analyse the case folders of ``out`` (or take ``tables``) and write the report to
     ``report_dir`` (default ``out/report``); see the module docstring. ``dpi`` overrides the
     300 dpi of the PNG figures."""
-    from .analysis._json import plain
+    from ._json import to_plain
 
     out = Path(out)
     ref = read_reference(reference) if isinstance(reference, (str, Path)) else reference
@@ -389,7 +389,7 @@ def write_study_report(out: str | Path, *, reference: str | Path | dict | None =
         "resistance_fits": [r.to_dict() for r in res["resistance"]],
         "hsl_uniqueness": {s: u.to_dict() for s, u in res["uniqueness"].items()},
         "hsl_per_density": _records(res["lines"]),
-        "E_0_against_Dr": plain(res["e0_fit"]),
+        "E_0_against_Dr": to_plain(res["e0_fit"]),
         "flow_strain_fits": _records(res["flow_fits"]),
         "largest_flow_strain_per_case": _records(res["largest_case"]),
         "largest_flow_strain_per_density": _records(res["largest_density"]),

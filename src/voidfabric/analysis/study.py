@@ -47,8 +47,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from .._json import to_plain
 from ..errors import ConfigError
-from ._json import plain
 from .fits import HSLFit, fit_flow_strain, fit_hsl
 
 __all__ = [
@@ -269,7 +269,7 @@ class Interval:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict (NaN as None)."""
-        return plain({"mean": self.mean, "lo": self.lo, "hi": self.hi, "n": self.n,
+        return to_plain({"mean": self.mean, "lo": self.lo, "hi": self.hi, "n": self.n,
                       "sd": self.sd, "confidence": self.confidence})
 
 
@@ -377,7 +377,7 @@ class Resistance:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
-        return plain(self.__dict__)
+        return to_plain(self.__dict__)
 
 
 def fit_resistance(curve: pd.DataFrame) -> list[Resistance]:
@@ -434,7 +434,7 @@ class Uniqueness:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
-        return plain({"groups": [{"csr": g, **f.to_dict()} for g, f in self.groups.items()],
+        return to_plain({"groups": [{"csr": g, **f.to_dict()} for g, f in self.groups.items()],
                       "pooled": self.pooled.to_dict(), "rss_separate": self.rss_separate,
                       "rss_pooled": self.rss_pooled, "df1": self.df1, "df2": self.df2,
                       "F": self.F, "p": self.p, "unique": self.unique,
