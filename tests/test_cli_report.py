@@ -75,9 +75,10 @@ def test_bad_run_folder_is_one_line(tmp_path, capsys):
 
 def _empty_run(path):
     """A run folder as the runner leaves it before its first record: config and status only."""
+    from voidfabric.protocols.writers import SERIES_COLUMNS
     from voidfabric.store import RunWriter
 
-    writer = RunWriter.create(path, synthetic_run(seed=1).config)
+    writer = RunWriter.create(path, synthetic_run(seed=1).config, SERIES_COLUMNS)
     writer.set_status("running", "preparing")
     if hasattr(writer, "close"):
         writer.close()
