@@ -193,3 +193,263 @@ def test_errors_from_python_overrides():
         RunConfig.from_preset("Dr50")
     with pytest.raises(ConfigError, match="did you mean 'test.csr'"):
         RunConfig.from_preset(**{"test.crs": 0.2})
+
+
+# ---- cache keys: a compatibility contract ---------------------------------------------------
+# The expected keys below were computed with the hand-written sample_key()/prepared_key() of
+# voidfabric.config on main at commit 0be4465 (before the pydantic models), by building each
+# configuration listed in _KEY_CASES and printing both keys. The preparation cache of existing
+# users and the study's samples are addressed by these dicts (hashed as JSON with sorted keys),
+# so they must not change for today's fields. The prepared key of the default case is written
+# out in full; the others as their differences from it; the sample key is the prepared key
+# restricted to _SAMPLE_KEY_NAMES.
+_DEFAULT_PREPARED_KEY = {
+    "chunk_steps": 2000, "cloud_fraction": 0.45, "density": 2650.0, "dt": None,
+    "dt_safety": 0.3, "e_tolerance": 0.002, "emax_friction": 1.0, "emin_friction": 0.0,
+    "friction": 0.5, "local_damping": 0.02, "max_search_iterations": 14, "n_particles": 4000,
+    "poisson": 0.3, "prep_local_damping": 0.3, "prep_strain_rate": 102.38251947232521,
+    "r_max": 0.00045, "r_min": 0.00015, "seed": 1, "servo_gain": None, "stress": 100000.0,
+    "stress_tolerance": 0.005, "target_dr": 0.62, "thickness": 0.0006,
+    "unbalanced_tolerance": 0.001, "viscous_damping": 0.0, "young": 70000000000.0,
+}
+_SAMPLE_KEY_NAMES = {
+    "chunk_steps", "cloud_fraction", "density", "dt", "dt_safety", "emax_friction",
+    "emin_friction", "n_particles", "poisson", "prep_local_damping", "prep_strain_rate",
+    "r_max", "r_min", "seed", "servo_gain", "stress", "stress_tolerance", "thickness",
+    "unbalanced_tolerance", "viscous_damping", "young",
+}
+_QUICK_DIFF = {"e_tolerance": 0.004, "max_search_iterations": 8, "n_particles": 300, "seed": 7,
+               "unbalanced_tolerance": 0.005}
+_TINY = {"name": "tiny", "sample.n_particles": 40, "sample.target_dr": 0.8, "sample.seed": 3,
+         "sample.prep_strain_rate": 300.0, "sample.unbalanced_tolerance": 1e-2,
+         "sample.e_tolerance": 0.005, "sample.max_search_iterations": 8, "test.csr": 0.4,
+         "test.post_cycles": 0, "test.max_cycles": 4, "numerics.chunk_steps": 500,
+         "checkpoint_every": 0.2}
+_TINY_DIFF = {"chunk_steps": 500, "e_tolerance": 0.005, "max_search_iterations": 8,
+              "n_particles": 40, "prep_strain_rate": 300.0, "seed": 3, "target_dr": 0.8,
+              "unbalanced_tolerance": 0.01}
+# (sample, csr, quick, overrides) -> differences of the prepared key from the default case
+_KEY_CASES = [
+    *[(("Dr46", c, False, {}), {"target_dr": 0.46}) for c in (0.16, 0.18, 0.20)],
+    *[(("Dr62", c, False, {}), {}) for c in (0.22, 0.25, 0.28)],
+    *[(("Dr74", c, False, {}), {"target_dr": 0.74}) for c in (0.30, 0.35, 0.40)],
+    (("Dr46", None, True, {}), dict(_QUICK_DIFF, target_dr=0.46)),
+    (("Dr62", None, True, {}), _QUICK_DIFF),
+    (("Dr74", None, True, {}), dict(_QUICK_DIFF, target_dr=0.74)),
+    ((None, None, True, {}), dict(_QUICK_DIFF, target_dr=0.5)),
+    ((None, None, True, _TINY), _TINY_DIFF),
+    ((None, None, True, dict(_TINY, **{"sample.target_dr": 0.3, "test.csr": 0.35})),
+     dict(_TINY_DIFF, target_dr=0.3)),
+    (("Dr62", 0.25, False, {"numerics.dt": 1e-8}), {"dt": 1e-08}),
+    (("Dr62", 0.25, False, {"sample.thickness": 1e-3}), {"thickness": 0.001}),
+    (("Dr62", 0.25, False, {"sample.servo_gain": 50.0}), {"servo_gain": 50.0}),
+    (("Dr62", 0.25, False, {"sample.consolidation_stress": 200e3}),
+     {"prep_strain_rate": 144.79074758768982, "stress": 200000.0}),
+    (("Dr62", 0.25, False, {"sample.prep_strain_rate": 10.0}), {"prep_strain_rate": 10.0}),
+    (("Dr62", 0.25, False, {"material.young": 70000000000}), {}),
+    (("Dr62", 0.25, False, {"test.sigma_v0": 150000, "sample.r_max": 0.5e-3}),
+     {"prep_strain_rate": 115.74689136358135, "r_max": 0.0005, "stress": 150000.0,
+      "thickness": 0.00065}),
+]
+
+
+@pytest.mark.parametrize("case, diff", _KEY_CASES, ids=lambda v: str(v)[:60])
+def test_cache_keys_are_those_of_earlier_versions(case, diff):
+    sample, csr, quick, overrides = case
+    cfg = RunConfig.from_preset(sample, csr, quick=quick, **overrides)
+    prepared = dict(_DEFAULT_PREPARED_KEY, **diff)
+    expected_sample = {k: v for k, v in prepared.items() if k in _SAMPLE_KEY_NAMES}
+    # the cache hashes the JSON text: compare that (types too: 1.0 is not 1)
+    assert json.dumps(cfg.prepared_key(), sort_keys=True) == json.dumps(prepared, sort_keys=True)
+    assert json.dumps(cfg.sample_key(), sort_keys=True) == json.dumps(expected_sample,
+                                                                      sort_keys=True)
+
+
+def test_every_field_is_classified_for_the_keys_exactly_once():
+    from voidfabric.config import KEY_CLASSES, SECTIONS
+
+    places = [(None, RunConfig), *SECTIONS.items()]
+    seen = set()
+    for sec, model in places:
+        for name, info in model.model_fields.items():
+            if sec is None and name in SECTIONS:
+                continue
+            extra = info.json_schema_extra or {}
+            assert extra.get("key") in KEY_CLASSES, (
+                f"{sec}.{name}: say in its field whether it enters the sample key, the "
+                "prepared key or the run only")
+            seen.add((sec, name))
+    groups = RunConfig.key_fields()
+    listed = [p for kind in KEY_CLASSES for p in groups[kind]]
+    assert len(listed) == len(set(listed)) == len(seen) and set(listed) == seen
+    # key names are unique within the prepared key (it holds the sample key)
+    cfg = RunConfig.from_preset()
+    n_fields = len(groups["sample"]) + len(groups["prepared"])
+    assert len(cfg.prepared_key()) == n_fields
+
+
+def test_a_field_changes_exactly_the_keys_of_its_class():
+    # an independent check of the classification: perturb each field and watch the keys
+    from voidfabric.config import SECTIONS
+
+    base = RunConfig.from_preset()
+    perturbed = {
+        "material.young": 60e9, "material.poisson": 0.25, "material.density": 2600.0,
+        "material.friction": 0.4, "material.local_damping": 0.05,
+        "material.viscous_damping": 0.1, "sample.n_particles": 500, "sample.r_min": 0.1e-3,
+        "sample.r_max": 0.5e-3, "sample.seed": 2, "sample.thickness": 1e-3,
+        "sample.target_dr": 0.5, "sample.name": "other", "sample.cloud_fraction": 0.4,
+        "sample.consolidation_stress": 120e3, "sample.stress_tolerance": 0.01,
+        "sample.unbalanced_tolerance": 2e-3, "sample.e_tolerance": 0.003,
+        "sample.emax_friction": 0.9, "sample.emin_friction": 0.05,
+        "sample.prep_local_damping": 0.2, "sample.prep_strain_rate": 50.0,
+        "sample.max_search_iterations": 10, "sample.servo_gain": 20.0, "test.csr": 0.3,
+        "test.sigma_v0": 90e3, "test.shear_rate": 5.0, "test.inertial_number": 2e-3,
+        "test.rate_factor": 2.0, "test.liquefaction_threshold": 1e3, "test.post_cycles": 3,
+        "test.max_strain": 0.5, "test.max_cycles": 50, "numerics.dt": 1e-8,
+        "numerics.dt_safety": 0.2, "numerics.chunk_steps": 1000, "numerics.threads": 2,
+        "name": "x", "checkpoint_every": 60.0, "records.per_half_cycle_pre": 10,
+        "records.per_half_cycle_post": 70, "records.snapshot_every_post": 10,
+        "records.liquefaction_checks_per_half_cycle": 80,
+    }
+    sections = {f"{s}.{n}" for s, m in SECTIONS.items() for n in m.model_fields}
+    assert sections | {"name", "checkpoint_every"} == set(perturbed), "perturb every field"
+    # sigma_v0 is run-only but sets the automatic consolidation stress: pin that first
+    base = base.with_overrides(**{"sample.consolidation_stress": 100e3})
+    for dotted, value in perturbed.items():
+        other = base.with_overrides(**{dotted: value})
+        sec, _, name = dotted.rpartition(".")
+        model = SECTIONS[sec] if sec else RunConfig
+        kind = model.model_fields[name].json_schema_extra["key"]
+        changed_sample = other.sample_key() != base.sample_key()
+        changed_prepared = other.prepared_key() != base.prepared_key()
+        assert (changed_sample, changed_prepared) == {
+            "sample": (True, True), "prepared": (False, True), "run": (False, False)}[kind], dotted
+
+
+# ---- TOML written by a library ------------------------------------------------------------
+@pytest.mark.parametrize("label", ['say "hi"', "back\\slash", "ünïcødé ε_d", "tab\there"])
+def test_to_toml_escapes_strings(tmp_path, label):
+    cfg = RunConfig.from_preset(**{"sample.name": label})
+    p = tmp_path / "c.toml"
+    p.write_text(cfg.to_toml(), encoding="utf-8")
+    back = RunConfig.from_toml(p)
+    assert back.sample.name == label and back == cfg
+
+
+def test_run_name_with_quotes_and_unicode_roundtrips(tmp_path):
+    cfg = RunConfig.from_preset(name='run "ä" \\ 1')
+    p = tmp_path / "c.toml"
+    p.write_text(cfg.to_toml(), encoding="utf-8")
+    assert RunConfig.from_toml(p).case_name == 'run "ä" \\ 1'
+
+
+@pytest.mark.parametrize("sample, csr, quick", [
+    *[(s, c, False) for s in SAMPLES for c in CASES[s]], (None, None, True),
+    *[(s, None, True) for s in SAMPLES]])
+def test_to_toml_roundtrip_every_preset(tmp_path, sample, csr, quick):
+    cfg = RunConfig.from_preset(sample, csr, quick=quick)
+    p = tmp_path / "c.toml"
+    p.write_text(cfg.to_toml(), encoding="utf-8")
+    back = RunConfig.from_toml(p)
+    assert back == cfg
+    assert back.resolved() == cfg.resolved()
+    assert back.prepared_key() == cfg.prepared_key()
+
+
+def test_config_is_frozen():
+    from pydantic import ValidationError
+
+    cfg = RunConfig.from_preset()
+    with pytest.raises(ValidationError):
+        cfg.test.csr = 5.0
+    assert cfg.test.csr == 0.25
+
+
+def test_auto_stands_for_none(tmp_path):
+    p = tmp_path / "a.toml"
+    p.write_text('[numerics]\ndt = "auto"\nthreads = "auto"\n[sample]\nthickness = "Auto"\n')
+    cfg = RunConfig.from_toml(p)
+    assert cfg.numerics.dt is None and cfg.numerics.threads is None
+    assert cfg.sample.thickness is None and cfg.thickness == pytest.approx(0.6e-3)
+
+
+def test_numpy_numbers_from_python_are_accepted_but_not_numpy_booleans():
+    import numpy as np
+
+    cfg = RunConfig.from_preset(csr=np.float64(0.2), particles=np.int64(500))
+    assert cfg.test.csr == 0.2 and type(cfg.sample.n_particles) is int
+    with pytest.raises(ConfigError, match="boolean"):
+        RunConfig.from_preset(particles=np.bool_(True))
+
+
+# ---- issue 9: user errors as one line -------------------------------------------------------
+def test_binary_toml_is_one_line(tmp_path):
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe\x00\x01\x89PNG binary")
+    with pytest.raises(ConfigError) as info:
+        RunConfig.from_toml(p)
+    msg = str(info.value)
+    assert "\n" not in msg and str(p) in msg and "UTF-8" in msg
+
+
+@pytest.mark.parametrize("text", ["[sample]\nn_particles = true\n", "[test]\ncsr = true\n",
+                                  "[numerics]\nthreads = false\n", "checkpoint_every = true\n",
+                                  "[numerics]\ndt = true\n"])
+def test_toml_booleans_are_not_numbers(tmp_path, text):
+    msg = _err(tmp_path, text)
+    assert "= True" in msg or "= False" in msg
+    assert "boolean" in msg
+
+
+def test_huge_n_particles_is_refused(tmp_path):
+    msg = _err(tmp_path, "[sample]\nn_particles = 1000000000\n")
+    assert "sample.n_particles" in msg and "1000000000" in msg
+
+
+def test_n_particles_beyond_the_memory_is_refused(monkeypatch):
+    import voidfabric.config as config
+
+    cfg = RunConfig.from_preset(particles=2_000_000)
+    need = 2_000_000 * config.BYTES_PER_PARTICLE
+    cfg.check_memory(available=2 * need)  # fits
+    with pytest.raises(ConfigError, match=r"sample\.n_particles = 2000000: needs about"):
+        cfg.check_memory(available=need)
+    monkeypatch.setattr(config, "physical_memory", lambda: need)
+    with pytest.raises(ConfigError, match="GB"):
+        RunConfig.from_preset(particles=2_000_000)
+
+
+def _resolved_json():
+    return json.loads(json.dumps(RunConfig.from_preset(particles=500).resolved()))
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d["sample"].__setitem__("n_particles", "500"), "sample.n_particles"),
+    (lambda d: d["test"].__setitem__("csr", True), "test.csr"),
+    (lambda d: d["sample"].__setitem__("seed", True), "sample.seed"),
+    (lambda d: d.__setitem__("test", 3), "[test]"),
+    (lambda d: d["numerics"].__setitem__("threads", [1]), "numerics.threads"),
+    (lambda d: d["records"].__setitem__("per_half_cycle_pre", 8.5), "records.per_half_cycle_pre"),
+])
+def test_wrong_types_in_config_json_name_the_file(tmp_path, edit, field):
+    d = _resolved_json()
+    edit(d)
+    path = str(tmp_path / "run" / "config.json")
+    with pytest.raises(ConfigError) as info:
+        RunConfig.from_resolved(d, source=path)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(path + ": ") and field in msg
+
+
+def test_config_json_that_is_not_a_table(tmp_path):
+    with pytest.raises(ConfigError, match="expected a table"):
+        RunConfig.from_resolved([1, 2], source="x/config.json")
+
+
+def test_config_json_with_the_run_store_additions_loads():
+    old = _resolved_json()
+    old.update(versions={"voidfabric": "0.1.0"}, store_format=1)
+    back = RunConfig.from_resolved(old)
+    assert back.sample.n_particles == 500 and back.prepared_key() == RunConfig.from_preset(
+        particles=500).prepared_key()

@@ -10,9 +10,18 @@ A :class:`RunConfig` holds every parameter of a run in five sections plus two to
     [numerics]   dt, dt_safety, chunk_steps, threads
     name, checkpoint_every
 
+The sections are pydantic models (frozen: change a configuration with
+:meth:`RunConfig.with_overrides`). Types are strict: a boolean or a string is not a number, a
+float is not an integer; an optional value may be written ``"auto"`` (TOML has no null).
+
 Units are SI everywhere inside (m, kg, s, Pa); kPa and percent appear only in displays.
 Values left as ``None`` ("auto") are resolved by :meth:`RunConfig.resolved`, whose dict is what
 a run stores in its ``config.json``.
+
+Every field is classified for the preparation cache (``key`` in its ``json_schema_extra``):
+``"sample"`` fields make :meth:`RunConfig.sample_key` (the cloud and e_max/e_min),
+``"prepared"`` fields are added to it in :meth:`RunConfig.prepared_key` (the prepared sample),
+``"run"`` fields affect the run only. A new field must say which.
 
 Defaults and their justification (METHOD.md section 1 leaves these to the practitioner):
 
@@ -37,12 +46,23 @@ one), the dotted field and the value.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import difflib
 import math
-from dataclasses import dataclass, field, fields
+import os
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+import tomli_w
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .errors import ConfigError
 
@@ -61,89 +81,204 @@ __all__ = [
     "SAMPLES",
     "CASES",
     "QUICK",
+    "KEY_CLASSES",
+    "MAX_PARTICLES",
+    "BYTES_PER_PARTICLE",
     "median_radius",
     "mean_radius",
 ]
+
+#: the classes of :func:`_field`'s ``key``: sample key, prepared key, or the run only
+KEY_CLASSES = ("sample", "prepared", "run")
+#: the most particles a configuration accepts (a typo guard; memory is checked separately)
+MAX_PARTICLES = 10_000_000
+#: estimated peak memory per particle (bytes) of a run: about 0.45 kB of engine state and
+#: 0.9 kB of tessellation measured at 200,000 disks, times 3 for compiled-code buffers and
+#: copies (snapshots, checkpoints) that the measurement does not see
+BYTES_PER_PARTICLE = 4096
+
+
+def _auto(value: Any) -> Any:
+    """``"auto"`` (any case) stands for None: TOML has no null."""
+    return None if isinstance(value, str) and value.strip().lower() == "auto" else value
+
+
+AutoFloat = Annotated[float | None, BeforeValidator(_auto)]
+AutoInt = Annotated[int | None, BeforeValidator(_auto)]
+
+
+def _field(default: Any, key: str, doc: str, *, key_name: str | None = None,
+           why: str | None = None, **constraints: Any) -> Any:
+    """A model field with its documentation, its cache-key class and its range.
+
+    ``key`` is one of :data:`KEY_CLASSES`; ``key_name`` renames it in the key (kept from the
+    keys of earlier versions); ``why`` is appended to a range error.
+    """
+    if key not in KEY_CLASSES:  # pragma: no cover - a programming error
+        raise ValueError(f"key class {key!r} not in {KEY_CLASSES}")
+    extra: dict[str, Any] = {"key": key}
+    if key_name is not None:
+        extra["key_name"] = key_name
+    if why is not None:
+        extra["why"] = why
+    return Field(default, description=doc, json_schema_extra=extra, **constraints)
+
+
+class _Combination(ValueError):
+    """A cross-field error: ``template`` names fields as ``{field}``, rendered with values."""
+
+    def __init__(self, template: str, **values: Any) -> None:
+        super().__init__(template)
+        self.template = template
+        self.values = values
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False,
+                              validate_default=True)
 
 
 # --------------------------------------------------------------------------------------------
 # sections
 # --------------------------------------------------------------------------------------------
-@dataclass
-class MaterialConfig:
+class MaterialConfig(_Section):
     """Particle material and contact law parameters (SI)."""
 
-    young: float = 70e9  #: Young's modulus E (Pa)
-    poisson: float = 0.3  #: Poisson ratio nu (-)
-    density: float = 2650.0  #: particle density rho (kg/m^3)
-    friction: float = 0.5  #: inter-particle friction during shearing (-)
-    local_damping: float = 0.02  #: Cundall local non-viscous damping during shearing (-)
-    viscous_damping: float = 0.0  #: contact viscous damping ratio (-)
+    young: float = _field(70e9, "sample", "Young's modulus E (Pa)", gt=0)
+    poisson: float = _field(0.3, "sample", "Poisson ratio nu (-)", gt=-1.0, lt=0.5)
+    density: float = _field(2650.0, "sample", "particle density rho (kg/m^3)", gt=0)
+    friction: float = _field(0.5, "prepared", "inter-particle friction during shearing (-)",
+                             ge=0)
+    local_damping: float = _field(0.02, "prepared",
+                                  "Cundall local non-viscous damping during shearing (-)",
+                                  ge=0, lt=1)
+    viscous_damping: float = _field(0.0, "sample", "contact viscous damping ratio (-)", ge=0)
 
 
-@dataclass
-class SampleConfig:
+class SampleConfig(_Section):
     """The granular sample and its preparation (SI)."""
 
-    n_particles: int = 4000  #: number of disks
-    r_min: float = 0.15e-3  #: smallest radius (m); radii uniform by number in [r_min, r_max]
-    r_max: float = 0.45e-3  #: largest radius (m)
-    seed: int = 1  #: seed of the numpy Generator that makes the cloud
-    thickness: float | None = None  #: out-of-plane thickness t (m); auto = mean diameter
-    target_dr: float = 0.62  #: nominal relative density Dr (fraction, 0..1)
-    name: str = "Dr62"  #: label of the sample (preset name or "custom")
-    cloud_fraction: float = 0.45  #: solid area fraction of the initial loose cloud (-)
-    consolidation_stress: float | None = None  #: isotropic stress (Pa); auto = test.sigma_v0
-    stress_tolerance: float = 0.005  #: |sigma_ii/target - 1| allowed at consolidation (-)
-    unbalanced_tolerance: float = 1e-3  #: unbalanced-force ratio for equilibrium (-)
-    e_tolerance: float = 0.002  #: |e - e(Dr)| allowed after the friction search (-)
-    emax_friction: float = 1.0  #: "very high" friction of the e_max compaction (-)
-    emin_friction: float = 0.0  #: friction of the e_min compaction (-)
-    prep_local_damping: float = 0.3  #: local damping during preparation only (-)
-    prep_strain_rate: float | None = None  #: servo strain-rate cap (1/s); auto from I = 1e-2
-    max_search_iterations: int = 14  #: friction evaluations of the density search
-    servo_gain: float | None = None  #: servo strain rate (1/s) per unit relative stress error;
-    #: None = prep_strain_rate (full rate only at 100 % error)
+    n_particles: int = _field(4000, "sample", "number of disks", ge=2, le=MAX_PARTICLES)
+    r_min: float = _field(0.15e-3, "sample",
+                          "smallest radius (m); radii uniform by number in [r_min, r_max]", gt=0)
+    r_max: float = _field(0.45e-3, "sample", "largest radius (m)", gt=0)
+    seed: int = _field(1, "sample", "seed of the numpy Generator that makes the cloud", ge=0)
+    thickness: AutoFloat = _field(None, "sample",
+                                  "out-of-plane thickness t (m); auto = mean diameter", gt=0)
+    target_dr: float = _field(0.62, "prepared", "nominal relative density Dr (fraction, 0..1)",
+                              ge=0, le=1)
+    name: str = _field("Dr62", "run", 'label of the sample (preset name or "custom")')
+    cloud_fraction: float = _field(0.45, "sample",
+                                   "solid area fraction of the initial loose cloud (-)",
+                                   gt=0, le=0.5)
+    consolidation_stress: AutoFloat = _field(None, "sample",
+                                             "isotropic stress (Pa); auto = test.sigma_v0",
+                                             key_name="stress", gt=0)
+    stress_tolerance: float = _field(0.005, "sample",
+                                     "|sigma_ii/target - 1| allowed at consolidation (-)",
+                                     gt=0, le=0.05)
+    unbalanced_tolerance: float = _field(1e-3, "sample",
+                                         "unbalanced-force ratio for equilibrium (-)", gt=0, lt=1)
+    e_tolerance: float = _field(0.002, "prepared",
+                                "|e - e(Dr)| allowed after the friction search (-)", gt=0, lt=0.1)
+    emax_friction: float = _field(1.0, "sample",
+                                  '"very high" friction of the e_max compaction (-)')
+    emin_friction: float = _field(0.0, "sample", "friction of the e_min compaction (-)", ge=0)
+    prep_local_damping: float = _field(0.3, "sample", "local damping during preparation only (-)",
+                                       ge=0, lt=1)
+    prep_strain_rate: AutoFloat = _field(None, "sample",
+                                         "servo strain-rate cap (1/s); auto from I = 1e-2", gt=0)
+    max_search_iterations: int = _field(14, "prepared",
+                                        "friction evaluations of the density search", ge=2)
+    servo_gain: AutoFloat = _field(None, "sample",
+                                   "servo strain rate (1/s) per unit relative stress error; "
+                                   "auto = prep_strain_rate (full rate only at 100 % error)",
+                                   gt=0)
+
+    @model_validator(mode="after")
+    def _combinations(self) -> SampleConfig:
+        if self.r_min > self.r_max:
+            raise _Combination("{r_min} > {r_max}: the smallest radius must not exceed the "
+                               "largest", r_min=self.r_min, r_max=self.r_max)
+        if self.emax_friction <= self.emin_friction:
+            raise _Combination("{emax_friction} <= {emin_friction}: the loosest state needs the "
+                               "higher friction", emax_friction=self.emax_friction,
+                               emin_friction=self.emin_friction)
+        return self
 
 
-@dataclass
-class TestConfig:
+class TestConfig(_Section):
     """The undrained cyclic simple shear loading (SI)."""
 
     __test__ = False  # not a pytest test class
 
-    csr: float = 0.25  #: cyclic stress ratio tau_cyc / sigma'_v0 (-)
-    sigma_v0: float = 100e3  #: initial vertical effective stress (Pa)
-    shear_rate: float | None = None  #: |gamma_dot| (1/s); auto from inertial_number
-    inertial_number: float = 1e-3  #: I = gamma_dot d50 sqrt(rho/p) at p = sigma_v0 (-)
-    rate_factor: float = 1.0  #: multiplies the shear rate (rate-sensitivity studies) (-)
-    liquefaction_threshold: float = 0.5e3  #: initial liquefaction when sigma'_v < this (Pa)
-    post_cycles: int = 10  #: stop after this many cycles after initial liquefaction
-    max_strain: float = 1.0  #: stop when |gamma| reaches this (-)
-    max_cycles: int = 200  #: stop after this many loading cycles (-)
+    csr: float = _field(0.25, "run", "cyclic stress ratio tau_cyc / sigma'_v0 (-)", gt=0, lt=1,
+                        why="tau_cyc = CSR sigma'_v0 must stay below the initial vertical "
+                            "stress")
+    sigma_v0: float = _field(100e3, "run", "initial vertical effective stress (Pa)", gt=0)
+    shear_rate: AutoFloat = _field(None, "run", "|gamma_dot| (1/s); auto from inertial_number",
+                                   gt=0)
+    inertial_number: float = _field(1e-3, "run",
+                                    "I = gamma_dot d50 sqrt(rho/p) at p = sigma_v0 (-)",
+                                    gt=0, le=0.1)
+    rate_factor: float = _field(1.0, "run",
+                                "multiplies the shear rate (rate-sensitivity studies) (-)", gt=0)
+    liquefaction_threshold: float = _field(0.5e3, "run",
+                                           "initial liquefaction when sigma'_v < this (Pa)", gt=0)
+    post_cycles: int = _field(10, "run", "stop after this many cycles after initial liquefaction",
+                              ge=0)
+    max_strain: float = _field(1.0, "run", "stop when |gamma| reaches this (-)", gt=0)
+    max_cycles: int = _field(200, "run", "stop after this many loading cycles (-)", ge=1)
+
+    @model_validator(mode="after")
+    def _combinations(self) -> TestConfig:
+        if self.liquefaction_threshold >= self.sigma_v0:
+            raise _Combination("{liquefaction_threshold} >= {sigma_v0}: the sample would start "
+                               "liquefied", liquefaction_threshold=self.liquefaction_threshold,
+                               sigma_v0=self.sigma_v0)
+        return self
 
 
-@dataclass
-class RecordsConfig:
-    """What is recorded, and how often."""
+class RecordsConfig(_Section):
+    """What is recorded, and how often (fields affect the run only: ``key="run"``)."""
 
-    per_half_cycle_pre: int = 30  #: records per half cycle before liquefaction (>= 1)
-    per_half_cycle_post: int = 60  #: records per half cycle after liquefaction (>= 50)
-    snapshot_every_post: int = 15  #: after liquefaction, a snapshot every this many records
-    liquefaction_checks_per_half_cycle: int = 64  #: sigma'_v checks per half cycle before liq.
+    per_half_cycle_pre: int = _field(30, "run", "records per half cycle before liquefaction",
+                                     ge=1)
+    per_half_cycle_post: int = _field(60, "run", "records per half cycle after liquefaction",
+                                      ge=50, why="each post-liquefaction half cycle must be "
+                                                 "resolved (METHOD.md)")
+    snapshot_every_post: int = _field(15, "run",
+                                      "after liquefaction, a snapshot every this many records",
+                                      ge=1)
+    liquefaction_checks_per_half_cycle: int = _field(64, "run",
+                                                     "sigma'_v checks per half cycle before "
+                                                     "liquefaction", ge=1)
+
+    @model_validator(mode="after")
+    def _combinations(self) -> RecordsConfig:
+        if self.liquefaction_checks_per_half_cycle < self.per_half_cycle_pre:
+            raise _Combination("{liquefaction_checks_per_half_cycle} < {per_half_cycle_pre}: "
+                               "every record is also a check",
+                               liquefaction_checks_per_half_cycle=(
+                                   self.liquefaction_checks_per_half_cycle),
+                               per_half_cycle_pre=self.per_half_cycle_pre)
+        return self
 
 
-@dataclass
-class NumericsConfig:
+class NumericsConfig(_Section):
     """Time integration and compute settings."""
 
-    dt: float | None = None  #: fixed timestep (s); None = automatic from contact stiffness
-    dt_safety: float = 0.3  #: fraction of the critical timestep used when automatic (-)
-    chunk_steps: int = 2000  #: most steps per engine call between checks (-)
-    threads: int | None = None  #: numba threads; None = engine default
+    dt: AutoFloat = _field(None, "sample",
+                           "fixed timestep (s); auto = from the contact stiffness", gt=0)
+    dt_safety: float = _field(0.3, "sample",
+                              "fraction of the critical timestep used when automatic (-)",
+                              gt=0, le=1)
+    chunk_steps: int = _field(2000, "sample", "most steps per engine call between checks (-)",
+                              ge=1)
+    threads: AutoInt = _field(None, "run", "numba threads; auto = the engine default", ge=1)
 
 
-SECTIONS: dict[str, type] = {
+SECTIONS: dict[str, type[_Section]] = {
     "material": MaterialConfig,
     "sample": SampleConfig,
     "test": TestConfig,
@@ -154,7 +289,8 @@ TOP_LEVEL = ("name", "checkpoint_every")
 
 #: the study's three samples (METHOD.md Table 1): name -> nominal Dr (fraction)
 SAMPLES: dict[str, float] = {"Dr46": 0.46, "Dr62": 0.62, "Dr74": 0.74}
-#: the study's nine loading cases: sample -> CSRs
+#: the study's nine loading cases (METHOD.md Table 1): sample -> CSRs; the middle one is the
+#: sample's preset CSR. The one case table of the package (sweep and study use it).
 CASES: dict[str, tuple[float, ...]] = {
     "Dr46": (0.16, 0.18, 0.20),
     "Dr62": (0.22, 0.25, 0.28),
@@ -207,41 +343,19 @@ def mean_radius(r_min: float, r_max: float) -> float:
     return 0.5 * (r_min + r_max)
 
 
+def physical_memory() -> int | None:
+    """Physical memory of this machine (bytes), None when the system does not say."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
+        return None
+
+
 # --------------------------------------------------------------------------------------------
-# validation helpers
+# errors: one line naming the file, the dotted field and the value
 # --------------------------------------------------------------------------------------------
 def _where(source: str | None) -> str:
     return f"{source}: " if source else ""
-
-
-def _check_type(source: str | None, key: str, value: Any, ftype: Any) -> Any:
-    """Coerce ``value`` to the declared field type or raise a one-line ConfigError."""
-    t = str(ftype)
-    optional = "None" in t
-    if value is None:
-        if optional:
-            return None
-        raise ConfigError(f"{_where(source)}{key} = None: a value is required")
-    if "int" in t and "float" not in t:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-            isinstance(value, float) and not value.is_integer()
-        ):
-            raise ConfigError(f"{_where(source)}{key} = {value!r}: expected an integer")
-        return int(value)
-    if "float" in t:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            if isinstance(value, str) and value.lower() == "auto" and optional:
-                return None
-            raise ConfigError(f"{_where(source)}{key} = {value!r}: expected a number")
-        v = float(value)
-        if not math.isfinite(v):
-            raise ConfigError(f"{_where(source)}{key} = {value!r}: must be finite")
-        return v
-    if "str" in t:
-        if not isinstance(value, str):
-            raise ConfigError(f"{_where(source)}{key} = {value!r}: expected a string")
-        return value
-    return value
 
 
 def _suggest(name: str, options: list[str]) -> str:
@@ -249,67 +363,256 @@ def _suggest(name: str, options: list[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def _model_at(loc: tuple[str, ...]) -> type[BaseModel] | None:
+    """The model that holds the field at ``loc`` (RunConfig for top-level names)."""
+    if len(loc) == 1:
+        return RunConfig
+    return SECTIONS.get(loc[0]) if len(loc) == 2 else None
+
+
+def _range_text(loc: tuple[str, ...]) -> str:
+    """'must be in (0, 1)', 'must be >= 2', ... from the field's declared bounds."""
+    model = _model_at(loc)
+    info = model.model_fields.get(loc[-1]) if model is not None else None
+    if info is None:  # pragma: no cover - every ranged field is a declared one
+        return "out of range"
+    low = high = None
+    for m in info.metadata:
+        for attr, side in (("gt", "("), ("ge", "[")):
+            if getattr(m, attr, None) is not None:
+                low = (side, getattr(m, attr))
+        for attr, side in (("lt", ")"), ("le", "]")):
+            if getattr(m, attr, None) is not None:
+                high = (side, getattr(m, attr))
+    if low and high:
+        text = f"must be in {low[0]}{low[1]:g}, {high[1]:g}{high[0]}"
+    elif low:
+        text = f"must be {'>' if low[0] == '(' else '>='} {low[1]:g}"
+    elif high:  # pragma: no cover - no field has only an upper bound
+        text = f"must be {'<' if high[0] == ')' else '<='} {high[1]:g}"
+    else:  # pragma: no cover
+        text = "out of range"
+    why = (info.json_schema_extra or {}).get("why")
+    return f"{text}: {why}" if why else text
+
+
+_TYPE_TEXT = {
+    "int_type": "expected an integer",
+    "int_parsing": "expected an integer",
+    "float_type": "expected a number",
+    "float_parsing": "expected a number",
+    "string_type": "expected a string",
+    "finite_number": "must be finite",
+}
+_RANGE_TYPES = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+
+
+def _message(exc: ValidationError, source: str | None) -> str:
+    """The first error of ``exc`` as one line (the count of the others appended)."""
+    errors = exc.errors()
+    err = errors[0]
+    loc = tuple(str(p) for p in err["loc"])
+    dotted = ".".join(loc)
+    kind = err["type"]
+    value = err.get("input")
+    error = (err.get("ctx") or {}).get("error")
+    if kind == "extra_forbidden":
+        if len(loc) == 1 and isinstance(value, dict):
+            text = f"unknown section [{dotted}]{_suggest(dotted, list(SECTIONS))}"
+        elif len(loc) == 1:
+            text = f"unknown key {dotted!r}{_suggest(dotted, [*TOP_LEVEL, *SECTIONS])}"
+        elif isinstance(value, dict):
+            text = f"unknown table [{dotted}]"
+        else:
+            model = _model_at(loc)
+            names = [f"{loc[0]}.{k}" for k in model.model_fields] if model else []
+            text = f"unknown key {dotted!r}{_suggest(dotted, names)}"
+    elif kind in ("model_type", "model_attributes_type", "dict_type") and len(loc) == 1:
+        text = f"[{dotted}] must be a table, got {value!r}"
+    elif isinstance(error, _Combination):
+        prefix = f"{dotted}." if dotted else ""
+        text = error.template.format(**{
+            k: f"{prefix}{k} = {v!r}" for k, v in error.values.items()})
+    else:
+        if kind in _TYPE_TEXT:
+            why = _TYPE_TEXT[kind]
+            if isinstance(value, bool) and kind != "string_type":
+                why += " (a boolean is not a number)"
+        elif kind in _RANGE_TYPES:
+            why = _range_text(loc)
+        elif error is not None:
+            why = str(error)
+        else:
+            why = err["msg"]
+        text = f"{dotted} = {value!r}: {why}"
+    if len(errors) > 1:
+        text += f" (and {len(errors) - 1} more)"
+    return _where(source) + text.replace("\n", " ")
+
+
+# --------------------------------------------------------------------------------------------
+# layers of values: nested dicts merged in order, validated once
+# --------------------------------------------------------------------------------------------
+def _plain(value: Any) -> Any:
+    """numpy scalars as Python values (``.item()``), recursively; other values unchanged."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    item = getattr(value, "item", None)
+    if item is not None and type(value).__module__ == "numpy" and getattr(value, "ndim", 1) == 0:
+        return item()
+    return value
+
+
+def _nested(flat: dict[str, Any], source: str | None) -> dict[str, Any]:
+    """Dotted keys (``test.csr``, ``test__csr``) or short names -> the nested TOML layout."""
+    out: dict[str, Any] = {}
+    for raw, value in flat.items():
+        if value is None:
+            continue
+        dotted = ALIASES.get(raw, raw).replace("__", ".")
+        dotted = ALIASES.get(dotted, dotted)
+        parts = dotted.split(".")
+        if len(parts) == 1:
+            if dotted not in TOP_LEVEL:
+                opts = [*TOP_LEVEL, *SECTIONS, *ALIASES]
+                raise ConfigError(f"{_where(source)}unknown key {raw!r}{_suggest(raw, opts)}")
+            out[dotted] = _plain(value)
+            continue
+        if len(parts) != 2 or parts[0] not in SECTIONS:
+            raise ConfigError(f"{_where(source)}unknown section {parts[0]!r} in {dotted!r}"
+                              f"{_suggest(parts[0], list(SECTIONS))}")
+        out.setdefault(parts[0], {})[parts[1]] = _plain(value)
+    return out
+
+
+def _merge(base: dict[str, Any], layer: dict[str, Any]) -> dict[str, Any]:
+    """``layer`` over ``base`` (one level of sections); neither is modified."""
+    out = copy.deepcopy(base)
+    for key, value in layer.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = {**out[key], **copy.deepcopy(value)}
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # the run configuration
 # --------------------------------------------------------------------------------------------
-@dataclass
-class RunConfig:
+class RunConfig(BaseModel):
     """The complete, validated configuration of one test (see the module docstring)."""
 
-    material: MaterialConfig = field(default_factory=MaterialConfig)
-    sample: SampleConfig = field(default_factory=SampleConfig)
-    test: TestConfig = field(default_factory=TestConfig)
-    records: RecordsConfig = field(default_factory=RecordsConfig)
-    numerics: NumericsConfig = field(default_factory=NumericsConfig)
-    name: str | None = None  #: case name (folder name under runs/); auto from sample and CSR
-    checkpoint_every: float = 300.0  #: wall-clock seconds between checkpoints (s)
-    source: str | None = field(default=None, compare=False, repr=False)
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False,
+                              validate_default=True)
+
+    material: MaterialConfig = Field(default_factory=MaterialConfig)
+    sample: SampleConfig = Field(default_factory=SampleConfig)
+    test: TestConfig = Field(default_factory=TestConfig)
+    records: RecordsConfig = Field(default_factory=RecordsConfig)
+    numerics: NumericsConfig = Field(default_factory=NumericsConfig)
+    name: str | None = _field(None, "run",
+                              "case name (folder name under runs/); auto from sample and CSR")
+    checkpoint_every: float = _field(300.0, "run", "wall-clock seconds between checkpoints (s)",
+                                     gt=0)
+    _source: str | None = PrivateAttr(default=None)
+
+    @field_validator("name")
+    @classmethod
+    def _plain_folder_name(cls, value: str | None) -> str | None:
+        if value is not None and (not value or "/" in value or value[0] == "."
+                                  or not value.isprintable()):
+            raise ValueError("must be a plain folder name")
+        return value
+
+    @property
+    def source(self) -> str | None:
+        """The file this configuration was read from (None when built in Python)."""
+        return self._source
+
+    def __eq__(self, other: object) -> bool:
+        """Equal values (the source file is not compared)."""
+        if not isinstance(other, RunConfig):
+            return NotImplemented
+        return self.model_dump() == other.model_dump()
+
+    __hash__ = None  # type: ignore[assignment]
 
     # ---- construction ------------------------------------------------------------------
     @classmethod
+    def _build(cls, data: Any, source: str | None, *, check_memory: bool = True) -> RunConfig:
+        """Validate ``data`` (nested dict); ConfigError with one line on failure."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"{_where(source)}expected a table of sections, got "
+                              f"{type(data).__name__}")
+        try:
+            cfg = cls.model_validate(data)
+        except ValidationError as exc:
+            raise ConfigError(_message(exc, source)) from None
+        cfg._source = source
+        if check_memory:
+            cfg.check_memory()
+        return cfg
+
+    @classmethod
     def from_dict(cls, data: dict[str, Any], source: str | None = None) -> RunConfig:
         """Build and validate from a nested dict (the TOML layout); ``source`` names the file."""
-        cfg = cls(source=source)
-        cfg._apply_nested(data, source)
-        cfg.validate()
-        return cfg
+        return cls._build(_plain(data), source)
 
     @classmethod
     def from_toml(cls, path: str | Path, **overrides: Any) -> RunConfig:
         """Read a TOML file (sections as in the module docstring), then apply ``overrides``.
 
-        A ``preset = "Dr62"`` top-level key (or ``sample.name``) starts from that sample's preset.
+        A ``preset = "Dr62"`` top-level key starts from that sample's preset (or ``"quick"``).
         """
         p = Path(path)
         try:
-            text = p.read_text()
+            raw = p.read_bytes()
         except FileNotFoundError:
             raise ConfigError(f"{p}: no such configuration file") from None
         except OSError as exc:
-            raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
+            raise ConfigError(f"{p}: cannot read ({exc.strerror or exc})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{p}: not a UTF-8 text file (byte 0x{raw[exc.start]:02x} at "
+                              f"offset {exc.start}); a configuration is a TOML text "
+                              "file") from None
         try:
             data = _toml.loads(text)
         except _toml.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML ({exc})") from None
-        data = dict(data)
+            msg = str(exc).replace("\n", " ")
+            raise ConfigError(f"{p}: not valid TOML ({msg})") from None
         preset = data.pop("preset", None)
+        base: dict[str, Any] = {}
         if preset is not None:
-            if preset not in SAMPLES and preset != "quick":
-                raise ConfigError(
-                    f"{p}: preset = {preset!r}: unknown"
-                    f"{_suggest(str(preset), [*SAMPLES, 'quick'])}; "
-                    f"choose one of {', '.join([*SAMPLES, 'quick'])}"
-                )
-            cfg = cls.from_preset(sample=preset if preset != "quick" else None,
-                                  quick=preset == "quick")
-        else:
-            cfg = cls()
-        cfg.source = str(p)
-        cfg._apply_nested(data, str(p))
-        cfg.validate()
+            names = [*SAMPLES, "quick"]
+            if preset not in names:
+                raise ConfigError(f"{p}: preset = {preset!r}: unknown"
+                                  f"{_suggest(str(preset), names)}; choose one of "
+                                  f"{', '.join(names)}")
+            base = cls._preset_layers(preset if preset != "quick" else None,
+                                      quick=preset == "quick")
+        cfg = cls._build(_merge(base, data), str(p))
         if overrides:
             cfg = cfg.with_overrides(**overrides)
         return cfg
+
+    @classmethod
+    def _preset_layers(cls, sample: str | None, *, quick: bool) -> dict[str, Any]:
+        """The nested values of a preset (the quick case and/or a study sample)."""
+        data: dict[str, Any] = _nested(QUICK, "--quick") if quick else {}
+        if sample is not None or not quick:
+            sname = sample or "Dr62"
+            if sname not in SAMPLES:
+                raise ConfigError(f"sample = {sname!r}: unknown{_suggest(sname, list(SAMPLES))}; "
+                                  f"choose one of {', '.join(SAMPLES)}")
+            layer: dict[str, Any] = {"sample": {"name": sname, "target_dr": SAMPLES[sname]}}
+            if not quick:
+                layer["test"] = {"csr": CASES[sname][1]}
+            data = _merge(data, layer)
+        return data
 
     @classmethod
     def from_preset(
@@ -327,193 +630,30 @@ class RunConfig:
         ``overrides`` are dotted keys (``"test.post_cycles"``) or short names (``particles``,
         ``post_cycles``, ``seed``, ``csr``...), given as ``**{"test.csr": 0.3}`` or keywords.
         """
-        cfg = cls()
-        if quick:
-            cfg._apply_flat(QUICK, "--quick")
-        if sample is not None or not quick:
-            sname = sample or "Dr62"
-            if sname not in SAMPLES:
-                raise ConfigError(
-                    f"sample = {sname!r}: unknown{_suggest(sname, list(SAMPLES))}; "
-                    f"choose one of {', '.join(SAMPLES)}"
-                )
-            cfg.sample.name = sname
-            cfg.sample.target_dr = SAMPLES[sname]
-            if not quick:
-                cfg.test.csr = CASES[sname][1]
-        if csr is not None:
-            cfg._apply_flat({"test.csr": csr}, None)
-        cfg._apply_flat(overrides, None)
-        cfg.validate()
-        return cfg
+        data = cls._preset_layers(sample, quick=quick)
+        data = _merge(data, _nested({"test.csr": csr}, None))
+        data = _merge(data, _nested(overrides, None))
+        return cls._build(data, None)
 
     def with_overrides(self, **overrides: Any) -> RunConfig:
         """A validated copy with dotted-key or short-name overrides applied (None = keep)."""
-        cfg = copy.deepcopy(self)
-        cfg._apply_flat(overrides, None)
-        cfg.validate()
+        layer = _nested(overrides, None)
+        if not layer:
+            return self
+        cfg = self._build(_merge(self.model_dump(), layer), None)
+        cfg._source = self._source
         return cfg
 
-    # ---- application of values ----------------------------------------------------------
-    def _set(self, dotted: str, value: Any, source: str | None) -> None:
-        parts = dotted.split(".")
-        if len(parts) == 1:
-            key = parts[0]
-            if key in ALIASES:
-                self._set(ALIASES[key], value, source)
-                return
-            if key not in TOP_LEVEL:
-                opts = [*TOP_LEVEL, *SECTIONS, *ALIASES]
-                raise ConfigError(f"{_where(source)}unknown key {key!r}{_suggest(key, opts)}")
-            ftype = {f.name: f.type for f in fields(self)}[key]
-            setattr(self, key, _check_type(source, key, value, ftype))
-            return
-        if len(parts) != 2 or parts[0] not in SECTIONS:
-            sec = parts[0]
+    def check_memory(self, available: int | None = None) -> None:
+        """ConfigError when the run would not fit in memory (``available`` bytes; None = this
+        machine's physical memory), estimated at :data:`BYTES_PER_PARTICLE` per particle."""
+        total = physical_memory() if available is None else available
+        need = self.sample.n_particles * BYTES_PER_PARTICLE
+        if total is not None and need > 0.8 * total:
             raise ConfigError(
-                f"{_where(source)}unknown section {sec!r} in {dotted!r}"
-                f"{_suggest(sec, list(SECTIONS))}"
-            )
-        sec, key = parts
-        obj = getattr(self, sec)
-        ftypes = {f.name: f.type for f in fields(obj)}
-        if key not in ftypes:
-            raise ConfigError(
-                f"{_where(source)}unknown key {dotted!r}"
-                f"{_suggest(dotted, [f'{sec}.{k}' for k in ftypes])}"
-            )
-        setattr(obj, key, _check_type(source, dotted, value, ftypes[key]))
-
-    def _apply_nested(self, data: dict[str, Any], source: str | None) -> None:
-        for key, value in data.items():
-            if key in SECTIONS:
-                if not isinstance(value, dict):
-                    raise ConfigError(f"{_where(source)}[{key}] must be a table, got {value!r}")
-                for sub, v in value.items():
-                    if isinstance(v, dict):
-                        raise ConfigError(f"{_where(source)}unknown table [{key}.{sub}]")
-                    self._set(f"{key}.{sub}", v, source)
-            elif isinstance(value, dict):
-                raise ConfigError(
-                    f"{_where(source)}unknown section [{key}]{_suggest(key, list(SECTIONS))}"
-                )
-            else:
-                self._set(key, value, source)
-
-    def _apply_flat(self, data: dict[str, Any], source: str | None) -> None:
-        for key, value in data.items():
-            if value is None:
-                continue
-            self._set(key.replace("__", "."), value, source)
-
-    # ---- validation ------------------------------------------------------------------------
-    def validate(self) -> RunConfig:
-        """Check ranges and combinations; raise ConfigError naming file, field and value."""
-        src = self.source
-        m, s, t, r, n = self.material, self.sample, self.test, self.records, self.numerics
-
-        def bad(key: str, value: Any, why: str) -> None:
-            raise ConfigError(f"{_where(src)}{key} = {value!r}: {why}")
-
-        def positive(key: str, value: float | None) -> None:
-            if value is not None and not value > 0:
-                bad(key, value, "must be > 0")
-
-        def nonneg(key: str, value: float) -> None:
-            if value < 0:
-                bad(key, value, "must be >= 0")
-
-        def fraction(key: str, value: float, closed_high: bool = False) -> None:
-            if value < 0 or value > 1 or (value == 1 and not closed_high):
-                bad(key, value, "must be in [0, 1" + ("]" if closed_high else ")"))
-
-        positive("material.young", m.young)
-        if not -1.0 < m.poisson < 0.5:
-            bad("material.poisson", m.poisson, "must be in (-1, 0.5)")
-        positive("material.density", m.density)
-        nonneg("material.friction", m.friction)
-        fraction("material.local_damping", m.local_damping)
-        nonneg("material.viscous_damping", m.viscous_damping)
-
-        if s.n_particles < 2:
-            bad("sample.n_particles", s.n_particles, "must be >= 2")
-        positive("sample.r_min", s.r_min)
-        positive("sample.r_max", s.r_max)
-        if s.r_min > s.r_max:
-            raise ConfigError(
-                f"{_where(src)}sample.r_min = {s.r_min!r} > sample.r_max = {s.r_max!r}: "
-                "the smallest radius must not exceed the largest"
-            )
-        if s.seed < 0:
-            bad("sample.seed", s.seed, "must be >= 0")
-        positive("sample.thickness", s.thickness)
-        fraction("sample.target_dr", s.target_dr, closed_high=True)
-        if not 0 < s.cloud_fraction <= 0.5:
-            bad("sample.cloud_fraction", s.cloud_fraction, "must be in (0, 0.5]")
-        positive("sample.consolidation_stress", s.consolidation_stress)
-        if not 0 < s.stress_tolerance <= 0.05:
-            bad("sample.stress_tolerance", s.stress_tolerance, "must be in (0, 0.05]")
-        if not 0 < s.unbalanced_tolerance < 1:
-            bad("sample.unbalanced_tolerance", s.unbalanced_tolerance, "must be in (0, 1)")
-        if not 0 < s.e_tolerance < 0.1:
-            bad("sample.e_tolerance", s.e_tolerance, "must be in (0, 0.1)")
-        nonneg("sample.emin_friction", s.emin_friction)
-        if s.emax_friction <= s.emin_friction:
-            raise ConfigError(
-                f"{_where(src)}sample.emax_friction = {s.emax_friction!r} <= "
-                f"sample.emin_friction = {s.emin_friction!r}: the loosest state needs the "
-                "higher friction"
-            )
-        fraction("sample.prep_local_damping", s.prep_local_damping)
-        positive("sample.prep_strain_rate", s.prep_strain_rate)
-        positive("sample.servo_gain", s.servo_gain)
-        if s.max_search_iterations < 2:
-            bad("sample.max_search_iterations", s.max_search_iterations, "must be >= 2")
-
-        if not 0 < t.csr < 1:
-            bad("test.csr", t.csr, "must be in (0, 1): tau_cyc = CSR sigma'_v0 must stay below "
-                "the initial vertical stress")
-        positive("test.sigma_v0", t.sigma_v0)
-        positive("test.shear_rate", t.shear_rate)
-        if not 0 < t.inertial_number <= 0.1:
-            bad("test.inertial_number", t.inertial_number, "must be in (0, 0.1]")
-        positive("test.rate_factor", t.rate_factor)
-        positive("test.liquefaction_threshold", t.liquefaction_threshold)
-        if t.liquefaction_threshold >= t.sigma_v0:
-            raise ConfigError(
-                f"{_where(src)}test.liquefaction_threshold = {t.liquefaction_threshold!r} >= "
-                f"test.sigma_v0 = {t.sigma_v0!r}: the sample would start liquefied"
-            )
-        if t.post_cycles < 0:
-            bad("test.post_cycles", t.post_cycles, "must be >= 0")
-        positive("test.max_strain", t.max_strain)
-        if t.max_cycles < 1:
-            bad("test.max_cycles", t.max_cycles, "must be >= 1")
-
-        if r.per_half_cycle_pre < 1:
-            bad("records.per_half_cycle_pre", r.per_half_cycle_pre, "must be >= 1")
-        if r.per_half_cycle_post < 50:
-            bad("records.per_half_cycle_post", r.per_half_cycle_post,
-                "must be >= 50 (METHOD.md: resolve each post-liquefaction half cycle)")
-        if r.snapshot_every_post < 1:
-            bad("records.snapshot_every_post", r.snapshot_every_post, "must be >= 1")
-        if r.liquefaction_checks_per_half_cycle < r.per_half_cycle_pre:
-            bad("records.liquefaction_checks_per_half_cycle",
-                r.liquefaction_checks_per_half_cycle,
-                f"must be >= records.per_half_cycle_pre = {r.per_half_cycle_pre}")
-
-        positive("numerics.dt", n.dt)
-        if not 0 < n.dt_safety <= 1:
-            bad("numerics.dt_safety", n.dt_safety, "must be in (0, 1]")
-        if n.chunk_steps < 1:
-            bad("numerics.chunk_steps", n.chunk_steps, "must be >= 1")
-        if n.threads is not None and n.threads < 1:
-            bad("numerics.threads", n.threads, "must be >= 1")
-        if not self.checkpoint_every > 0:
-            bad("checkpoint_every", self.checkpoint_every, "must be > 0 seconds")
-        if self.name is not None and (not self.name or "/" in self.name or self.name[0] == "."):
-            bad("name", self.name, "must be a plain folder name")
-        return self
+                f"{_where(self.source)}sample.n_particles = {self.sample.n_particles}: needs "
+                f"about {need / 1e9:.3g} GB ({BYTES_PER_PARTICLE} bytes per particle, an "
+                f"estimate), more than 80 % of this machine's {total / 1e9:.3g} GB")
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -571,37 +711,44 @@ class RunConfig:
             label += f"_rate{t.rate_factor:g}"
         return label
 
-    def sample_key(self) -> dict[str, Any]:
-        """Parameters that determine the cloud and e_max/e_min (cache key, JSON-able)."""
-        s, m = self.sample, self.material
-        return {
-            "n_particles": s.n_particles, "r_min": s.r_min, "r_max": s.r_max, "seed": s.seed,
-            "thickness": self.thickness, "cloud_fraction": s.cloud_fraction,
-            "stress": self.consolidation_stress, "stress_tolerance": s.stress_tolerance,
-            "unbalanced_tolerance": s.unbalanced_tolerance,
-            "young": m.young, "poisson": m.poisson, "density": m.density,
-            "viscous_damping": m.viscous_damping, "prep_local_damping": s.prep_local_damping,
-            "prep_strain_rate": self.prep_strain_rate, "servo_gain": s.servo_gain,
-            "chunk_steps": self.numerics.chunk_steps,
-            "emax_friction": s.emax_friction, "emin_friction": s.emin_friction,
-            "dt": self.numerics.dt, "dt_safety": self.numerics.dt_safety,
-        }
+    # ---- cache keys, derived from the fields' key classes -----------------------------------
+    @classmethod
+    def key_fields(cls) -> dict[str, list[tuple[str | None, str]]]:
+        """Key class -> the (section or None for top level, field) pairs of that class."""
+        out: dict[str, list[tuple[str | None, str]]] = {k: [] for k in KEY_CLASSES}
+        places: list[tuple[str | None, type[BaseModel]]] = [(None, cls), *SECTIONS.items()]
+        for sec, model in places:
+            for name, info in model.model_fields.items():
+                if sec is None and name in SECTIONS:
+                    continue
+                out[(info.json_schema_extra or {})["key"]].append((sec, name))
+        return out
 
-    def prepared_key(self) -> dict[str, Any]:
-        """Parameters that determine the prepared sample (cache key, JSON-able)."""
-        key = self.sample_key()
-        key.update(
-            target_dr=self.sample.target_dr, e_tolerance=self.sample.e_tolerance,
-            max_search_iterations=self.sample.max_search_iterations,
-            friction=self.material.friction, local_damping=self.material.local_damping,
-        )
+    def _key(self, classes: tuple[str, ...]) -> dict[str, Any]:
+        res = self.resolved()
+        fields = self.key_fields()
+        key: dict[str, Any] = {}
+        for kind in classes:
+            for sec, name in fields[kind]:
+                model = SECTIONS[sec] if sec else type(self)
+                extra = model.model_fields[name].json_schema_extra or {}
+                key[extra.get("key_name", name)] = res[sec][name] if sec else res[name]
         return key
 
+    def sample_key(self) -> dict[str, Any]:
+        """Parameters that determine the cloud and e_max/e_min (cache key, JSON-able): the
+        fields of key class ``"sample"``, automatic values resolved."""
+        return self._key(("sample",))
+
+    def prepared_key(self) -> dict[str, Any]:
+        """Parameters that determine the prepared sample (cache key, JSON-able): the sample
+        key and the fields of key class ``"prepared"``."""
+        return self._key(("sample", "prepared"))
+
+    # ---- stored forms ----------------------------------------------------------------------
     def resolved(self) -> dict[str, Any]:
         """Every parameter with the automatic ones filled in (JSON-able, SI units)."""
-        out: dict[str, Any] = {}
-        for sec in SECTIONS:
-            out[sec] = dataclasses.asdict(getattr(self, sec))
+        out: dict[str, Any] = {sec: getattr(self, sec).model_dump() for sec in SECTIONS}
         out["sample"]["thickness"] = self.thickness
         out["sample"]["consolidation_stress"] = self.consolidation_stress
         out["sample"]["prep_strain_rate"] = self.prep_strain_rate
@@ -614,30 +761,37 @@ class RunConfig:
         return out
 
     @classmethod
-    def from_resolved(cls, data: dict[str, Any]) -> RunConfig:
-        """Rebuild from :meth:`resolved` output (derived keys are dropped, values kept)."""
-        d = copy.deepcopy(data)
-        for key in ("d50",):
-            d.get("sample", {}).pop(key, None)
-        for key in ("inertial_number_v0", "tau_cyc"):
-            d.get("test", {}).pop(key, None)
+    def from_resolved(cls, data: dict[str, Any], source: str | None = "config.json"
+                      ) -> RunConfig:
+        """Rebuild from :meth:`resolved` output (derived keys are dropped, values kept).
+
+        ``source`` names the file in errors (give the run's ``config.json`` path). The memory
+        check is skipped: the run exists already.
+        """
+        if not isinstance(data, dict):
+            raise ConfigError(f"{_where(source)}expected a table of sections, got "
+                              f"{type(data).__name__}")
+        d = copy.deepcopy(_plain(data))
+        derived = {"sample": ("d50",), "test": ("inertial_number_v0", "tau_cyc")}
+        for sec, keys in derived.items():
+            if isinstance(d.get(sec), dict):
+                for key in keys:
+                    d[sec].pop(key, None)
         # shear_rate was resolved including rate_factor: keep it as given, factor 1
-        if "test" in d and d["test"].get("shear_rate") is not None:
-            d["test"]["rate_factor"] = 1.0
+        test = d.get("test")
+        if isinstance(test, dict) and test.get("shear_rate") is not None:
+            test["rate_factor"] = 1.0
         for key in ("versions", "seed", "package", "store_format"):
             d.pop(key, None)
-        return cls.from_dict(d, source="config.json")
+        return cls._build(d, source, check_memory=False)
 
     def to_toml(self) -> str:
         """The configuration as TOML text (only set values; ``None`` = auto is omitted)."""
-        lines: list[str] = []
+        doc: dict[str, Any] = {}
         if self.name:
-            lines.append(f'name = "{self.name}"')
-        lines.append(f"checkpoint_every = {self.checkpoint_every!r}")
+            doc["name"] = self.name
+        doc["checkpoint_every"] = self.checkpoint_every
         for sec in SECTIONS:
-            lines.append(f"\n[{sec}]")
-            for k, v in dataclasses.asdict(getattr(self, sec)).items():
-                if v is None:
-                    continue
-                lines.append(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v!r}")
-        return "\n".join(lines) + "\n"
+            doc[sec] = {k: v for k, v in getattr(self, sec).model_dump().items()
+                        if v is not None}
+        return tomli_w.dumps(doc)
