@@ -282,10 +282,11 @@ def test_every_field_is_classified_for_the_keys_exactly_once():
     groups = RunConfig.key_fields()
     listed = [p for kind in KEY_CLASSES for p in groups[kind]]
     assert len(listed) == len(set(listed)) == len(seen) and set(listed) == seen
-    # key names are unique within the prepared key (it holds the sample key)
-    cfg = RunConfig.from_preset()
+    # key names are unique within the prepared key (it holds the sample key); fields added
+    # later (key_if_set) are in it only when set
+    cfg = RunConfig.from_preset(**{"sample.e_max": 0.3, "sample.e_min": 0.2})
     n_fields = len(groups["sample"]) + len(groups["prepared"])
-    assert len(cfg.prepared_key()) == n_fields
+    assert len(cfg.prepared_key()) == n_fields - 1  # void_ratio is None here
 
 
 def test_a_field_changes_exactly_the_keys_of_its_class():
@@ -311,13 +312,15 @@ def test_a_field_changes_exactly_the_keys_of_its_class():
         "name": "x", "checkpoint_every": 60.0, "records.per_half_cycle_pre": 10,
         "records.per_half_cycle_post": 70, "records.snapshot_every_post": 10,
         "records.liquefaction_checks_per_half_cycle": 80,
+        "sample.void_ratio": 0.2, "sample.e_max": 0.3, "sample.e_min": 0.2,
     }
+    together = {"sample.e_max": {"sample.e_min": 0.1}, "sample.e_min": {"sample.e_max": 0.4}}
     sections = {f"{s}.{n}" for s, m in SECTIONS.items() for n in m.model_fields}
     assert sections | {"name", "checkpoint_every"} == set(perturbed), "perturb every field"
     # sigma_v0 is run-only but sets the automatic consolidation stress: pin that first
     base = base.with_overrides(**{"sample.consolidation_stress": 100e3})
     for dotted, value in perturbed.items():
-        other = base.with_overrides(**{dotted: value})
+        other = base.with_overrides(**{dotted: value}, **together.get(dotted, {}))
         sec, _, name = dotted.rpartition(".")
         model = SECTIONS[sec] if sec else RunConfig
         kind = model.model_fields[name].json_schema_extra["key"]
@@ -399,7 +402,7 @@ def test_binary_toml_is_one_line(tmp_path):
 def test_toml_booleans_are_not_numbers(tmp_path, text):
     msg = _err(tmp_path, text)
     assert "= True" in msg or "= False" in msg
-    assert "boolean" in msg
+    assert "a boolean is not a number" in msg
 
 
 def test_huge_n_particles_is_refused(tmp_path):
@@ -453,3 +456,64 @@ def test_config_json_with_the_run_store_additions_loads():
     back = RunConfig.from_resolved(old)
     assert back.sample.n_particles == 500 and back.prepared_key() == RunConfig.from_preset(
         particles=500).prepared_key()
+
+
+# ---- issue 12.5: the target as a void ratio or with stated limits --------------------------
+def test_target_from_dr_by_default():
+    cfg = RunConfig.from_preset("Dr46")
+    assert cfg.sample.target_from == "dr" and cfg.resolved()["sample"]["target_from"] == "dr"
+    assert cfg.sample.void_ratio is None and cfg.sample.e_max is None
+    assert cfg.target_text == "Dr 46 %"
+
+
+def test_target_void_ratio_replaces_the_preset_dr(tmp_path):
+    p = tmp_path / "e.toml"
+    p.write_text('preset = "Dr74"\n[sample]\nvoid_ratio = 0.21\n')
+    cfg = RunConfig.from_toml(p)
+    assert cfg.sample.void_ratio == 0.21 and cfg.sample.target_dr is None
+    assert cfg.sample.target_from == "void_ratio" and cfg.test.csr == 0.35
+    res = cfg.resolved()
+    assert res["sample"]["target_from"] == "void_ratio" and res["sample"]["target_dr"] is None
+    key = cfg.prepared_key()
+    assert key["void_ratio"] == 0.21 and key["target_dr"] is None
+    back = RunConfig.from_resolved(json.loads(json.dumps(res)))
+    # (from_resolved keeps the resolved automatic values: compare what a run stores)
+    assert back.resolved() == res and back.prepared_key() == key
+    p2 = tmp_path / "again.toml"
+    p2.write_text(cfg.to_toml())
+    assert RunConfig.from_toml(p2) == cfg
+    assert cfg.target_text == "e 0.21"
+    # a Dr stated later replaces the void ratio again
+    dr = cfg.with_overrides(dr=0.5)
+    assert dr.sample.void_ratio is None and dr.sample.target_from == "dr"
+    assert RunConfig.from_dict({"sample": {"void_ratio": 0.3}}).sample.target_dr is None
+
+
+def test_target_with_stated_limits():
+    cfg = RunConfig.from_preset("Dr62", **{"sample.e_max": 0.26, "sample.e_min": 0.16})
+    assert cfg.sample.target_from == "stated_limits" and cfg.sample.target_dr == 0.62
+    key = cfg.prepared_key()
+    assert (key["e_max"], key["e_min"], key["target_dr"]) == (0.26, 0.16, 0.62)
+    assert cfg.sample_key() == RunConfig.from_preset("Dr62").sample_key()
+    assert cfg.target_text == "Dr 62 % of the stated e 0.26-0.16"
+    back = RunConfig.from_resolved(json.loads(json.dumps(cfg.resolved())))
+    assert back.resolved() == cfg.resolved() and back.prepared_key() == key
+
+
+@pytest.mark.parametrize("text, fields", [
+    ("[sample]\ne_max = 0.3\n", ("sample.e_max = 0.3", "sample.e_min", "both")),
+    ("[sample]\ne_min = 0.2\n", ("sample.e_min = 0.2", "sample.e_max", "both")),
+    ("[sample]\ne_max = 0.2\ne_min = 0.3\n", ("sample.e_max = 0.2", "sample.e_min = 0.3")),
+    ("[sample]\ne_max = 0.2\ne_min = 0.2\n", ("sample.e_max = 0.2", "sample.e_min = 0.2")),
+    ("[sample]\ne_max = 0.3\ne_min = 0\n", ("sample.e_min = 0",)),
+    ("[sample]\nvoid_ratio = -0.1\n", ("sample.void_ratio = -0.1",)),
+    ("[sample]\nvoid_ratio = 0.2\ntarget_dr = 0.5\n",
+     ("sample.void_ratio = 0.2", "sample.target_dr = 0.5", "one way")),
+    ("[sample]\nvoid_ratio = 0.2\ne_max = 0.3\ne_min = 0.1\n",
+     ("sample.void_ratio = 0.2", "sample.e_max = 0.3", "one way")),
+    ('[sample]\ntarget_dr = "auto"\n', ("sample.target_dr = None", "sample.void_ratio")),
+])
+def test_target_ways_refused(tmp_path, text, fields):
+    msg = _err(tmp_path, text)
+    for f in fields:
+        assert f in msg

@@ -108,24 +108,29 @@ AutoInt = Annotated[int | None, BeforeValidator(_auto)]
 
 
 def _field(default: Any, key: str, doc: str, *, key_name: str | None = None,
-           why: str | None = None, **constraints: Any) -> Any:
+           key_if_set: bool = False, why: str | None = None, **constraints: Any) -> Any:
     """A model field with its documentation, its cache-key class and its range.
 
     ``key`` is one of :data:`KEY_CLASSES`; ``key_name`` renames it in the key (kept from the
-    keys of earlier versions); ``why`` is appended to a range error.
+    keys of earlier versions); ``key_if_set`` leaves it out of the key while it is None (a
+    field added later, so that the keys of earlier configurations stay as they were); ``why``
+    is appended to a range error.
     """
     if key not in KEY_CLASSES:  # pragma: no cover - a programming error
         raise ValueError(f"key class {key!r} not in {KEY_CLASSES}")
     extra: dict[str, Any] = {"key": key}
     if key_name is not None:
         extra["key_name"] = key_name
+    if key_if_set:
+        extra["key_if_set"] = True
     if why is not None:
         extra["why"] = why
     return Field(default, description=doc, json_schema_extra=extra, **constraints)
 
 
 class _Combination(ValueError):
-    """A cross-field error: ``template`` names fields as ``{field}``, rendered with values."""
+    """A cross-field error: ``template`` names fields as ``{field}``, rendered as
+    ``section.field = value``; ``{prefix}`` is the section's dotted prefix."""
 
     def __init__(self, template: str, **values: Any) -> None:
         super().__init__(template)
@@ -165,8 +170,20 @@ class SampleConfig(_Section):
     seed: int = _field(1, "sample", "seed of the numpy Generator that makes the cloud", ge=0)
     thickness: AutoFloat = _field(None, "sample",
                                   "out-of-plane thickness t (m); auto = mean diameter", gt=0)
-    target_dr: float = _field(0.62, "prepared", "nominal relative density Dr (fraction, 0..1)",
-                              ge=0, le=1)
+    target_dr: AutoFloat = _field(0.62, "prepared",
+                                  "nominal relative density Dr (fraction, 0..1) of the target "
+                                  "e = e_max - Dr (e_max - e_min); None when void_ratio states "
+                                  "the target", ge=0, le=1)
+    void_ratio: AutoFloat = _field(None, "prepared",
+                                   "target void ratio e (-), stated instead of target_dr",
+                                   key_if_set=True, gt=0)
+    e_max: AutoFloat = _field(None, "prepared",
+                              "stated maximum void ratio (-) (with e_min, as a publication "
+                              "states it), used with target_dr instead of the engine's",
+                              key_if_set=True, gt=0)
+    e_min: AutoFloat = _field(None, "prepared",
+                              "stated minimum void ratio (-) (with e_max)", key_if_set=True,
+                              gt=0)
     name: str = _field("Dr62", "run", 'label of the sample (preset name or "custom")')
     cloud_fraction: float = _field(0.45, "sample",
                                    "solid area fraction of the initial loose cloud (-)",
@@ -195,8 +212,44 @@ class SampleConfig(_Section):
                                    "auto = prep_strain_rate (full rate only at 100 % error)",
                                    gt=0)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _void_ratio_replaces_dr(cls, data: Any) -> Any:
+        # a void ratio states the target: the default target_dr does not apply then
+        if (isinstance(data, dict) and _auto(data.get("void_ratio")) is not None
+                and "target_dr" not in data):
+            data = {**data, "target_dr": None}
+        return data
+
+    @property
+    def target_from(self) -> str:
+        """How the target is stated: ``"dr"`` (target_dr with the engine's e_max and e_min),
+        ``"void_ratio"``, or ``"stated_limits"`` (target_dr with the stated e_max, e_min)."""
+        if self.void_ratio is not None:
+            return "void_ratio"
+        return "stated_limits" if self.e_max is not None else "dr"
+
     @model_validator(mode="after")
     def _combinations(self) -> SampleConfig:
+        e_max, e_min, e = self.e_max, self.e_min, self.void_ratio
+        if (e_max is None) != (e_min is None):
+            given, missing = ("e_max", "e_min") if e_min is None else ("e_min", "e_max")
+            raise _Combination(f"{{{given}}} without {{prefix}}{missing}: state both limits or "
+                               "neither", **{given: getattr(self, given)})
+        if e_max is not None and e_max <= e_min:
+            raise _Combination("{e_max} <= {e_min}: the loosest state has the larger void "
+                               "ratio", e_max=e_max, e_min=e_min)
+        if e is not None and e_max is not None:
+            raise _Combination("{void_ratio} with {e_max} and {e_min}: state the target one "
+                               "way (a void ratio, or the limits with target_dr)",
+                               void_ratio=e, e_max=e_max, e_min=e_min)
+        if e is not None and self.target_dr is not None:
+            raise _Combination("{void_ratio} with {target_dr}: state the target one way "
+                               '(target_dr = "auto" with a void ratio)', void_ratio=e,
+                               target_dr=self.target_dr)
+        if e is None and self.target_dr is None:
+            raise _Combination("{target_dr}: no target: state {prefix}target_dr or "
+                               "{prefix}void_ratio", target_dr=None)
         if self.r_min > self.r_max:
             raise _Combination("{r_min} > {r_max}: the smallest radius must not exceed the "
                                "largest", r_min=self.r_min, r_max=self.r_max)
@@ -323,6 +376,7 @@ ALIASES: dict[str, str] = {
     "seed": "sample.seed",
     "dr": "sample.target_dr",
     "target_dr": "sample.target_dr",
+    "void_ratio": "sample.void_ratio",
     "friction": "material.friction",
     "rate_factor": "test.rate_factor",
     "shear_rate": "test.shear_rate",
@@ -431,7 +485,7 @@ def _message(exc: ValidationError, source: str | None) -> str:
         text = f"[{dotted}] must be a table, got {value!r}"
     elif isinstance(error, _Combination):
         prefix = f"{dotted}." if dotted else ""
-        text = error.template.format(**{
+        text = error.template.format(prefix=prefix, **{
             k: f"{prefix}{k} = {v!r}" for k, v in error.values.items()})
     else:
         if kind in _TYPE_TEXT:
@@ -487,9 +541,25 @@ def _nested(flat: dict[str, Any], source: str | None) -> dict[str, Any]:
     return out
 
 
+#: the ways of stating a sample's target: a layer that states one replaces the others' values
+_TARGET_WAYS = {"void_ratio": ("target_dr", "e_max", "e_min"), "target_dr": ("void_ratio",),
+                "e_max": ("void_ratio",), "e_min": ("void_ratio",)}
+
+
 def _merge(base: dict[str, Any], layer: dict[str, Any]) -> dict[str, Any]:
-    """``layer`` over ``base`` (one level of sections); neither is modified."""
+    """``layer`` over ``base`` (one level of sections); neither is modified.
+
+    A layer that states the sample's target one way (``_TARGET_WAYS``) replaces what the base
+    stated another way (a void ratio in a file replaces a preset's Dr); two ways stated in one
+    layer are left for the validation to refuse.
+    """
     out = copy.deepcopy(base)
+    sample, base_sample = layer.get("sample"), out.get("sample")
+    if isinstance(sample, dict) and isinstance(base_sample, dict):
+        for way, others in _TARGET_WAYS.items():
+            if _auto(sample.get(way)) is not None:
+                for other in others:
+                    base_sample.pop(other, None)
     for key, value in layer.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
             out[key] = {**out[key], **copy.deepcopy(value)}
@@ -696,6 +766,18 @@ class RunConfig(BaseModel):
         return 1e-2 / (self.d50 * math.sqrt(self.material.density / self.consolidation_stress))
 
     @property
+    def target_text(self) -> str:
+        """The sample's target for displays: ``Dr 62 %``, ``e 0.21`` or ``Dr 62 % of the
+        stated e 0.25-0.15``."""
+        s = self.sample
+        if s.void_ratio is not None:
+            return f"e {s.void_ratio:g}"
+        text = f"Dr {100 * s.target_dr:g} %"
+        if s.e_max is not None:
+            text += f" of the stated e {s.e_max:g}-{s.e_min:g}"
+        return text
+
+    @property
     def tau_cyc(self) -> float:
         """Cyclic shear stress amplitude CSR x sigma'_v0 (Pa)."""
         return self.test.csr * self.test.sigma_v0
@@ -732,7 +814,10 @@ class RunConfig(BaseModel):
             for sec, name in fields[kind]:
                 model = SECTIONS[sec] if sec else type(self)
                 extra = model.model_fields[name].json_schema_extra or {}
-                key[extra.get("key_name", name)] = res[sec][name] if sec else res[name]
+                value = res[sec][name] if sec else res[name]
+                if value is None and extra.get("key_if_set"):
+                    continue
+                key[extra.get("key_name", name)] = value
         return key
 
     def sample_key(self) -> dict[str, Any]:
@@ -753,6 +838,7 @@ class RunConfig(BaseModel):
         out["sample"]["consolidation_stress"] = self.consolidation_stress
         out["sample"]["prep_strain_rate"] = self.prep_strain_rate
         out["sample"]["d50"] = self.d50
+        out["sample"]["target_from"] = self.sample.target_from
         out["test"]["shear_rate"] = self.shear_rate
         out["test"]["inertial_number_v0"] = self.inertial_number_v0
         out["test"]["tau_cyc"] = self.tau_cyc
@@ -772,7 +858,7 @@ class RunConfig(BaseModel):
             raise ConfigError(f"{_where(source)}expected a table of sections, got "
                               f"{type(data).__name__}")
         d = copy.deepcopy(_plain(data))
-        derived = {"sample": ("d50",), "test": ("inertial_number_v0", "tau_cyc")}
+        derived = {"sample": ("d50", "target_from"), "test": ("inertial_number_v0", "tau_cyc")}
         for sec, keys in derived.items():
             if isinstance(d.get(sec), dict):
                 for key in keys:

@@ -97,7 +97,7 @@ def run(config_file: Path | None, sample: str | None, csr: float | None,
         cfg = RunConfig.from_preset(sample=sample, quick=quick, **flags)
     path = out if out is not None else default_out(cfg)
     click.echo(f"voidfabric: {cfg.case_name}: {cfg.sample.n_particles} particles, "
-               f"Dr {100 * cfg.sample.target_dr:g} %, CSR {cfg.test.csr:g}, "
+               f"{cfg.target_text}, CSR {cfg.test.csr:g}, "
                f"{cfg.test.post_cycles} post-liquefaction cycles, "
                f"shear rate {cfg.shear_rate:.4g} /s (I = {cfg.inertial_number_v0:.1e} at "
                f"{cfg.test.sigma_v0 / 1e3:g} kPa) -> {path}", err=True)
