@@ -210,11 +210,11 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
                      "/".join(str(v) for v in npart) or "–", str(r["n_seeds"]), nl,
                      _fmt(r["cycle_limit"], ".0f"), _ci(r, "E_d_liq", ".4f"),
                      _ci(r, "A_d_liq", ".3f"), _ci(r, "Z_cons", ".2f"), _ci(r, "Z_liq", ".2f"),
-                     _ci(r, "wall_s", ".0f")])
+                     _fmt(r["wall_s"], ".0f")])
     L.append(_table(["case", "Dr (%)", "CSR", "particles", "seeds", "N_L (cycles)",
                      "cycle limit",
                      "E_d at liq.", "A_d at liq.", "Z consolidated", "Z at liq.",
-                     "wall per run (s)"], rows))
+                     "wall per run, mean (s)"], rows))
     L.append("")
     # ---- resistance
     L += ["## Liquefaction resistance", "", "![resistance](resistance.png)", ""]
@@ -370,6 +370,9 @@ def write_study_report(out: str | Path, *, reference: str | Path | dict | None =
         tables, problems = collect_cases(out, describe=describe)
     if not len(tables["cases"]):
         raise ConfigError(f"{out}: no case folder to report (a folder with config.json)")
+    from .analysis.study import duplicate_runs
+
+    problems = duplicate_runs(tables["cases"]) + problems
     folder = Path(report_dir) if report_dir is not None else out / "report"
     folder.mkdir(parents=True, exist_ok=True)
     res = study_results(tables, ref, confidence)

@@ -23,7 +23,7 @@ def _tables():
             never = (sample, csr) == ("Dr74", 0.30)
             for seed in (1, 2) if csr == csrs[1] else (1,):
                 key = {"case": st.case_key(sample, csr), "sample": sample, "dr": dr,
-                       "csr": csr, "seed": seed}
+                       "csr": csr, "seed": seed, "run": f"{sample}_{csr}_{seed}"}
                 nl = math.nan if never else 40 * (0.16 / csr) ** 4 + seed
                 cases.append({**key, "liquefied": not never, "N_L": nl,
                               "N_reached": 50.0 if never else nl + 5, "cycle_limit": 50.0,
@@ -129,4 +129,4 @@ def test_descriptor_figure_names_the_case_that_never_liquefied(figures):
     texts = [t.get_text() for ax in figs["descriptors"].axes if ax.get_legend()
              for t in ax.get_legend().get_texts()]
     assert "CSR 0.3: not liquefied" in texts
-    assert any("mean of 2 seeds" in t for t in texts)
+    assert any("mean of 2 runs" in t for t in texts)

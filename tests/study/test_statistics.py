@@ -253,3 +253,14 @@ def test_reference_validation_and_comparison():
         with pytest.raises(ConfigError, match=msg) as ei:
             validate_reference(bad, "pub.toml")
         assert "pub.toml" in str(ei.value) and "\n" not in str(ei.value)
+
+
+def test_a_seed_run_twice_is_named():
+    from voidfabric.analysis.study import duplicate_runs
+
+    cases = _cases([("Dr62", 0.62, 0.25, 1, 20.0, {"run": "a"}),
+                    ("Dr62", 0.62, 0.25, 1, 20.0, {"run": "b"}),
+                    ("Dr62", 0.62, 0.25, 2, 22.0, {"run": "c"})])
+    lines = duplicate_runs(cases)
+    assert len(lines) == 1 and "seed 1 is in 2 run folders (a, b)" in lines[0]
+    assert case_spread(cases)["n_seeds"].iloc[0] == 3  # every run counts in the statistics

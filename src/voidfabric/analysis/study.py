@@ -11,7 +11,8 @@ statistics are testable without any run:
   not liquefied), ``N_reached`` (cycles completed), ``cycle_limit`` (``test.max_cycles``),
   ``E_d_liq``, ``A_d_liq``, ``Z_cons`` (at the end of consolidation), ``Z_liq``,
   ``gamma_0_max``, the run's own HSL ``E_0``, ``k``, ``E_0_se``, ``k_se``, ``hsl_n``, ``hsl_r2``;
-* ``jamming`` -- the jamming points: ``abs_A_d``, ``E_d``;
+* ``jamming`` -- the jamming points: ``abs_A_d``, ``E_d``;  (these four tables also carry the
+  case columns and ``run``, the run's folder name)
 * ``flow`` -- the post-liquefaction half cycles: ``A_d_at_unloading`` (signed), ``gamma_0``;
 * ``trajectory`` -- E_d and A_d against ``N_post`` = N - N_L (thinned);
 * ``stages`` -- the gamma shape ``a`` and scale ``b`` of e_d / E_d at the stages of :data:`STAGES`.
@@ -64,6 +65,7 @@ __all__ = [
     "compare_reference",
     "concat_tables",
     "density_lines",
+    "duplicate_runs",
     "fit_resistance",
     "flow_strain_fits",
     "hsl_uniqueness",
@@ -228,7 +230,7 @@ def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: 
     out = {"cases": cases}
     for name, df in (("jamming", jam), ("flow", flow), ("trajectory", traj), ("stages", stages)):
         df = df.reset_index(drop=True)
-        for i, (kk, v) in enumerate(key.items()):
+        for i, (kk, v) in enumerate({**key, "run": a.label}.items()):
             df.insert(i, kk, v)
         out[name] = df
     return out
@@ -297,12 +299,24 @@ def _spread(df: pd.DataFrame, by: Sequence[str], columns: Sequence[str],
     for keys, g in df.groupby(list(by), sort=True, dropna=False):
         keys = keys if isinstance(keys, tuple) else (keys,)
         r: dict[str, Any] = dict(zip(by, keys, strict=True))
-        r["n_seeds"] = int(g["seed"].nunique()) if "seed" in g else len(g)
+        r["n_seeds"] = len(g)  # runs (one per seed; see duplicate_runs)
         for c in columns:
             iv = t_interval(g[c].to_numpy(dtype=float) if c in g else [], confidence)
             r[c], r[f"{c}_lo"], r[f"{c}_hi"], r[f"{c}_n"] = iv.mean, iv.lo, iv.hi, iv.n
         rows.append(r)
     return pd.DataFrame(rows)
+
+
+def duplicate_runs(cases: pd.DataFrame) -> list[str]:
+    """One line per (case, seed) found in more than one run folder: those runs are not
+    independent samples, yet every statistic counts each of them."""
+    out = []
+    for (case, seed), g in cases.groupby(["case", "seed"], sort=True):
+        if len(g) > 1:
+            names = ", ".join(str(x) for x in g.get("run", pd.Series(["?"] * len(g))))
+            out.append(f"{case} seed {seed} is in {len(g)} run folders ({names}): "
+                       f"counted as {len(g)} samples")
+    return out
 
 
 _CASE_COLS = ("N_L", "E_d_liq", "A_d_liq", "Z_cons", "Z_liq", "gamma_0_max", "E_0", "k",

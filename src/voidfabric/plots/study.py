@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..analysis.study import STAGES, Resistance, Uniqueness, t_interval
 from .style import DOUBLE, LABELS, legend_below, new_figure, run_color, sample_marker, styled
@@ -98,6 +99,9 @@ def resistance_figure(curve: pd.DataFrame, fits: Sequence[Resistance] = ()) -> F
                             color=col)
                 xs += [x, x * 1.9]
         ax.set_xscale("log")
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
         if xs:
             lo, hi = min(xs), max(xs)
             ax.set_xlim(max(lo / 2, 0.2), hi * 2)
@@ -363,7 +367,7 @@ def descriptor_evolution_figure(trajectory: pd.DataFrame,
                 for c_i, c in enumerate(sorted(g["csr"].unique())):
                     gc = g[g["csr"] == c]
                     curves = []
-                    for _seed, gs in gc.groupby("seed"):
+                    for _run, gs in gc.groupby("run" if "run" in gc else "seed"):
                         gs = gs.sort_values("N_post")
                         curves.append((gs["N_post"].to_numpy(dtype=float),
                                        gs[q].to_numpy(dtype=float)))
@@ -374,7 +378,7 @@ def descriptor_evolution_figure(trajectory: pd.DataFrame,
                     else:
                         x, m, lo, hi = _mean_band(curves)
                         ax.plot(x, m, "-", color=col, lw=0.8,
-                                label=f"CSR {c:g} (mean of {nseeds} seeds, 95 % band)")
+                                label=f"CSR {c:g} (mean of {nseeds} runs, 95 % band)")
                         ax.fill_between(x, lo, hi, color=col, alpha=0.25, lw=0)
                 ax.axvline(0.0, color="0.5", lw=0.6, ls=":")
                 if q == "A_d":
