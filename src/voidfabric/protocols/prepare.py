@@ -313,7 +313,10 @@ class _Journal:
     def remove(self) -> None:
         """The product is cached: its progress file is no longer needed."""
         if self.enabled:
-            self.path.unlink(missing_ok=True)
+            try:
+                self.path.unlink(missing_ok=True)
+            except OSError:  # a stale progress file is ignored: its key matches no stage
+                pass
 
 
 def _guarded(fn: Callable[..., Any] | None, journal: _Journal | None, *args: Any) -> None:
