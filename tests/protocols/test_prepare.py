@@ -114,7 +114,7 @@ def test_limits_and_density_search(tiny_cfg, tiny_prepared, private_cache):
     assert info["e_max"] > info["e_min"] > 0
     e_t = info["e_max"] - tiny_cfg.sample.target_dr * (info["e_max"] - info["e_min"])
     assert info["e_target"] == pytest.approx(e_t)
-    assert info["target"]["stated_by"] == "relative_density"
+    assert info["target"]["target_from"] == tiny_cfg.sample.target_from == "dr"
     assert info["search_converged"] and info["warnings"] == []
     assert abs(info["e_prepared"] - e_t) <= tiny_cfg.sample.e_tolerance
     assert tiny_cfg.sample.emin_friction <= info["prep_friction"] <= tiny_cfg.sample.emax_friction
@@ -353,12 +353,13 @@ LIMITS = {"e_max": 0.30, "e_min": 0.20}
 def test_target_from_relative_density_stated_limits_or_void_ratio():
     t = prep._target(_Cfg(target_dr=0.4), LIMITS)
     assert t["e_target"] == pytest.approx(0.30 - 0.4 * 0.10)
-    assert (t["stated_by"], t["limits_basis"]) == ("relative_density", "simulated")
+    assert (t["target_from"], t["limits_basis"]) == ("dr", "simulated")
     t = prep._target(_Cfg(target_dr=0.5, e_max=0.32, e_min=0.18), LIMITS)
     assert t["e_target"] == pytest.approx(0.25)
-    assert t["limits_basis"] == "stated" and t["dr_target"] == pytest.approx(0.5)
+    assert t["target_from"] == "stated_limits" and t["limits_basis"] == "stated"
+    assert t["dr_target"] == pytest.approx(0.5)
     t = prep._target(_Cfg(void_ratio=0.22, e_max=0.32, e_min=0.18), LIMITS)
-    assert t["e_target"] == 0.22 and t["stated_by"] == "void_ratio"
+    assert t["e_target"] == 0.22 and t["target_from"] == "void_ratio"
     assert t["dr_target"] == pytest.approx((0.32 - 0.22) / 0.14)
     with pytest.raises(PreparationError, match=r"sample.void_ratio = 0.4: .* outside"):
         prep._target(_Cfg(void_ratio=0.4), LIMITS)
@@ -381,3 +382,15 @@ def test_settings_from_config(tiny_cfg):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert st.servo(0.0).target_xx == st.pressure
+
+
+@pytest.mark.slow
+def test_sample_stated_by_its_void_ratio(tiny_cfg, tiny_prepared):
+    """sample.void_ratio (config) is the target; the record says so; target_dr is not used."""
+    e = tiny_prepared.info["e_min"] + 0.5 * tiny_cfg.sample.e_tolerance  # an end of the bracket
+    cfg = tiny_cfg.with_overrides(**{"sample.void_ratio": e, "sample.target_dr": None})
+    p = prepare_sample(cfg)
+    t = p.info["target"]
+    assert t["target_from"] == "void_ratio" and t["e_target"] == e
+    assert abs(p.info["e_prepared"] - e) <= cfg.sample.e_tolerance
+    assert p.info["e_max"] == tiny_prepared.info["e_max"]  # the same simulated limits

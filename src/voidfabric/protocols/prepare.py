@@ -578,7 +578,7 @@ def _target(cfg: RunConfig, limits: dict[str, Any]) -> dict[str, Any]:
         how, field_name = "void_ratio", f"sample.void_ratio = {e_stated!r}"
     else:
         e_target = e_max - s.target_dr * (e_max - e_min)
-        how = "relative_density"
+        how = "stated_limits" if basis == "stated" else "dr"
         field_name = f"sample.target_dr = {s.target_dr!r}"
         if basis == "stated":
             field_name += f" with sample.e_max/e_min = {e_max:g}/{e_min:g}"
@@ -588,7 +588,7 @@ def _target(cfg: RunConfig, limits: dict[str, Any]) -> dict[str, Any]:
             f"{field_name}: target void ratio {e_target:.4f} lies outside the range this "
             f"preparation reaches ({limits['e_min']:.4f} .. {limits['e_max']:.4f}, frictions "
             f"{s.emin_friction:g} .. {s.emax_friction:g})")
-    return {"e_target": e_target, "stated_by": how, "limits_basis": basis,
+    return {"e_target": e_target, "target_from": how, "limits_basis": basis,
             "e_max_used": e_max, "e_min_used": e_min,
             "dr_target": (e_max - e_target) / (e_max - e_min)}
 
