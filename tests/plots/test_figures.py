@@ -147,3 +147,18 @@ def test_write_comparison(synth_analysis, dry_analysis, tmp_path):
     assert "| run |" in md and "What is missing" in md
     for stem in ("hsl_comparison", "flow_strain_vs_Ad", "descriptor_evolution_all"):
         assert (tmp_path / "figures" / f"{stem}.png").is_file()
+
+
+def test_trajectory_legend_sits_right_under_the_axis_label(synth_analysis):
+    """No empty band between the x-axis label and the legend (issue 12.3)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    a = synth_analysis
+    fig = D.plot_trajectory(a.series, a.events, a.hsl)
+    FigureCanvasAgg(fig).draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    legend = (fig.legends or [ax.get_legend()])[0]
+    gap = (ax.xaxis.get_tightbbox(renderer).y0 - legend.get_window_extent(renderer).y1) / fig.dpi
+    assert 0.0 <= gap < 0.12  # inches; it was 0.22 with the legend anchored at -0.2 axes
+    assert legend.get_window_extent(renderer).y0 >= 0.0  # and the legend is inside the figure

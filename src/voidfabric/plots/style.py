@@ -133,7 +133,22 @@ def save_figure(fig: Figure, stem: str | Path, formats: Sequence[str] = ("png", 
 
 
 def legend_below(ax: Any, ncols: int = 2, **kwargs: Any) -> Any:
-    """A legend under the axes (inside the figure, which constrained layout makes room for)."""
+    """A legend under the axes, which constrained layout makes room for.
+
+    The only subplot of a figure gets a figure legend placed just below its x-axis label
+    (``loc="outside lower center"``, no empty band whatever the height of the tick labels);
+    an axes in a grid gets one anchored under it at a fixed fraction of its height.
+    """
+    spec = ax.get_subplotspec()
+    grid = spec.get_gridspec() if spec is not None else None
+    if grid is not None and grid.nrows == grid.ncols == 1:
+        handles = kwargs.pop("handles", None)
+        if handles is None:
+            handles, labels = ax.get_legend_handles_labels()
+        else:
+            labels = [h.get_label() for h in handles]
+        return ax.figure.legend(handles, labels, loc="outside lower center", ncols=ncols,
+                                **kwargs)
     return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncols=ncols,
                      borderaxespad=0.0, **kwargs)
 
