@@ -51,6 +51,7 @@ from scipy import stats
 from .._json import to_plain
 from ..errors import ConfigError
 from .fits import HSLFit, fit_flow_strain, fit_hsl
+from .summary import config_value
 
 __all__ = [
     "CASE_QUANTITIES",
@@ -134,15 +135,6 @@ def stage_key(label: str) -> str | None:
     return None
 
 
-def _cfg(config: dict[str, Any], *keys: str, default: Any = None) -> Any:
-    cur: Any = config
-    for k in keys:
-        if not isinstance(cur, dict) or k not in cur:
-            return default
-        cur = cur[k]
-    return cur
-
-
 def _num(v: Any) -> float:
     try:
         f = float(v)
@@ -164,10 +156,10 @@ def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: 
     """
     a = analysis
     cfg = a.config or {}
-    sample = str(_cfg(cfg, "sample", "name", default=a.sample))
-    dr = _num(_cfg(cfg, "sample", "target_dr", default=math.nan))
-    csr = _num(_cfg(cfg, "test", "csr", default=math.nan))
-    seed = int(_cfg(cfg, "sample", "seed", default=0) or 0)
+    sample = str(config_value(cfg, "sample", "name", default=a.sample))
+    dr = _num(config_value(cfg, "sample", "target_dr", default=math.nan))
+    csr = _num(config_value(cfg, "test", "csr", default=math.nan))
+    seed = int(config_value(cfg, "sample", "seed", default=0) or 0)
     key = {"case": case_key(sample, csr), "sample": sample, "dr": dr, "csr": csr, "seed": seed}
     s = a.series
     ev = a.events
@@ -185,12 +177,12 @@ def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: 
         **key, "run": a.label, "path": a.path, "state": str(a.status.get("state", "?")),
         "wall_s": _num(wall_s if math.isfinite(_num(wall_s))
                        else a.status.get("wall_elapsed", math.nan)),
-        "n_particles": _cfg(cfg, "sample", "n_particles"),
+        "n_particles": config_value(cfg, "sample", "n_particles"),
         "liquefied": liq is not None,
         "N_L": float(n_col[liq.index]) if liq is not None and n_col.size else math.nan,
         "liq_cycle": liq.cycle if liq is not None else None,
         "N_reached": n_reached,
-        "cycle_limit": _num(_cfg(cfg, "test", "max_cycles", default=math.nan)),
+        "cycle_limit": _num(config_value(cfg, "test", "max_cycles", default=math.nan)),
         "E_d_liq": liq.E_d if liq is not None else math.nan,
         "A_d_liq": liq.A_d if liq is not None else math.nan,
         "Z_cons": z_cons,

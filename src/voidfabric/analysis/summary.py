@@ -51,8 +51,9 @@ UNITS: dict[str, str] = {
 }
 
 
-def _get(d: dict[str, Any], *keys: str, default: Any = None) -> Any:
-    cur: Any = d
+def config_value(config: dict[str, Any], *keys: str, default: Any = None) -> Any:
+    """``config[k1][k2]...``, or ``default`` where a key or a table is missing."""
+    cur: Any = config
     for k in keys:
         if not isinstance(cur, dict) or k not in cur:
             return default
@@ -145,13 +146,13 @@ class RunAnalysis:
     @property
     def csr(self) -> float:
         """Cyclic stress ratio (-), NaN when the configuration lacks it."""
-        v = _get(self.config, "test", "csr")
+        v = config_value(self.config, "test", "csr")
         return float(v) if v is not None else math.nan
 
     @property
     def tau_cyc(self) -> float:
         """tau_cyc (Pa): from the configuration, else the largest |tau| at a reversal."""
-        v = _get(self.config, "test", "tau_cyc")
+        v = config_value(self.config, "test", "tau_cyc")
         if v is not None:
             return float(v)
         taus = [abs(r.tau) for r in self.events.reversals]
@@ -160,12 +161,12 @@ class RunAnalysis:
     @property
     def sample(self) -> str:
         """Sample name (e.g. Dr62)."""
-        return str(_get(self.config, "sample", "name", default="?"))
+        return str(config_value(self.config, "sample", "name", default="?"))
 
     @property
     def target_dr(self) -> float:
         """Nominal relative density (fraction)."""
-        v = _get(self.config, "sample", "target_dr")
+        v = config_value(self.config, "sample", "target_dr")
         return float(v) if v is not None else math.nan
 
     @property
@@ -206,7 +207,7 @@ class RunAnalysis:
             "status": self.status,
             "case": to_plain({"sample": self.sample, "target_dr": self.target_dr,
                                "csr": self.csr, "tau_cyc": self.tau_cyc,
-                               "n_particles": _get(self.config, "sample", "n_particles")}),
+                               "n_particles": config_value(self.config, "sample", "n_particles")}),
             "n_records": int(len(self.series)),
             "n_reversals": len(ev.reversals),
             "initial_liquefaction_cycle": liq.cycle if liq else None,
@@ -359,7 +360,7 @@ def analyze(run: Any, *, label: str | None = None, describe: bool = True,
         if isinstance(rec, (int, np.integer)):
             e = {**e, "record": int(rec) - offset}
         run_events.append(e)
-    thr = _get(config, "test", "liquefaction_threshold", default=500.0)
+    thr = config_value(config, "test", "liquefaction_threshold", default=500.0)
     missing: list[str] = []
     if status.get("state") == "running":
         missing.append("the run is still running: results cover the records so far")

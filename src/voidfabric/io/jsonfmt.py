@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import to_plain
 from ..snapshot import Snapshot
 from ._common import PathLike, check_cell, check_file, located, make_snapshot
 
@@ -140,14 +141,6 @@ def read_json(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
     return make_snapshot(path, h, positions, radii, metadata=meta, **fields)
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
-
-
 def snapshot_to_dict(snapshot: Snapshot) -> dict[str, Any]:
     """The JSON-able dict of ``snapshot`` in the layout of this module (optional keys only
     where present)."""
@@ -172,7 +165,7 @@ def write_json(snapshot: Snapshot, path: PathLike, indent: int | None = None) ->
     """Write ``snapshot`` as JSON; floats round-trip exactly. NaN in metadata is an error."""
     doc = snapshot_to_dict(snapshot)
     try:
-        text = json.dumps(doc, indent=indent, allow_nan=False, default=_jsonable)
+        text = json.dumps(to_plain(doc, nan_as_none=False), indent=indent, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise located(path, None, f"cannot write JSON: {exc}") from None
     with open(path, "w", encoding="utf-8") as fh:

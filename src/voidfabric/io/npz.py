@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .._json import to_plain
 from ..snapshot import Snapshot
 from ._common import PathLike, check_cell, check_file, located, make_snapshot
 
@@ -86,18 +87,10 @@ def write_npz(snapshot: Snapshot, path: PathLike, compress: bool = True) -> None
         arrays["thickness"] = np.array(snapshot.thickness)
     if snapshot.metadata:
         try:
-            arrays["metadata"] = np.array(json.dumps(snapshot.metadata, allow_nan=False,
-                                                     default=_default))
+            arrays["metadata"] = np.array(json.dumps(to_plain(snapshot.metadata, nan_as_none=False),
+                                                     allow_nan=False))
         except (TypeError, ValueError) as exc:
             raise located(path, None, f"metadata cannot be stored: {exc}") from None
     saver = np.savez_compressed if compress else np.savez
     with open(path, "wb") as fh:  # an open file: numpy must not append ".npz"
         saver(fh, **arrays)
-
-
-def _default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
