@@ -3,7 +3,9 @@ through the run store, so no engine time is needed)."""
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 
 import matplotlib
 import pytest
@@ -129,3 +131,46 @@ def test_wrong_types_in_config_json_are_one_line_exit_2(runs, tmp_path, capsys, 
     assert main(["report", str(run), "--no-pdf", "--no-snapshots"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and str(run / "config.json") in err[0]
+
+
+def _refuse_writes_under(monkeypatch, root, error):
+    """Make every mkdir, text write and figure save below ``root`` fail with ``error`` (errno),
+    as a permission-denied or read-only folder would (the tests run as root, so chmod cannot)."""
+    import pathlib
+
+    from matplotlib.figure import Figure
+
+    def refuse(target):
+        if str(target).startswith(str(root)):
+            raise OSError(error, os.strerror(error), str(target))
+
+    def on_path(method):  # Path methods: the path is ``self``
+        return lambda self, *args, **kwargs: refuse(self) or method(self, *args, **kwargs)
+
+    def on_figure(method):  # Figure.savefig: the path is the first argument
+        return lambda self, fname, *args, **kwargs: refuse(fname) or method(self, fname, *args,
+                                                                            **kwargs)
+
+    monkeypatch.setattr(pathlib.Path, "mkdir", on_path(pathlib.Path.mkdir))
+    monkeypatch.setattr(pathlib.Path, "write_text", on_path(pathlib.Path.write_text))
+    monkeypatch.setattr(Figure, "savefig", on_figure(Figure.savefig))
+
+
+@pytest.mark.parametrize("error", [errno.EACCES, errno.EROFS])
+def test_report_into_a_protected_folder_is_one_line_exit_2(runs, tmp_path, monkeypatch, capsys,
+                                                           error):
+    out = tmp_path / "protected" / "report"
+    _refuse_writes_under(monkeypatch, tmp_path / "protected", error)
+    assert main(["report", str(runs["dry"]), "--out", str(out), "--no-pdf", "--dpi", "30",
+                 "--no-snapshots", "--figures", "trajectory"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(out) in err[0] and os.strerror(error) in err[0]
+
+
+def test_report_out_inside_a_file_is_one_line_exit_2(runs, tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main(["report", str(runs["dry"]), "--out", str(blocker / "report"), "--no-pdf",
+                 "--no-snapshots", "--figures", "trajectory"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(blocker) in err[0] and "cannot write the report" in err[0]

@@ -23,3 +23,9 @@ class DataError(VoidfabricError):
 
 class RunStoreError(DataError):
     """A run folder is missing, corrupt or truncated."""
+
+
+class WriteError(VoidfabricError, OSError):
+    """A file or folder could not be written (permission, read-only file system, disk full).
+
+    Also an OSError, so code that handles failed writes as OSError keeps working."""

@@ -10,7 +10,6 @@ what is missing.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
@@ -20,12 +19,6 @@ __all__ = ["compare", "report"]
 
 def _formats(no_pdf: bool) -> tuple[str, ...]:
     return ("png",) if no_pdf else ("png", "pdf")
-
-
-def _fmt(v: object, spec: str = ".4g") -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    return format(v, spec) if isinstance(v, (int, float)) else str(v)
 
 
 def _analyze(path: str, describe: bool):
@@ -51,7 +44,7 @@ def _analyze(path: str, describe: bool):
 def report(run: str, out: str | None, no_pdf: bool, dpi: int, no_snapshots: bool,
            figures: str | None) -> None:
     """Events, fits, figures, summary.json and report.md of one RUN folder."""
-    from ..plots.report import write_report
+    from ..plots.report import fmt, write_report
 
     only = [f.strip() for f in figures.split(",") if f.strip()] if figures else None
     a = _analyze(run, describe=not no_snapshots)
@@ -61,13 +54,13 @@ def report(run: str, out: str | None, no_pdf: bool, dpi: int, no_snapshots: bool
     click.echo(f"{a.label}: {s['n_records']} records, status {a.status.get('state', '?')}")
     if liq:
         click.echo(f"  initial liquefaction in cycle {liq['cycle']} (N_L = "
-                   f"{_fmt(liq['cycles'], '.3f')}), {len(s['flow_strains'])} post-liquefaction "
+                   f"{fmt(liq['cycles'], '.3f')}), {len(s['flow_strains'])} post-liquefaction "
                    "half cycles")
     else:
         click.echo("  not liquefied")
     h = s["hsl"]
-    click.echo(f"  HSL: E_0 = {_fmt(h['E_0'])}, k = {_fmt(h['k'])}, R^2 = {_fmt(h['r2'], '.3f')},"
-               f" {h['n_points']} points, accuracy {_fmt(h['accuracy'], '.3f')}")
+    click.echo(f"  HSL: E_0 = {fmt(h['E_0'])}, k = {fmt(h['k'])}, R^2 = {fmt(h['r2'], '.3f')},"
+               f" {h['n_points']} points, accuracy {fmt(h['accuracy'], '.3f')}")
     for m in s["missing"]:
         click.echo(f"  missing: {m}")
     click.echo(f"  wrote {dest / 'report.md'}, {dest / 'summary.json'} and "
@@ -85,12 +78,14 @@ def report(run: str, out: str | None, no_pdf: bool, dpi: int, no_snapshots: bool
 def compare(runs: tuple[str, ...], out: str, no_pdf: bool, dpi: int, no_snapshots: bool
             ) -> None:
     """Multi-run figures and a table (CSV + Markdown) of several RUN folders."""
+    from ..plots.report import fmt
+
     table = compare_runs(list(runs), out, formats=_formats(no_pdf), dpi=dpi,
                          describe=not no_snapshots)
     cols = ["run", "status", "liq_cycle", "post_half_cycles", "E_0", "k", "HSL_accuracy"]
     click.echo("  ".join(f"{c:>16}" if i else f"{c:<28}" for i, c in enumerate(cols)))
     for _, row in table.iterrows():
-        click.echo("  ".join((f"{_fmt(row[c]):>16}" if i else f"{str(row[c]):<28}")
+        click.echo("  ".join((f"{fmt(row[c]):>16}" if i else f"{str(row[c]):<28}")
                              for i, c in enumerate(cols)))
     click.echo(f"wrote {Path(out) / 'comparison.md'} and {Path(out) / 'comparison.csv'}")
 

@@ -16,10 +16,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
 from ..analysis.summary import RunAnalysis, compare_table
+from ..errors import ConfigError, WriteError
 from .descriptors import (
     plot_descriptor_evolution,
     plot_ed_density,
@@ -28,6 +30,7 @@ from .descriptors import (
     plot_rose,
     plot_trajectory,
 )
+from .fabric import plot_cells, plot_rtheta
 from .forcechains import plot_force_chains
 from .response import (
     empty_figure,
@@ -38,7 +41,7 @@ from .response import (
 )
 from .style import save_figure
 
-__all__ = ["FIGURES", "compare_folders", "write_comparison", "write_report"]
+__all__ = ["FIGURES", "compare_folders", "fmt", "write_comparison", "write_report"]
 
 #: single-run figures: file stem -> caption
 FIGURES: dict[str, str] = {
@@ -64,7 +67,8 @@ FIGURES: dict[str, str] = {
 }
 
 
-def _fmt(v: Any, spec: str = ".4g") -> str:
+def fmt(v: Any, spec: str = ".4g") -> str:
+    """``v`` for a table: floats with ``spec``, "–" for None and non-finite, others as str."""
     if v is None:
         return "–"
     if isinstance(v, float):
@@ -134,19 +138,13 @@ def _figures(a: RunAnalysis, missing: list[str], only: Sequence[str] | None = No
     desc = [st for st in a.stages if st.description is not None]
     if desc and (figs.wants("tessellation") or figs.wants("rtheta")):
         st = desc[-1]
-        try:
-            from .fabric import plot_cells, plot_rtheta
-        except ImportError:
-            missing.append("voidfabric.plots.fabric is unavailable: no tessellation figure")
-        else:
-            figs["tessellation"] = _maybe(lambda: plot_cells(
-                st.description, title=f"{st.label} (snapshot {st.snapshot})"),
-                "tessellation", missing)
-            # the particle whose e_d is nearest the median: a typical cell
-            import numpy as np
-            e_d = np.asarray(st.description.e_d, float)
-            i = int(np.nanargmin(np.abs(e_d - np.nanmedian(e_d))))
-            figs["rtheta"] = _maybe(lambda: plot_rtheta(st.description, i), "rtheta", missing)
+        figs["tessellation"] = _maybe(lambda: plot_cells(
+            st.description, title=f"{st.label} (snapshot {st.snapshot})"),
+            "tessellation", missing)
+        # the particle whose e_d is nearest the median: a typical cell
+        e_d = np.asarray(st.description.e_d, float)
+        i = int(np.nanargmin(np.abs(e_d - np.nanmedian(e_d))))
+        figs["rtheta"] = _maybe(lambda: plot_rtheta(st.description, i), "rtheta", missing)
     return dict(figs)
 
 
@@ -154,8 +152,8 @@ def _md_table(df: pd.DataFrame) -> str:
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join(" --- " for _ in cols) + "|"]
     for _, row in df.iterrows():
-        lines.append("| " + " | ".join(_fmt(row[c]) if not isinstance(row[c], float)
-                                       else _fmt(row[c], ".4g") for c in cols) + " |")
+        lines.append("| " + " | ".join(fmt(row[c]) if not isinstance(row[c], float)
+                                       else fmt(row[c], ".4g") for c in cols) + " |")
     return "\n".join(lines)
 
 
@@ -169,11 +167,22 @@ def write_report(a: RunAnalysis, out: str | Path, formats: Sequence[str] = ("png
     """
     unknown = sorted(set(figures or ()) - set(FIGURES))
     if unknown:
-        from ..errors import ConfigError
-
         raise ConfigError(f"--figures: unknown figure(s) {', '.join(unknown)}; choose from "
                           f"{', '.join(FIGURES)}")
     out = Path(out)
+    try:
+        return _write_report_files(a, out, formats, dpi, figures)
+    except OSError as exc:
+        raise _write_error(exc, out, "the report") from None
+
+
+def _write_error(exc: OSError, out: Path, what: str) -> WriteError:
+    """One line naming the path that could not be written and why."""
+    return WriteError(f"{exc.filename or out}: cannot write {what} ({exc.strerror or exc})")
+
+
+def _write_report_files(a: RunAnalysis, out: Path, formats: Sequence[str], dpi: float | None,
+                        figures: Sequence[str] | None) -> dict[str, Any]:
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     missing = list(a.missing)
@@ -202,15 +211,15 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
              + (f" ({st.get('reason')})" if st.get("reason") else ""))
     L += ["", "| sample | Dr (%) | CSR | τ_cyc (kPa) | particles | records | reversals |",
           "| --- | --- | --- | --- | --- | --- | --- |",
-          f"| {c.get('sample')} | {_fmt((c.get('target_dr') or math.nan) * 100, '.0f')} | "
-          f"{_fmt(c.get('csr'), '.3g')} | {_fmt((c.get('tau_cyc') or math.nan) / 1e3, '.3g')} | "
-          f"{_fmt(c.get('n_particles'))} | {s['n_records']} | {s['n_reversals']} |", ""]
+          f"| {c.get('sample')} | {fmt((c.get('target_dr') or math.nan) * 100, '.0f')} | "
+          f"{fmt(c.get('csr'), '.3g')} | {fmt((c.get('tau_cyc') or math.nan) / 1e3, '.3g')} | "
+          f"{fmt(c.get('n_particles'))} | {s['n_records']} | {s['n_reversals']} |", ""]
     L.append("## Key numbers")
     liq = s["initial_liquefaction"]
     if liq:
         L.append(f"- **Initial liquefaction** (σ'_v < {liq['threshold'] / 1e3:g} kPa) in loading "
-                 f"cycle **{liq['cycle']}** (N_L = {_fmt(liq['cycles'], '.3f')} cycles, "
-                 f"γ = {_fmt(liq['gamma'] * 100, '.3f')} %, Z = {_fmt(liq['Z'], '.2f')}).")
+                 f"cycle **{liq['cycle']}** (N_L = {fmt(liq['cycles'], '.3f')} cycles, "
+                 f"γ = {fmt(liq['gamma'] * 100, '.3f')} %, Z = {fmt(liq['Z'], '.2f')}).")
         L.append(f"- Post-liquefaction cycles recorded: {s['post_liquefaction_cycles']} "
                  f"({len(s['flow_strains'])} half cycles).")
     else:
@@ -220,9 +229,9 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
         conf = h["classification"]["confusion"]
         op = "−" if h["k"] >= 0 else "+"
         L.append(f"- **Hardening state line**: E_d = {h['E_0']:.4f} {op} {abs(h['k']):.4f} |A_d| "
-                 f"(R² = {_fmt(h['r2'], '.3f')}, {h['n_points']} jamming points).")
+                 f"(R² = {fmt(h['r2'], '.3f')}, {h['n_points']} jamming points).")
         L.append(f"- HSL classifier vs Z ≥ 2 over {h['classification']['n_records']} "
-                 f"post-liquefaction records: accuracy **{_fmt(h['accuracy'], '.3f')}** "
+                 f"post-liquefaction records: accuracy **{fmt(h['accuracy'], '.3f')}** "
                  f"(hardening→hardening {conf['hardening_as_hardening']}, flow→flow "
                  f"{conf['flow_as_flow']}, flow→hardening {conf['flow_as_hardening']}, "
                  f"hardening→flow {conf['hardening_as_flow']}).")
@@ -234,9 +243,9 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
         f, p = ff[key], fp[key]
         if f.get("c1") is not None:
             L.append(f"- γ0 vs |A_d| at unloading ({name}, {f['n_points']} points): linear "
-                     f"γ0 = {f['c0']:.4g} + {f['c1']:.4g} |A_d| (R² = {_fmt(f['r2'], '.3f')}); "
-                     f"power γ0 = {_fmt(p.get('c'))} |A_d|^{_fmt(p.get('m'), '.3g')} "
-                     f"(R² = {_fmt(p.get('r2'), '.3f')}).")
+                     f"γ0 = {f['c0']:.4g} + {f['c1']:.4g} |A_d| (R² = {fmt(f['r2'], '.3f')}); "
+                     f"power γ0 = {fmt(p.get('c'))} |A_d|^{fmt(p.get('m'), '.3g')} "
+                     f"(R² = {fmt(p.get('r2'), '.3f')}).")
     L.append("")
     if s["flow_strains"]:
         L += ["## Flow and hardening strains per post-liquefaction half cycle", "",
@@ -246,16 +255,16 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
             g0 = r["gamma_0"] * 100 if r["gamma_0"] is not None else None
             gd = r["gamma_d"] * 100 if r["gamma_d"] is not None else None
             L.append(f"| {r['half_cycle']} | {r['post_cycle']} | {r['sign']:+d} | "
-                     f"{_fmt(g0, '.3f')} | {_fmt(gd, '.3f')} | "
-                     f"{_fmt(r['A_d_at_unloading'], '.4f')} | {r['note']} |")
+                     f"{fmt(g0, '.3f')} | {fmt(gd, '.3f')} | "
+                     f"{fmt(r['A_d_at_unloading'], '.4f')} | {r['note']} |")
         L.append("")
     if s["gamma_fit"]:
         L += ["## Gamma fits of e_d / E_d", "",
               "| stage | snapshot | γ (%) | Z | E_d | a | b | KS |", "| --- " * 8 + "|"]
         for g in s["gamma_fit"]:
-            L.append(f"| {g['stage']} | {g['snapshot']} | {_fmt(g['gamma'] * 100, '.3f')} | "
-                     f"{_fmt(g['Z'], '.2f')} | {_fmt(g['E_d'], '.4f')} | {_fmt(g['a'], '.3f')} |"
-                     f" {_fmt(g['b'], '.4f')} | {_fmt(g['ks_statistic'], '.3f')} |")
+            L.append(f"| {g['stage']} | {g['snapshot']} | {fmt(g['gamma'] * 100, '.3f')} | "
+                     f"{fmt(g['Z'], '.2f')} | {fmt(g['E_d'], '.4f')} | {fmt(g['a'], '.3f')} |"
+                     f" {fmt(g['b'], '.4f')} | {fmt(g['ks_statistic'], '.3f')} |")
         L.append("")
     if s["missing"]:
         L += ["## What is missing", ""] + [f"- {m}" for m in s["missing"]] + [""]
@@ -276,10 +285,17 @@ def write_comparison(analyses: Sequence[RunAnalysis], out: str | Path,
                      ) -> pd.DataFrame:
     """Multi-run figures and the table (CSV + Markdown) into ``out``; return the table."""
     out = Path(out)
+    try:
+        return _write_comparison_files(list(analyses), out, formats, dpi)
+    except OSError as exc:
+        raise _write_error(exc, out, "the comparison") from None
+
+
+def _write_comparison_files(analyses: list[RunAnalysis], out: Path, formats: Sequence[str],
+                            dpi: float | None) -> pd.DataFrame:
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     missing: list[str] = []
-    analyses = list(analyses)
     figs: dict[str, Figure] = {}
     figs["descriptor_evolution_all"] = _safe(lambda: plot_descriptor_evolution(analyses),
                                              "descriptor_evolution_all", missing)
