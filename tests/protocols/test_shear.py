@@ -138,3 +138,47 @@ def test_unphysical_states(change, needle):
     ctl.measurement = SimpleNamespace(**dict(m, **change))
     with pytest.raises(UnphysicalState, match="^step 1234: " + needle):
         ctl._check_physical()
+
+
+def test_failed_description_stops_the_run_failed(tiny_cfg, tiny_prepared, tmp_path,
+                                                 monkeypatch, capsys):
+    """A tessellation failing inside a record: the run stops, status "failed" with one line
+    naming the record's step, the CLI prints that line and exits 2; no NaN row is written."""
+    import re
+
+    import voidfabric.fabric as fabric
+    from voidfabric.cli import main
+    from voidfabric.errors import DataError
+    from voidfabric.protocols.writers import RecordError
+    from voidfabric.store import load_run
+
+    real = fabric.describe
+    calls = {"n": 0}
+
+    def flaky(snap):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise DataError("power tessellation: particle 5 lies outside its own cell")
+        return real(snap)
+
+    monkeypatch.setattr(fabric, "describe", flaky)
+    with pytest.raises(RecordError) as info:
+        run_test(tiny_cfg, tmp_path / "api")
+    msg = str(info.value)
+    assert re.fullmatch(r"record at step \d+: the fabric description failed: power "
+                        r"tessellation: particle 5 lies outside its own cell", msg)
+    status = json.loads((tmp_path / "api" / "status.json").read_text())
+    assert status["state"] == "failed" and status["reason"] == msg
+    run = load_run(tmp_path / "api")
+    assert len(run.series) == 2 and np.isfinite(run.series.E_d).all()
+    step = int(msg.split()[3].rstrip(":"))
+    assert step > run.series.step.iloc[-1]  # the failing record's step, after the last row
+
+    calls["n"] = 0
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(tiny_cfg.to_toml())
+    capsys.readouterr()
+    code = main(["run", "--config", str(toml), "--out", str(tmp_path / "cli"), "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert err[-1] == f"voidfabric: error: {msg}"  # one line, same step: deterministic
