@@ -108,10 +108,14 @@ def test_records_and_counters(cycled, tiny_cfg):
     assert json.loads(json.dumps(schedule)) == schedule
 
 
-def test_energy_blow_up_stops_with_a_clear_error(tiny_cfg, tiny_prepared):
+def test_energy_blow_up_stops_with_a_clear_error(tiny_cfg, tiny_prepared, monkeypatch):
     """A timestep far above the critical one: the energy balance breaks within a few hundred
-    steps and the controller says so (status "failed" in a run)."""
+    steps and the controller says so (status "failed" in a run). The engine refuses such a dt
+    itself; the fault is injected past that guard, as if its critical estimate were wrong."""
+    from voidfabric.dem import Simulation
+
     sim = tiny_prepared.simulation()
+    monkeypatch.setattr(Simulation, "_check_fixed_dt", lambda self, value: None)
     sim.dt = 4.0 * sim.critical_timestep()
     ctl = ShearController(tiny_cfg, sim)
     ctl.start()
