@@ -50,6 +50,7 @@ from .writers import (
     SnapshotWriter,
     Writer,
     default_schedule,
+    resolve_schedule,
     schedule_triggers,
 )
 
@@ -290,7 +291,7 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
     else:
         cfg = _as_config(config, overrides)
         path = Path(out) if out is not None else default_out(cfg)
-        schedule = default_schedule(cfg.records, cfg.checkpoint_every)
+        schedule = resolve_schedule(cfg.records, cfg.checkpoint_every)
         resolved = cfg.resolved()
         resolved["records"]["schedule"] = schedule
         store = RunWriter.create(path, resolved, SERIES_COLUMNS)

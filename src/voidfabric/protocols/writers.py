@@ -49,7 +49,7 @@ from .triggers import (
 
 __all__ = ["Column", "SERIES_SCHEMA", "SERIES_COLUMNS", "RecordError", "Frame", "Writer",
            "SeriesWriter", "SnapshotWriter", "EventWriter", "CheckpointWriter",
-           "default_schedule", "schedule_triggers", "POST_MARGIN"]
+           "default_schedule", "resolve_schedule", "schedule_triggers", "POST_MARGIN"]
 
 
 @dataclass(frozen=True)
@@ -386,6 +386,16 @@ def default_schedule(records: Any, checkpoint_every: float) -> dict[str, dict[st
         "events": OnEvent("reversal", "initial_liquefaction").to_data(),
         "checkpoint": Or([OnEvent("start"), WallClock(checkpoint_every)]).to_data(),
     }
+
+
+def resolve_schedule(records: Any, checkpoint_every: float) -> dict[str, dict[str, Any]]:
+    """The run's full schedule: :func:`default_schedule`, with the writers that
+    ``records.schedule`` (a table writer -> trigger data, optional) names replaced; checked."""
+    schedule = default_schedule(records, checkpoint_every)
+    given = getattr(records, "schedule", None) or {}
+    schedule.update(given)
+    schedule_triggers(schedule)  # ConfigError naming records.schedule.<writer> when bad
+    return schedule
 
 
 def schedule_triggers(schedule: dict[str, Any]) -> dict[str, Trigger]:
