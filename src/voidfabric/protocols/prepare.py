@@ -8,9 +8,9 @@ The procedure (all of it deterministic for a given configuration; SI units):
    stress servo on the diagonal of L drives sigma_xx and sigma_yy to the consolidation stress p0
    (default sigma'_v0 = 100 kPa), with its strain rate capped at ``prep_strain_rate`` (default:
    inertial number 1e-2 at p0) and the preparation local damping (``sample.prep_local_damping``,
-   0.3, a numerical device for a faster static equilibrium). While the cloud carries no load
-   (mean stress below 1 % of p0, no force network yet) the cap is raised ``GAS_RATE_FACTOR``
-   times: free flight is not sheared granular flow and its rate does not shape the packing.
+   0.3, a numerical device for a faster static equilibrium). ``ServoSettings.gas_rate_factor``
+   can raise the cap while the cloud carries no load (mean stress below 1 % of p0); it is 1
+   (off) by default: a faster schedule has not yet been shown to reach the same e_max/e_min.
    It ends when |sigma_ii / p0 - 1| < ``stress_tolerance`` (0.5 %) for both axes *and* the
    unbalanced-force ratio is below ``unbalanced_tolerance`` (1e-3), both checked every
    ``numerics.chunk_steps`` steps; then L is set to zero. A negative or non-finite void ratio
