@@ -4,7 +4,8 @@ Usage::
 
     python benchmarks/bench_engine.py [--particles N] [--packing FILE] [--steps S]
         [--warmup W] [--threads T] [--dt DT] [--rate GAMMA_DOT] [--friction MU]
-        [--damping D] [--thickness T] [--json] [--scaling] [--no-lammps]
+        [--damping D] [--thickness T] [--json] [--scaling] [--no-lammps] [--quick]
+        [--layers]
 
 The packing is METHOD.md's material (E = 70 GPa, nu = 0.3, rho = 2650 kg/m^3, radii uniform in
 [0.15, 0.45] mm) servo-compressed by the engine itself to 100 kPa (frictionless preparation,
@@ -19,6 +20,12 @@ coefficient (LAMMPS has no equivalent: the LAMMPS comparison needs ``--damping 0
 the 4,000-disk packing, the same local state). With the ``lammps`` package importable the same
 packing is also run in LAMMPS (pair_style granular hertz/material + mindlin/force, fix deform
 remap v, fix nve/sphere, same dt) and the speed ratio and stress difference are printed.
+
+``--threads`` omitted: the engine's automatic policy (``threads=None``, see
+``voidfabric.dem.threads``). ``--quick``: 300 timed steps after 50. ``--layers``: the figure for
+1 and 2 threads under each threading layer numba can load here, on the machine as it is and
+with the other core kept busy (a ``yes > /dev/null`` process, ended afterwards), each in a
+fresh process; compare ratios within one such table (the machine may be shared).
 """
 
 from __future__ import annotations
@@ -28,23 +35,20 @@ import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-# Idle OpenMP workers sleep instead of spinning: on a shared machine spinning threads steal
-# the cores the working threads need (10x slower with 2 threads under load here). On a
-# dedicated machine run with OMP_WAIT_POLICY=ACTIVE for the lowest per-step latency.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import numba
+import numpy as np
 
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
-
-from voidfabric.dem import Material, Simulation  # noqa: E402
-from voidfabric.dem.compare_lammps import lammps_module, run_lammps_shear  # noqa: E402
-from voidfabric.protocols.prepare import dense_packing  # noqa: E402
-from voidfabric.snapshot import Snapshot  # noqa: E402
+from voidfabric.dem import Material, Simulation  # sets the engine's threading-layer order
+from voidfabric.dem import threads as thread_policy
+from voidfabric.dem.compare_lammps import lammps_module, run_lammps_shear
+from voidfabric.protocols.prepare import dense_packing
+from voidfabric.snapshot import Snapshot
 
 DEFAULT_DT = 1.46e-8
 
@@ -94,7 +98,7 @@ def tile(snap: Snapshot, k: int) -> Snapshot:
 
 
 # ----------------------------------------------------------------------------- engine
-def run_engine(snap: Snapshot, args, threads: int, steps: int | None = None) -> dict:
+def run_engine(snap: Snapshot, args, threads: int | None, steps: int | None = None) -> dict:
     mat = Material(friction=args.friction, local_damping=args.damping)
     bare = Snapshot(snap.cell, snap.positions, snap.radii, source=snap.source)
     sim = Simulation(bare, mat, thickness=args.thickness, dt=args.dt, threads=threads)
@@ -111,6 +115,8 @@ def run_engine(snap: Snapshot, args, threads: int, steps: int | None = None) -> 
     gamma = float(sim.H[0, 1] / sim.H[1, 1] - h0[0, 1] / h0[1, 1])
     crit = sim.critical_timestep()
     return {
+        "threads_used": sim.threads_in_use,
+        "threading_layer": thread_policy.threading_layer(),
         "particle_steps_per_s": sim.n * steps / el,
         "particle_steps_per_cpu_s": sim.n * steps / cpu if cpu > 0 else math.nan,
         "cpu_seconds": cpu,
@@ -159,7 +165,11 @@ def machine_info() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "python": platform.python_version(),
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(),
+            "cpus_available": thread_policy.available_cpus(),
+            "workers_env": os.environ.get(thread_policy.WORKERS_ENV),
+            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
+            "python": platform.python_version(),
             "numpy": np.__version__, "numba": numba.__version__,
             "numba_threads_max": numba.config.NUMBA_NUM_THREADS,
             "loadavg": os.getloadavg() if hasattr(os, "getloadavg") else None,
@@ -182,20 +192,28 @@ def main(argv=None) -> int:
     ap.add_argument("--scaling", action="store_true")
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quick", action="store_true", help="300 timed steps after 50")
+    ap.add_argument("--layers", action="store_true",
+                    help="1 and 2 threads under each threading layer, idle and with a busy core")
     args = ap.parse_args(argv)
-    threads = args.threads or numba.get_num_threads()
+    if args.quick:
+        args.steps, args.warmup = 300, 50
+    threads = args.threads
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    if args.layers:
+        return layer_table(args, argv if argv is not None else sys.argv[1:], log)
 
     if args.packing is not None:
         snap = _read(args.packing)
     else:
-        snap = make_packing(args.particles, args.seed, threads, log)
+        snap = make_packing(args.particles, args.seed, None, log)
     out = run_engine(snap, args, threads)
     out["machine"] = machine_info()
     out["packing"] = str(args.packing) if args.packing else f"dense_{snap.n}_seed{args.seed}"
     log(f"voidfabric engine: {out['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s "
         f"(N = {out['particles']}, {args.steps} timed steps after {args.warmup}, "
-        f"threads = {threads}, dt = {out['dt']:.3g} s); "
+        f"threads = {out['threads_used']}{' (automatic)' if threads is None else ''}, "
+        f"dt = {out['dt']:.3g} s); "
         f"{out['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU-second")
     log(f"  contacts/particle = {out['contacts_per_particle']:.3f}, Z = {out['Z']:.3f}, "
         f"gamma = {out['gamma']:.3e}, I = {out['inertial_number']:.2e}, "
@@ -207,9 +225,11 @@ def main(argv=None) -> int:
         f"({out['dt_safety']} x) {out['auto_timestep']:.3g} s vs fixed 0.5 R_min sqrt(rho/E) = "
         f"{out['pwave_timestep_half']:.3g} s: {out['auto_timestep'] / args.dt:.1f} x fewer "
         "steps")
-    log(f"  machine: {out['machine']['cpu']}, {out['machine']['logical_cpus']} cpus, "
-        f"numba {numba.__version__} ({numba.threading_layer()}, OMP_WAIT_POLICY="
-        f"{os.environ.get('OMP_WAIT_POLICY')}), load {out['machine']['loadavg']}")
+    mi = out["machine"]
+    log(f"  machine: {mi['cpu']}, {mi['logical_cpus']} cpus ({mi['cpus_available']} available, "
+        f"{thread_policy.WORKERS_ENV}={mi['workers_env']}), numba {numba.__version__} "
+        f"(layer {out['threading_layer']}, OMP_WAIT_POLICY={mi['omp_wait_policy']}), "
+        f"load average {tuple(round(v, 2) for v in mi['loadavg'] or ())}")
 
     if not args.no_lammps:
         lmod = lammps_module()
@@ -220,7 +240,7 @@ def main(argv=None) -> int:
         else:
             lm = run_lammps_shear(snap, Material(friction=args.friction), rate=args.rate,
                                   dt=args.dt, steps=args.steps, warmup=args.warmup,
-                                  thickness=args.thickness, threads=threads)
+                                  thickness=args.thickness, threads=out["threads_used"])
             lm.pop("masses", None)
             lm["speed_ratio"] = out["particle_steps_per_s"] / lm["particle_steps_per_s"]
             lm["stress_difference"] = stress_difference(out["stress"], lm["stress"])
@@ -228,15 +248,15 @@ def main(argv=None) -> int:
             ls = np.asarray(lm["stress"])
             log(f"  LAMMPS {lm['version']}: "
                 f"{lm['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s "
-                f"(threads {threads}); engine / LAMMPS = {lm['speed_ratio']:.2f}")
+                f"(threads {out['threads_used']}); engine / LAMMPS = {lm['speed_ratio']:.2f}")
             log(f"  LAMMPS stress: xx = {ls[0, 0]:.1f}, yy = {ls[1, 1]:.1f}, xy = {ls[0, 1]:.1f};"
                 f" max difference {100 * lm['stress_difference']:.3f} % of p")
 
     if args.scaling:
         table = []
         base = snap if snap.n == 4000 or args.packing else make_packing(4000, args.seed,
-                                                                       threads, log)
-        small = make_packing(1000, args.seed, threads, log)
+                                                                       None, log)
+        small = make_packing(1000, args.seed, None, log)
         log("  scaling:      N   M particle-steps/s   s per step   contacts/particle"
             "   M particle-steps per CPU-s")
         for n in (1000, 4000, 16000, 64000, 256000):
@@ -252,6 +272,61 @@ def main(argv=None) -> int:
         out["scaling"] = table
     if args.json:
         print(json.dumps(out, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+    return 0
+
+
+def _layers_available() -> list[str]:
+    found = []
+    for layer in ("omp", "tbb", "workqueue"):
+        code = ("import numba, numpy as np\n"
+                f"numba.config.THREADING_LAYER = {layer!r}\n"
+                "@numba.njit(parallel=True)\n"
+                "def f(a):\n"
+                "    for i in numba.prange(a.size):\n"
+                "        a[i] += 1\n"
+                "f(np.zeros(10))\n")
+        if subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0:
+            found.append(layer)
+    return found
+
+
+def layer_table(args, argv: list[str], log) -> int:
+    """One fresh process per (layer, threads, busy) with the same benchmark arguments."""
+    keep = [a for a in argv if a not in ("--layers", "--json")]
+    for flag in ("--threads",):
+        if flag in keep:
+            i = keep.index(flag)
+            del keep[i:i + 2]
+    layers = _layers_available()
+    log(f"# threading layers numba can load here: {', '.join(layers) or 'none'}; "
+        f"load average {tuple(round(v, 2) for v in os.getloadavg())}")
+    log("#  layer      threads  other core   M particle-steps/s   M per CPU-s")
+    rows = []
+    for busy in (False, True):
+        hog = subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) if busy else None
+        try:
+            for layer in layers:
+                for threads in (1, 2):
+                    env = dict(os.environ, NUMBA_THREADING_LAYER=layer)
+                    cmd = [sys.executable, __file__, *keep, "--threads", str(threads),
+                           "--json", "--no-lammps"]
+                    res = subprocess.run(cmd, env=env, capture_output=True, text=True)
+                    if res.returncode != 0:
+                        log(f"#  {layer:<10} {threads:>7}  failed: {res.stderr.strip()[-200:]}")
+                        continue
+                    r = json.loads(res.stdout.strip().splitlines()[-1])
+                    rows.append({"layer": layer, "threads": threads, "busy_core": busy,
+                                 "particle_steps_per_s": r["particle_steps_per_s"],
+                                 "particle_steps_per_cpu_s": r["particle_steps_per_cpu_s"]})
+                    log(f"#  {layer:<10} {threads:>7}  {'busy' if busy else 'as is':<10} "
+                        f"{r['particle_steps_per_s'] / 1e6:>18.2f}   "
+                        f"{r['particle_steps_per_cpu_s'] / 1e6:>10.2f}")
+        finally:
+            if hog is not None:
+                hog.terminate()
+                hog.wait()
+    if args.json:
+        print(json.dumps({"layers": rows, "machine": machine_info()}))
     return 0
 
 

@@ -67,8 +67,8 @@ def test_energy_conserved_during_contact_without_damping():
 def _spring(sim):
     """Tangential force on particle 1 from particle 0 along t = z x n (n from 0 to 1)."""
     (k,) = np.nonzero(sim._pair_forces()[:, 0])[0]
-    sign = 1.0 if sim._order[sim._pi[k]] == 0 else -1.0
-    return sign * sim._ft[k]
+    sign = 1.0 if sim._order[sim._pair_i[k]] == 0 else -1.0
+    return sign * sim._spring[k]
 
 
 def test_mindlin_stiffness_then_coulomb_sliding():
@@ -109,7 +109,7 @@ def test_tangential_spring_deleted_when_contact_opens():
     u[1] = [0.5, 1e-3]  # slides and separates
     sim._u[sim._order.argsort()] = u
     sim.run(50)
-    assert np.any(sim._ft != 0)
+    assert np.any(sim._spring != 0)
     sim.run(300)
     assert sim.measure().n_contacts == 0
-    assert np.all(sim._ft == 0)
+    assert np.all(sim._spring == 0)

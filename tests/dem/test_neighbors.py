@@ -7,9 +7,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from voidfabric.cell import wrap
+from voidfabric.cell import reduce_basis, wrap
 from voidfabric.dem import Material, Simulation
-from voidfabric.dem.neighbors import brute_force_pairs, build_pairs, reduce_basis
+from voidfabric.dem.neighbors import brute_force_pairs, build_pairs
 
 from .conftest import load_dense200
 
@@ -38,8 +38,7 @@ def test_cell_lists_equal_brute_force_at_random_shear(shear, stretch, skin, seed
     x_w = wrap(x, h)[0]
     ref = _keyset(*brute_force_pairs(x_w, base.radii, h, skin))
     # cell lists work in the reduced basis: compare as physical pairs (labels re-expressed)
-    m = reduce_basis(h)
-    hr = h @ m
+    hr, m = reduce_basis(h)
     xr = wrap(x_w, hr)[0]
     got_r = build_pairs(xr, base.radii, hr, skin)
     # convert the reduced-basis labels back to h and to the x_w positions
@@ -51,15 +50,6 @@ def test_cell_lists_equal_brute_force_at_random_shear(shear, stretch, skin, seed
     got = _keyset(pi, pj, n_h)
     assert got == ref
     assert len(got) == len(pi)  # no duplicates
-
-
-def test_reduce_basis_is_unimodular_and_less_skewed():
-    h = np.array([[1.0, 7.3], [0.0, 1.0]])
-    m = reduce_basis(h)
-    assert round(abs(np.linalg.det(m))) == 1 and np.linalg.det(m) > 0
-    hr = h @ m
-    a1, a2 = hr[:, 0], hr[:, 1]
-    assert abs(a1 @ a2) <= 0.5 * min(a1 @ a1, a2 @ a2) + 1e-12
 
 
 def test_running_simulation_never_misses_a_contact_through_flips():

@@ -13,12 +13,17 @@ Public API (docs/CONTRACTS.md, "Engine")::
 Modules: :mod:`.simulation` (state, run loop, measurements, snapshots, checkpoints),
 :mod:`.material`, :mod:`._kernels` (compiled step loop; the documented order of work in a
 step is in :func:`._kernels.run_steps`), :mod:`.neighbors` (cell lists in a sheared cell,
-re-mapping, brute-force reference), :mod:`._measure`, :mod:`.compare_lammps` (optional
-LAMMPS run of the same shear). Clouds and servo consolidation: :mod:`voidfabric.protocols`.
-Units are SI throughout; the stress sign convention is stated in :mod:`.simulation`.
+brute-force reference), :mod:`.threads` (threading layer and thread count), :mod:`._measure`,
+:mod:`.compare_lammps` (optional LAMMPS run of the same shear). Clouds and servo
+consolidation: :mod:`voidfabric.protocols`. Units are SI throughout; the stress sign
+convention is stated in :mod:`.simulation`.
 """
 
-from .material import Material
-from .simulation import Measurement, Simulation, StressServo
+from .threads import prefer_omp_layer
+
+prefer_omp_layer()  # before any parallel kernel runs (see .threads)
+
+from .material import Material  # noqa: E402
+from .simulation import Measurement, Simulation, StressServo  # noqa: E402
 
 __all__ = ["Material", "Simulation", "StressServo", "Measurement"]

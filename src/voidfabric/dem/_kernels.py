@@ -3,21 +3,21 @@
 Everything here works on plain arrays (SI units). Conventions used throughout:
 
 * pair k joins particles ``i`` and ``j`` with integer image shift ``n`` in the
-  *reduced* cell ``Hr``: the branch vector is ``l = x[pj] + Hr @ psh - x[pi]`` (from i to j),
+  *reduced* cell ``Hr``: the branch vector is ``l = x[j] + Hr @ n - x[i]`` (from i to j),
   the unit normal ``n = l / |l|`` and the tangent ``t = (-n_y, n_x)``.
-* ``ft[k]`` is the tangential (Mindlin) spring of the pair as a scalar along ``t``: the
+* ``spring[k]`` is the tangential (Mindlin) spring of the pair as a scalar along ``t``: the
   tangential force on j from i. In 2D the contact plane has one direction, so storing the spring
   along ``t`` rotates it rigidly with the contact normal (magnitude kept), exactly.
-* ``pidx[k] = (i, j, n0, n1)`` (int32). The pair's results go to its two slots
-  ``slot[k] = (si, sj)`` of the incidence array ``inc`` (force x, force y, torque per slot):
-  ``inc[sj]`` is the force on j from i and j's torque, ``inc[si]`` the opposite force and i's
-  torque. Particle p's slots are the contiguous range ``inc_ptr[p] .. inc_ptr[p+1]``, so the
+* ``pairs[k] = (i, j, n0, n1)`` (int32). The pair's results go to its two slots
+  ``slot[k] = (si, sj)`` of the incidence array ``slots`` (force x, force y, torque per slot):
+  ``slots[sj]`` is the force on j from i and j's torque, ``slots[si]`` the opposite force and i's
+  torque. Particle p's slots are the contiguous range ``slot_ptr[p] .. slot_ptr[p+1]``, so the
   gather of net forces reads contiguous memory in a fixed order.
 * ``u`` is the *fluctuating* velocity: the particle velocity is ``u + L x``.
 
-Determinism: pair work is split in fixed chunks (``pcb``) and particle work in fixed chunks
-(``qcb``) that depend only on the state, never on the thread count; each chunk is computed
-serially and chunk partial sums are combined serially in chunk order.
+Determinism: pair work is split in fixed chunks (``pair_chunks``) and particle work in fixed
+chunks (``particle_chunks``) that depend only on the state, never on the thread count; each
+chunk is computed serially and chunk partial sums are combined serially in chunk order.
 """
 
 from __future__ import annotations
@@ -28,26 +28,28 @@ import numpy as np
 from numba import njit, prange
 
 # indices into the parameter vector ``par``
-P_DT, P_ESTAR, P_GSTAR, P_MU, P_ALPHA, P_BETA, P_SKIN, P_TWORMAX, P_THICK = range(9)
-NPAR = 9
+(PAR_DT, PAR_E_STAR, PAR_G_STAR, PAR_FRICTION, PAR_LOCAL_DAMPING, PAR_VISCOUS_DAMPING,
+ PAR_SKIN, PAR_MAX_DIAMETER, PAR_THICKNESS) = range(9)
+N_PAR = 9
 # indices into the accumulator vector ``acc``
-(A_TIME, A_WORK, A_FRIC, A_VISC, A_LOCAL, A_SXX, A_SXY, A_SYX, A_SYY, A_STEP,
- A_LXX, A_LXY, A_LYX, A_LYY, A_DTLAST) = range(15)
-NACC = 15
+(ACC_TIME, ACC_WORK, ACC_FRICTION, ACC_VISCOUS, ACC_LOCAL, ACC_SXX, ACC_SXY, ACC_SYX, ACC_SYY,
+ ACC_STEP, ACC_LXX, ACC_LXY, ACC_LYX, ACC_LYY, ACC_DT_LAST) = range(15)
+N_ACC = 15
 # status codes returned by run_steps
-ST_DONE, ST_REBUILD, ST_STOP = 0, 1, 2
+DONE, NEED_REBUILD, STOPPED = 0, 1, 2
 # columns of the chunk scratch arrays
-NCP = 6  # pair chunks: Sxx Sxy Syx Syy e_fric e_visc
-NCQ = 3  # particle chunks: e_local work_kinetic max_disp2
+N_PAIR_SUMS = 6  # pair chunks: Sxx Sxy Syx Syy e_fric e_visc
+N_PARTICLE_SUMS = 3  # particle chunks: e_local work_kinetic max_disp2
 # pair kernel: FMA contraction and reassociation, no approximate functions, so results stay
 # deterministic for a given build and exact to rounding
 FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
-                h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, estar, gstar, mu, beta, cp):
-    """Forces of the pairs of chunk ``c``; partial sums into ``cp[c]``.
+def _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots,
+                h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, e_star, g_star, mu, beta,
+                pair_sums):
+    """Forces of the pairs of chunk ``c``; partial sums into ``pair_sums[c]``.
 
     Pairs out of contact get exactly zero force and a zero spring.
     """
@@ -57,13 +59,13 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
     syy = 0.0
     efric = 0.0
     evisc = 0.0
-    c43e = (4.0 / 3.0) * estar
-    c8g = 8.0 * gstar
-    for k in range(pcb[c], pcb[c + 1]):
-        i = pidx[k, 0]
-        j = pidx[k, 1]
-        n0 = pidx[k, 2]
-        n1 = pidx[k, 3]
+    c43e = (4.0 / 3.0) * e_star
+    c8g = 8.0 * g_star
+    for k in range(pair_chunks[c], pair_chunks[c + 1]):
+        i = pairs[k, 0]
+        j = pairs[k, 1]
+        n0 = pairs[k, 2]
+        n1 = pairs[k, 3]
         lx = x[j, 0] + h00 * n0 + h01 * n1 - x[i, 0]
         ly = x[j, 1] + h10 * n0 + h11 * n1 - x[i, 1]
         d2 = lx * lx + ly * ly
@@ -73,13 +75,13 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
         si = slot[k, 0]
         sj = slot[k, 1]
         if d2 >= rs * rs:
-            ft[k] = 0.0
-            inc[si, 0] = 0.0
-            inc[si, 1] = 0.0
-            inc[si, 2] = 0.0
-            inc[sj, 0] = 0.0
-            inc[sj, 1] = 0.0
-            inc[sj, 2] = 0.0
+            spring[k] = 0.0
+            slots[si, 0] = 0.0
+            slots[si, 1] = 0.0
+            slots[si, 2] = 0.0
+            slots[sj, 0] = 0.0
+            slots[sj, 1] = 0.0
+            slots[sj, 2] = 0.0
             continue
         # three divider operations per contact (the throughput limit of this loop):
         # sqrt(d2), 1/d and sqrt(R* delta); R* is precomputed per pair
@@ -97,20 +99,20 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
         vx = u[j, 0] - u[i, 0] + l00 * lx + l01 * ly
         vy = u[j, 1] - u[i, 1] + l10 * lx + l11 * ly
         vt = -vx * ny + vy * nx - (w[i] * ai + w[j] * aj)
-        f_t = ft[k] - kt * vt * dt_incr
+        f_t = spring[k] - kt * vt * dt_incr
         fcap = mu * fn
         af = abs(f_t)
         sliding = af > fcap
         if sliding:
             efric += (af - fcap) * fcap / kt
             f_t = math.copysign(fcap, f_t)
-        ft[k] = f_t
+        spring[k] = f_t
         fnt = fn
         ftt = f_t
         if beta > 0.0:
             meff = 1.0 / (inv_m[i] + inv_m[j])
             vn = vx * nx + vy * ny
-            fnt = max(fn - 2.0 * beta * math.sqrt(meff * 2.0 * estar * s) * vn, 0.0)
+            fnt = max(fn - 2.0 * beta * math.sqrt(meff * 2.0 * e_star * s) * vn, 0.0)
             evisc -= (fnt - fn) * vn * dt_incr
             fd = -2.0 * beta * math.sqrt(meff * kt) * vt
             if sliding:
@@ -119,52 +121,53 @@ def _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
             evisc -= fd * vt * dt_incr
         fx = fnt * nx - ftt * ny
         fy = fnt * ny + ftt * nx
-        inc[si, 0] = -fx
-        inc[si, 1] = -fy
-        inc[si, 2] = -ai * ftt
-        inc[sj, 0] = fx
-        inc[sj, 1] = fy
-        inc[sj, 2] = -aj * ftt
+        slots[si, 0] = -fx
+        slots[si, 1] = -fy
+        slots[si, 2] = -ai * ftt
+        slots[sj, 0] = fx
+        slots[sj, 1] = fy
+        slots[sj, 2] = -aj * ftt
         sxx += fx * lx
         sxy += fx * ly
         syx += fy * lx
         syy += fy * ly
-    cp[c, 0] = sxx
-    cp[c, 1] = sxy
-    cp[c, 2] = syx
-    cp[c, 3] = syy
-    cp[c, 4] = efric
-    cp[c, 5] = evisc
+    pair_sums[c, 0] = sxx
+    pair_sums[c, 1] = sxy
+    pair_sums[c, 2] = syx
+    pair_sums[c, 3] = syy
+    pair_sums[c, 4] = efric
+    pair_sums[c, 5] = evisc
 
 
 @njit(cache=True, fastmath=False)  # fastmath vectorises the short gather loops: slower
-def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, inc, fq, inc_ptr, dt, alpha,
-                     l00, l01, l10, l11, f00, f01, f10, f11, cq):
-    """Leapfrog update of the particles of chunk ``c``; partial sums into ``cq[c]``.
+def _integrate_chunk(c, particle_chunks, x, u, w, mass, inv_m, inv_inertia, x_ref, slots, net,
+                     slot_ptr, dt, alpha,
+                     l00, l01, l10, l11, f00, f01, f10, f11, particle_sums):
+    """Leapfrog update of the particles of chunk ``c``; partial sums into ``particle_sums[c]``.
 
-    Two passes: the gather of the particle's incidence slots into ``fq`` (net force and
+    Two passes: the gather of the particle's incidence slots into ``net`` (net force and
     torque), then the update (measured faster than one fused loop).
     """
-    b0 = qcb[c]
-    b1 = qcb[c + 1]
+    b0 = particle_chunks[c]
+    b1 = particle_chunks[c + 1]
     for i in range(b0, b1):
         fx = 0.0
         fy = 0.0
         tq = 0.0
-        for q in range(inc_ptr[i], inc_ptr[i + 1]):
-            fx += inc[q, 0]
-            fy += inc[q, 1]
-            tq += inc[q, 2]
-        fq[i, 0] = fx
-        fq[i, 1] = fy
-        fq[i, 2] = tq
+        for q in range(slot_ptr[i], slot_ptr[i + 1]):
+            fx += slots[q, 0]
+            fy += slots[q, 1]
+            tq += slots[q, 2]
+        net[i, 0] = fx
+        net[i, 1] = fy
+        net[i, 2] = tq
     eloc = 0.0
     wkin = 0.0
     md2 = 0.0
     for i in range(b0, b1):
-        fx = fq[i, 0]
-        fy = fq[i, 1]
-        tq = fq[i, 2]
+        fx = net[i, 0]
+        fy = net[i, 1]
+        tq = net[i, 2]
         ux = u[i, 0]
         uy = u[i, 1]
         wi = w[i]
@@ -180,7 +183,7 @@ def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, inc, fq, inc_ptr, 
         auy = l10 * ux + l11 * uy
         nux = ux + dt * ((fx + dfx) * im - aux)
         nuy = uy + dt * ((fy + dfy) * im - auy)
-        nw = wi + dt * (tq + dtq) * inv_I[i]
+        nw = wi + dt * (tq + dtq) * inv_inertia[i]
         mx = 0.5 * (ux + nux)
         my = 0.5 * (uy + nuy)
         if alpha > 0.0:
@@ -195,14 +198,14 @@ def _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, inc, fq, inc_ptr, 
         u[i, 0] = nux
         u[i, 1] = nuy
         w[i] = nw
-        ddx = qx - (f00 * x0[i, 0] + f01 * x0[i, 1])
-        ddy = qy - (f10 * x0[i, 0] + f11 * x0[i, 1])
+        ddx = qx - (f00 * x_ref[i, 0] + f01 * x_ref[i, 1])
+        ddy = qy - (f10 * x_ref[i, 0] + f11 * x_ref[i, 1])
         d2 = ddx * ddx + ddy * ddy
         if d2 > md2:
             md2 = d2
-    cq[c, 0] = eloc
-    cq[c, 1] = wkin
-    cq[c, 2] = md2
+    particle_sums[c, 0] = eloc
+    particle_sums[c, 1] = wkin
+    particle_sums[c, 2] = md2
 
 
 @njit(cache=True)
@@ -220,29 +223,31 @@ def sigma_min_2x2(a00, a01, a10, a11):
 
 
 @njit(cache=True, parallel=True)
-def compute_forces(x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc, hr, lg,
-                   dt_incr, par, pcb, cp):
+def compute_forces(x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots, hr, grad,
+                   dt_incr, par, pair_chunks, pair_sums):
     """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
 
     ``dt_incr`` scales the tangential spring increment (0 for a pure evaluation).
     """
-    ncp = pcb.shape[0] - 1
-    for c in prange(ncp):
-        _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
+    n_pair_chunks = pair_chunks.shape[0] - 1
+    for c in prange(n_pair_chunks):
+        _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
-                    lg[0, 0], lg[0, 1], lg[1, 0], lg[1, 1],
-                    dt_incr, par[P_ESTAR], par[P_GSTAR], par[P_MU], par[P_BETA], cp)
+                    grad[0, 0], grad[0, 1], grad[1, 0], grad[1, 1],
+                    dt_incr, par[PAR_E_STAR], par[PAR_G_STAR], par[PAR_FRICTION],
+                    par[PAR_VISCOUS_DAMPING], pair_sums)
     s = np.zeros(4)
-    for c in range(ncp):
+    for c in range(n_pair_chunks):
         for q in range(4):
-            s[q] += cp[c, q]
+            s[q] += pair_sums[c, q]
     return s
 
 
 @njit(cache=True, parallel=True)
-def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
-              pidx, slot, ft, inc, inc_ptr,
-              h, m, href_inv, lg, par, servo, stop, acc, pcb, qcb, cp, cq):
+def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_inertia, x_ref, net,
+              pairs, slot, spring, slots, slot_ptr,
+              h, flip, h_ref_inv, grad, par, servo, stop, acc, pair_chunks, particle_chunks,
+              pair_sums, particle_sums):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
 
     Order of work in one step (forces are always those of the current positions):
@@ -251,44 +256,44 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
        on the fluctuating velocity; ``u += dt (F/m - L u)`` (the SLLOD term keeps the
        fluctuating-velocity equations objective and the energy balance exact),
        ``omega += dt T / I``; ``x += dt (u + L x)``; ``H += dt L H``.
-    2. if the Verlet-skin criterion fails, return ``ST_REBUILD`` with the step half done;
+    2. if the Verlet-skin criterion fails, return ``NEED_REBUILD`` with the step half done;
        the caller rebuilds the list and calls again with ``phase = 1``.
     3. pair forces at the new positions, the spring increment ``-k_t v_t dt``;
        contact stress; work on the cell (trapezoid in the contact stress, exact discrete
        SLLOD term for the kinetic part); time and step counters.
     4. stress servo on the diagonal of L (used by the next step), stop test on tau.
     """
-    dt = par[P_DT]
-    alpha = par[P_ALPHA]
-    skin = par[P_SKIN]
-    tworm = par[P_TWORMAX]
-    thick = par[P_THICK]
-    estar = par[P_ESTAR]
-    gstar = par[P_GSTAR]
-    mu = par[P_MU]
-    beta = par[P_BETA]
-    ncp = pcb.shape[0] - 1
-    ncq = qcb.shape[0] - 1
+    dt = par[PAR_DT]
+    alpha = par[PAR_LOCAL_DAMPING]
+    skin = par[PAR_SKIN]
+    max_diameter = par[PAR_MAX_DIAMETER]
+    thick = par[PAR_THICKNESS]
+    e_star = par[PAR_E_STAR]
+    g_star = par[PAR_G_STAR]
+    mu = par[PAR_FRICTION]
+    beta = par[PAR_VISCOUS_DAMPING]
+    n_pair_chunks = pair_chunks.shape[0] - 1
+    n_particle_chunks = particle_chunks.shape[0] - 1
     done = 0
     while done < nsteps:
-        l00 = lg[0, 0]
-        l01 = lg[0, 1]
-        l10 = lg[1, 0]
-        l11 = lg[1, 1]
+        l00 = grad[0, 0]
+        l01 = grad[0, 1]
+        l10 = grad[1, 0]
+        l11 = grad[1, 1]
         if phase == 0:
             # --- cell update first (particles need the new H only for the skin test)
             h00 = h[0, 0] + dt * (l00 * h[0, 0] + l01 * h[1, 0])
             h01 = h[0, 1] + dt * (l00 * h[0, 1] + l01 * h[1, 1])
             h10 = h[1, 0] + dt * (l10 * h[0, 0] + l11 * h[1, 0])
             h11 = h[1, 1] + dt * (l10 * h[0, 1] + l11 * h[1, 1])
-            f00 = h00 * href_inv[0, 0] + h01 * href_inv[1, 0]
-            f01 = h00 * href_inv[0, 1] + h01 * href_inv[1, 1]
-            f10 = h10 * href_inv[0, 0] + h11 * href_inv[1, 0]
-            f11 = h10 * href_inv[0, 1] + h11 * href_inv[1, 1]
-            for c in prange(ncq):
-                _integrate_chunk(c, qcb, x, u, w, mass, inv_m, inv_I, x0, inc, fq, inc_ptr,
-                                 dt, alpha,
-                                 l00, l01, l10, l11, f00, f01, f10, f11, cq)
+            f00 = h00 * h_ref_inv[0, 0] + h01 * h_ref_inv[1, 0]
+            f01 = h00 * h_ref_inv[0, 1] + h01 * h_ref_inv[1, 1]
+            f10 = h10 * h_ref_inv[0, 0] + h11 * h_ref_inv[1, 0]
+            f11 = h10 * h_ref_inv[0, 1] + h11 * h_ref_inv[1, 1]
+            for c in prange(n_particle_chunks):
+                _integrate_chunk(c, particle_chunks, x, u, w, mass, inv_m, inv_inertia, x_ref,
+                                 slots, net, slot_ptr, dt, alpha,
+                                 l00, l01, l10, l11, f00, f01, f10, f11, particle_sums)
             h[0, 0] = h00
             h[0, 1] = h01
             h[1, 0] = h10
@@ -296,61 +301,61 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
             md2 = 0.0
             eloc = 0.0
             wkin = 0.0
-            for c in range(ncq):
-                eloc += cq[c, 0]
-                wkin += cq[c, 1]
-                if cq[c, 2] > md2:
-                    md2 = cq[c, 2]
-            acc[A_LOCAL] += eloc
-            acc[A_WORK] += wkin
-            acc[A_LXX] = l00
-            acc[A_LXY] = l01
-            acc[A_LYX] = l10
-            acc[A_LYY] = l11
-            acc[A_DTLAST] = dt  # the step's own dt, even if a rebuild changes par[P_DT]
+            for c in range(n_particle_chunks):
+                eloc += particle_sums[c, 0]
+                wkin += particle_sums[c, 1]
+                if particle_sums[c, 2] > md2:
+                    md2 = particle_sums[c, 2]
+            acc[ACC_LOCAL] += eloc
+            acc[ACC_WORK] += wkin
+            acc[ACC_LXX] = l00
+            acc[ACC_LXY] = l01
+            acc[ACC_LYX] = l10
+            acc[ACC_LYY] = l11
+            acc[ACC_DT_LAST] = dt  # the step's own dt, even if a rebuild changes par[PAR_DT]
             smin = sigma_min_2x2(f00, f01, f10, f11)
             if smin > 1.0:
                 smin = 1.0
-            if 2.0 * math.sqrt(md2) >= smin * skin - (1.0 - smin) * tworm:
-                return done, ST_REBUILD
+            if 2.0 * math.sqrt(md2) >= smin * skin - (1.0 - smin) * max_diameter:
+                return done, NEED_REBUILD
         # --- forces at the new positions
-        dts = acc[A_DTLAST]
-        hr00 = h[0, 0] * m[0, 0] + h[0, 1] * m[1, 0]
-        hr01 = h[0, 0] * m[0, 1] + h[0, 1] * m[1, 1]
-        hr10 = h[1, 0] * m[0, 0] + h[1, 1] * m[1, 0]
-        hr11 = h[1, 0] * m[0, 1] + h[1, 1] * m[1, 1]
-        for c in prange(ncp):
-            _pair_chunk(c, pcb, x, u, w, rad, rstar, inv_m, pidx, slot, ft, inc,
+        dts = acc[ACC_DT_LAST]
+        hr00 = h[0, 0] * flip[0, 0] + h[0, 1] * flip[1, 0]
+        hr01 = h[0, 0] * flip[0, 1] + h[0, 1] * flip[1, 1]
+        hr10 = h[1, 0] * flip[0, 0] + h[1, 1] * flip[1, 0]
+        hr11 = h[1, 0] * flip[0, 1] + h[1, 1] * flip[1, 1]
+        for c in prange(n_pair_chunks):
+            _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots,
                         hr00, hr01, hr10, hr11, l00, l01, l10, l11,
-                        dts, estar, gstar, mu, beta, cp)
+                        dts, e_star, g_star, mu, beta, pair_sums)
         sxx = 0.0
         sxy = 0.0
         syx = 0.0
         syy = 0.0
         efr = 0.0
         evi = 0.0
-        for c in range(ncp):
-            sxx += cp[c, 0]
-            sxy += cp[c, 1]
-            syx += cp[c, 2]
-            syy += cp[c, 3]
-            efr += cp[c, 4]
-            evi += cp[c, 5]
-        acc[A_FRIC] += efr
-        acc[A_VISC] += evi
+        for c in range(n_pair_chunks):
+            sxx += pair_sums[c, 0]
+            sxy += pair_sums[c, 1]
+            syx += pair_sums[c, 2]
+            syy += pair_sums[c, 3]
+            efr += pair_sums[c, 4]
+            evi += pair_sums[c, 5]
+        acc[ACC_FRICTION] += efr
+        acc[ACC_VISCOUS] += evi
         # work on the cell by the contact stress, trapezoid over the step (L of the step)
-        q00 = acc[A_LXX]
-        q01 = acc[A_LXY]
-        q10 = acc[A_LYX]
-        q11 = acc[A_LYY]
-        acc[A_WORK] -= 0.5 * dts * ((acc[A_SXX] + sxx) * q00 + (acc[A_SXY] + sxy) * q01
-                                    + (acc[A_SYX] + syx) * q10 + (acc[A_SYY] + syy) * q11)
-        acc[A_SXX] = sxx
-        acc[A_SXY] = sxy
-        acc[A_SYX] = syx
-        acc[A_SYY] = syy
-        acc[A_TIME] += dts
-        acc[A_STEP] += 1.0
+        q00 = acc[ACC_LXX]
+        q01 = acc[ACC_LXY]
+        q10 = acc[ACC_LYX]
+        q11 = acc[ACC_LYY]
+        acc[ACC_WORK] -= 0.5 * dts * ((acc[ACC_SXX] + sxx) * q00 + (acc[ACC_SXY] + sxy) * q01
+                                    + (acc[ACC_SYX] + syx) * q10 + (acc[ACC_SYY] + syy) * q11)
+        acc[ACC_SXX] = sxx
+        acc[ACC_SXY] = sxy
+        acc[ACC_SYX] = syx
+        acc[ACC_SYY] = syy
+        acc[ACC_TIME] += dts
+        acc[ACC_STEP] += 1.0
         done += 1
         phase = 0
         vol = abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]) * thick
@@ -369,14 +374,14 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_I, x0, fq,
                 ey = rmax
             elif ey < -rmax:
                 ey = -rmax
-            lg[0, 0] = ex
-            lg[1, 1] = ey
+            grad[0, 0] = ex
+            grad[1, 1] = ey
         # --- stop test on tau = sigma_xy (soil convention: tau = -S_xy / V)
         if stop[0] > 0.0:
             tau = -sxy / vol
             if stop[2] > 0.0:
                 if tau >= stop[1]:
-                    return done, ST_STOP
+                    return done, STOPPED
             elif tau <= stop[1]:
-                return done, ST_STOP
-    return done, ST_DONE
+                return done, STOPPED
+    return done, DONE

@@ -9,19 +9,19 @@ from numba import njit
 
 
 @njit(cache=True)
-def contact_measures(x, rad, pidx, slot, ft, inc, hr, estar, gstar, inc_ptr):
+def contact_measures(x, rad, pairs, slot, spring, slots, hr, estar, gstar, slot_ptr):
     """Per-contact and per-particle quantities at the current state.
 
     Returns ``(ncont, count, e_normal, e_tangential, mean_contact_force, mean_net_force,
-    max_rel_overlap, kmax_terms)`` where ``count`` is the number of contacts of each particle
+    max_rel_overlap)`` where ``count`` is the number of contacts of each particle
     and the energies are the Hertz normal energy ``8/15 E* sqrt(R*) delta^(5/2)`` and the
-    tangential spring energy ``ft^2 / (2 k_t)`` (J).
+    tangential spring energy ``spring^2 / (2 k_t)`` (J).
     """
     n = x.shape[0]
-    npair = pidx.shape[0]
-    pi = pidx[:, 0]
-    pj = pidx[:, 1]
-    psh = pidx[:, 2:]
+    npair = pairs.shape[0]
+    pi = pairs[:, 0]
+    pj = pairs[:, 1]
+    psh = pairs[:, 2:]
     count = np.zeros(n, dtype=np.int64)
     ncont = 0
     en = 0.0
@@ -43,12 +43,12 @@ def contact_measures(x, rad, pidx, slot, ft, inc, hr, estar, gstar, inc_ptr):
         en += (8.0 / 15.0) * estar * math.sqrt(rstar) * delta * delta * math.sqrt(delta)
         kt = 8.0 * gstar * s
         if kt > 0.0:
-            et += 0.5 * ft[k] * ft[k] / kt
+            et += 0.5 * spring[k] * spring[k] / kt
         ncont += 1
         count[i] += 1
         count[j] += 1
         sj = slot[k, 1]
-        fsum += math.sqrt(inc[sj, 0] * inc[sj, 0] + inc[sj, 1] * inc[sj, 1])
+        fsum += math.sqrt(slots[sj, 0] * slots[sj, 0] + slots[sj, 1] * slots[sj, 1])
         rel = delta / min(rad[i], rad[j])
         if rel > maxrel:
             maxrel = rel
@@ -56,9 +56,9 @@ def contact_measures(x, rad, pidx, slot, ft, inc, hr, estar, gstar, inc_ptr):
     for i in range(n):
         fx = 0.0
         fy = 0.0
-        for q in range(inc_ptr[i], inc_ptr[i + 1]):
-            fx += inc[q, 0]
-            fy += inc[q, 1]
+        for q in range(slot_ptr[i], slot_ptr[i + 1]):
+            fx += slots[q, 0]
+            fy += slots[q, 1]
         netsum += math.sqrt(fx * fx + fy * fy)
     mean_cf = fsum / ncont if ncont > 0 else 0.0
     mean_net = netsum / n

@@ -10,9 +10,9 @@ Binning works in fractional coordinates of the reduced cell ``Hr``: the cell is 
 cut-off around it, at any shear. With fewer than 3 bins along a direction the search falls back
 to all pairs and all images within reach (small cells only).
 
-Cell re-mapping ("flip"): :func:`reduce_basis` returns an integer unimodular matrix M such that
-``H M`` is the Lagrange–Gauss reduced (least skewed) basis of the same lattice; positions and
-physics are unchanged, only the image labels ``n`` of the pairs change (``n' = M^-1 n``).
+Cell re-mapping ("flip", :func:`voidfabric.cell.reduce_basis`): an integer unimodular matrix M
+makes ``H M`` the least skewed basis of the same lattice; positions and physics are unchanged,
+only the image labels ``n`` of the pairs change (``n' = M^-1 n``).
 """
 
 from __future__ import annotations
@@ -22,43 +22,16 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["build_pairs", "brute_force_pairs", "reduce_basis", "bin_counts", "transfer_springs",
-           "second_index"]
+from ..cell import cell_widths
+
+__all__ = ["build_pairs", "brute_force_pairs", "bin_counts", "bin_index", "transfer_springs",
+           "incidence"]
 
 
 def bin_counts(hr: np.ndarray, rcut: float) -> tuple[int, int]:
     """Number of bins along the two lattice directions of ``hr`` for cut-off ``rcut`` (m)."""
-    area = abs(float(np.linalg.det(hr)))
-    w1 = area / float(np.hypot(*hr[:, 1]))  # width across the first direction
-    w2 = area / float(np.hypot(*hr[:, 0]))
+    w1, w2 = cell_widths(hr)
     return int(w1 // rcut), int(w2 // rcut)
-
-
-def reduce_basis(h: np.ndarray, threshold: float = 0.5) -> np.ndarray:
-    """Integer unimodular M with ``h @ M`` Gauss-reduced (right-handedness kept).
-
-    Reduction runs only while ``|a1.a2| > threshold |a_k|^2`` for the shorter column a_k; with
-    the default 0.5 the result satisfies the Gauss condition. Returns an int64 (2, 2) array.
-    """
-    m = np.eye(2, dtype=np.int64)
-    for _ in range(200):
-        b = h @ m
-        a1 = b[:, 0]
-        a2 = b[:, 1]
-        n1 = a1 @ a1
-        n2 = a2 @ a2
-        dot = a1 @ a2
-        if n1 <= n2:
-            if abs(dot) <= threshold * n1:
-                break
-            k = int(np.rint(dot / n1))
-            m[:, 1] -= k * m[:, 0]
-        else:
-            if abs(dot) <= threshold * n2:
-                break
-            k = int(np.rint(dot / n2))
-            m[:, 0] -= k * m[:, 1]
-    return m
 
 
 @njit(cache=True)
@@ -249,34 +222,6 @@ def transfer_springs(n, old_i, old_j, old_sh, old_ft, new_i, new_j, new_sh, new_
         if not used[q]:
             lost += 1
     return lost
-
-
-@njit(cache=True)
-def second_index(n, pj):
-    """CSR of the pairs in which each particle is the second member: ``(ptr, idx)``; within a
-    particle the pairs are in increasing pair order (fixed gather order)."""
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for k in range(pj.shape[0]):
-        ptr[pj[k] + 1] += 1
-    for q in range(n):
-        ptr[q + 1] += ptr[q]
-    fill = ptr[:-1].copy()
-    idx = np.empty(pj.shape[0], dtype=np.int32)
-    for k in range(pj.shape[0]):
-        idx[fill[pj[k]]] = k
-        fill[pj[k]] += 1
-    return ptr, idx
-
-
-@njit(cache=True)
-def first_index(n, pi):
-    """CSR start pointers of pairs sorted by first member."""
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for k in range(pi.shape[0]):
-        ptr[pi[k] + 1] += 1
-    for q in range(n):
-        ptr[q + 1] += ptr[q]
-    return ptr
 
 
 @njit(cache=True)

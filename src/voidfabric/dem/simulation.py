@@ -26,33 +26,28 @@ rest). The unflipped tensor is :attr:`Measurement.stress_tensor`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
+from .. import cell
 from ..errors import ConfigError, DataError
 from ..snapshot import Snapshot
 from . import _kernels as K
+from . import threads as thread_policy
 from ._measure import contact_measures, rattler_free, stiffness_rates
 from .material import Material
-from .neighbors import (
-    bin_index,
-    build_pairs,
-    incidence,
-    reduce_basis,
-    transfer_springs,
-)
+from .neighbors import bin_index, build_pairs, incidence, transfer_springs
 
 __all__ = ["Simulation", "StressServo", "Measurement", "STATE_VERSION"]
 
-STATE_VERSION = 1
+STATE_VERSION = 2
 PAIR_CHUNK = 256
 PARTICLE_CHUNK = 128
 MAX_INITIAL_OVERLAP = 0.5  # of the smaller radius
 REFERENCE_OVERLAP = 1e-3  # of R_min, floor of the critical-timestep estimate
-#: below this many particles a Simulation with ``threads=None`` runs its kernels on one thread
-PARALLEL_MIN_PARTICLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -185,12 +180,10 @@ class Simulation:
     dt : fixed timestep (s); ``None`` chooses it automatically, ``dt_safety`` times
         :meth:`critical_timestep`, recomputed at each neighbour-list rebuild.
     dt_safety : safety factor of the automatic timestep.
-    threads : numba threads for the kernels. Results do not depend on it. Default: one
-        thread below :data:`PARALLEL_MIN_PARTICLES` particles, numba's current setting above.
-        Each step has two parallel regions whose barriers cost more than they save for small
-        packings and are ruinous on a shared, loaded machine (measured: 500 disks consolidated
-        in 4.3 s on 1 thread, 131 s on 2 threads with the other core busy). On a dedicated
-        machine pass ``threads=2`` with ``OMP_WAIT_POLICY=ACTIVE`` for about 2x at 4,000 disks.
+    threads : numba threads for the kernels. Results do not depend on it. ``None``: the
+        automatic policy of :mod:`voidfabric.dem.threads` (the CPUs this process may use,
+        shared among ``VOIDFABRIC_WORKERS`` processes; timed trials choose between one thread
+        and that share, so a busy machine falls back to one).
     skin : Verlet skin (m); default 0.05 x mean radius (few non-contact pairs; rebuilds stay
         rare in quasi-static shear).
     flip_threshold : re-map the cell when ``|a1.a2| > flip_threshold |a_short|^2``.
@@ -237,19 +230,19 @@ class Simulation:
         self._w = (np.zeros(n) if snapshot.angular_velocities is None
                    else np.array(snapshot.angular_velocities, dtype=float))
         self._h = np.array(snapshot.cell, dtype=float)
-        self._m = np.eye(2, dtype=np.int64)
-        self._lg = np.zeros((2, 2))
-        self._par = np.zeros(K.NPAR)
-        self._par[K.P_ESTAR] = material.e_star
-        self._par[K.P_GSTAR] = material.g_star
-        self._par[K.P_MU] = material.friction
-        self._par[K.P_ALPHA] = material.local_damping
-        self._par[K.P_BETA] = material.viscous_damping
-        self._par[K.P_SKIN] = skin
-        self._par[K.P_TWORMAX] = 2.0 * rad.max()
-        self._par[K.P_THICK] = thickness
-        self._par[K.P_DT] = 1.0 if dt is None else dt  # placeholder until the first rebuild
-        self._acc = np.zeros(K.NACC)
+        self._flip = np.eye(2, dtype=np.int64)
+        self._grad = np.zeros((2, 2))
+        self._par = np.zeros(K.N_PAR)
+        self._par[K.PAR_E_STAR] = material.e_star
+        self._par[K.PAR_G_STAR] = material.g_star
+        self._par[K.PAR_FRICTION] = material.friction
+        self._par[K.PAR_LOCAL_DAMPING] = material.local_damping
+        self._par[K.PAR_VISCOUS_DAMPING] = material.viscous_damping
+        self._par[K.PAR_SKIN] = skin
+        self._par[K.PAR_MAX_DIAMETER] = 2.0 * rad.max()
+        self._par[K.PAR_THICKNESS] = thickness
+        self._par[K.PAR_DT] = 1.0 if dt is None else dt  # placeholder until the first rebuild
+        self._acc = np.zeros(K.N_ACC)
         self.n_rebuilds = 0
         self.n_flips = 0
         self.lost_springs = 0
@@ -263,9 +256,9 @@ class Simulation:
         self._check_overlaps(src)
         if dt is not None:
             self._check_fixed_dt(dt)
-            self._par[K.P_DT] = dt
+            self._par[K.PAR_DT] = dt
         s = self._eval_forces(0.0)
-        self._acc[K.A_SXX:K.A_SYY + 1] = s
+        self._acc[K.ACC_SXX:K.ACC_SYY + 1] = s
         self._e0 = 0.0
         m0 = self.measure()
         self._e0 = m0.elastic_energy + m0.kinetic_energy
@@ -285,41 +278,41 @@ class Simulation:
     @property
     def H_reduced(self) -> np.ndarray:
         """The equivalent, least skewed cell used internally (``H @ M``, M integer)."""
-        return self._h @ self._m
+        return self._h @ self._flip
 
     @property
     def L(self) -> np.ndarray:
         """Velocity gradient (1/s), a copy; set it with ``sim.L = ...``."""
-        return self._lg.copy()
+        return self._grad.copy()
 
     @L.setter
     def L(self, value) -> None:
         a = np.array(value, dtype=float)
         if a.shape != (2, 2) or not np.all(np.isfinite(a)):
             raise ConfigError(f"Simulation: L must be a finite 2x2 matrix, got {value!r}")
-        self._lg[:] = a
+        self._grad[:] = a
 
     @property
     def time(self) -> float:
         """Simulated time (s)."""
-        return float(self._acc[K.A_TIME])
+        return float(self._acc[K.ACC_TIME])
 
     @property
     def step_count(self) -> int:
         """Number of steps done."""
-        return int(self._acc[K.A_STEP])
+        return int(self._acc[K.ACC_STEP])
 
     @property
     def dt(self) -> float:
         """Timestep (s). Setting it fixes the timestep (no more automatic choice)."""
-        return float(self._par[K.P_DT])
+        return float(self._par[K.PAR_DT])
 
     @dt.setter
     def dt(self, value: float) -> None:
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"Simulation: dt = {value!r} must be > 0 (s)")
         self._check_fixed_dt(value)
-        self._par[K.P_DT] = float(value)
+        self._par[K.PAR_DT] = float(value)
         self._auto_dt = False
 
     @property
@@ -332,26 +325,26 @@ class Simulation:
         if safety is not None:
             self.dt_safety = float(safety)
         self._auto_dt = True
-        self._par[K.P_DT] = self._auto_timestep()
+        self._par[K.PAR_DT] = self._auto_timestep()
         return self.dt
 
     @property
     def thickness(self) -> float:
         """Out-of-plane thickness t (m)."""
-        return float(self._par[K.P_THICK])
+        return float(self._par[K.PAR_THICKNESS])
 
     @property
     def friction(self) -> float:
-        return float(self._par[K.P_MU])
+        return float(self._par[K.PAR_FRICTION])
 
     @property
     def skin(self) -> float:
-        return float(self._par[K.P_SKIN])
+        return float(self._par[K.PAR_SKIN])
 
     @property
     def n_pairs(self) -> int:
         """Candidate pairs in the Verlet list."""
-        return int(self._pi.shape[0])
+        return int(self._pair_i.shape[0])
 
     @property
     def volume(self) -> float:
@@ -362,7 +355,7 @@ class Simulation:
         """Change the friction coefficient; springs above the new limit slide on the next step."""
         if not (math.isfinite(mu) and mu >= 0):
             raise ConfigError(f"Simulation: friction = {mu!r} must be >= 0")
-        self._par[K.P_MU] = float(mu)
+        self._par[K.PAR_FRICTION] = float(mu)
         self.material = self.material.replace(friction=float(mu))
 
     def set_damping(self, local: float | None = None, viscous: float | None = None) -> None:
@@ -373,30 +366,33 @@ class Simulation:
         if viscous is not None:
             ch["viscous_damping"] = float(viscous)
         self.material = self.material.replace(**ch)
-        self._par[K.P_ALPHA] = self.material.local_damping
-        self._par[K.P_BETA] = self.material.viscous_damping
+        self._par[K.PAR_LOCAL_DAMPING] = self.material.local_damping
+        self._par[K.PAR_VISCOUS_DAMPING] = self.material.viscous_damping
 
     # ------------------------------------------------------------------ running
     def _check_threads(self) -> None:
-        if self.threads is not None:
-            t = int(self.threads)
-            if t < 1 or t > numba.config.NUMBA_NUM_THREADS:
-                raise ConfigError(f"Simulation: threads = {self.threads!r} must lie in 1.."
-                                  f"{numba.config.NUMBA_NUM_THREADS}")
-            self.threads = t
+        self.threads = thread_policy.check_threads(self.threads)
+        self._auto_threads = 1  # the automatic policy's current choice
+        self._trial_queue: list[int] = []  # thread counts still to time in the current trial
+        self._trial_rates: dict[int, float] = {}
+        self._next_calibration = 0.0  # time.monotonic() of the next trial
 
-    def _with_threads(self, fn, *args):
-        threads = self.threads
-        if threads is None:
-            if self.n >= PARALLEL_MIN_PARTICLES:
-                return fn(*args)
-            threads = 1
+    def _threads_now(self) -> int:
+        """The thread count for the next kernel call (see :mod:`.threads`)."""
+        return self.threads if self.threads is not None else self._auto_threads
+
+    def _call_with_threads(self, threads: int, fn, *args):
         old = numba.get_num_threads()
+        if threads == old:
+            return fn(*args)
         numba.set_num_threads(threads)
         try:
             return fn(*args)
         finally:
             numba.set_num_threads(old)
+
+    def _with_threads(self, fn, *args):
+        return self._call_with_threads(self._threads_now(), fn, *args)
 
     def run(self, nsteps: int, stop_when: tuple | None = None,
             servo: StressServo | None = None) -> int:
@@ -412,6 +408,8 @@ class Simulation:
         Neighbour-list rebuilds (Verlet-skin criterion including the cell deformation),
         cell re-mapping and, with the automatic timestep, the timestep update happen inside
         this call when needed; they never change results between chunkings of the same run.
+        With ``threads=None`` the thread count may change between blocks of steps (timed
+        trials, :mod:`.threads`); results do not depend on it.
         """
         nsteps = int(nsteps)
         if nsteps < 0:
@@ -430,85 +428,123 @@ class Simulation:
         sv = np.zeros(5) if servo is None else servo.as_array()
         done = 0
         while done < nsteps:
-            k, status = self._with_threads(self._run_kernel, nsteps - done, sv, stop)
+            block = nsteps - done
+            trial = self._trial_threads(block)
+            if trial is not None:
+                threads, block = trial
+                t0 = time.perf_counter()
+                k, status = self._call_with_threads(threads, self._run_kernel, block, sv, stop)
+                self._record_trial(threads, k, time.perf_counter() - t0)
+            else:
+                k, status = self._with_threads(self._run_kernel, block, sv, stop)
             done += k
-            if status == K.ST_REBUILD:
+            if status == K.NEED_REBUILD:
                 self._rebuild()
                 self._phase = 1
                 continue
             self._phase = 0
-            if status == K.ST_STOP:
+            if status == K.STOPPED:
                 break
         return done
 
+    # automatic thread count: timed trials of each candidate, repeated now and then
+    def _trial_threads(self, steps_left: int) -> tuple[int, int] | None:
+        """``(threads, steps)`` for the next block if it is part of a trial, else None."""
+        if self.threads is not None:
+            return None
+        if not self._trial_queue:
+            if time.monotonic() < self._next_calibration:
+                return None
+            candidates = thread_policy.candidate_threads(self.n)
+            if len(candidates) == 1:
+                self._auto_threads = candidates[0]
+                self._next_calibration = time.monotonic() + thread_policy.RECALIBRATE_SECONDS
+                return None
+            self._trial_queue = list(candidates)
+            self._trial_rates = {}
+        if steps_left < 2 * thread_policy.CALIBRATION_STEPS:
+            return None  # too short to time: use the current choice
+        return self._trial_queue[0], thread_policy.CALIBRATION_STEPS
+
+    def _record_trial(self, threads: int, steps: int, seconds: float) -> None:
+        if steps < thread_policy.CALIBRATION_STEPS:  # cut short by a rebuild: time it again
+            return
+        self._trial_rates[threads] = steps / max(seconds, 1e-9)
+        self._trial_queue.pop(0)
+        if not self._trial_queue:
+            self._auto_threads = max(self._trial_rates, key=lambda t: (self._trial_rates[t], -t))
+            self._next_calibration = time.monotonic() + thread_policy.RECALIBRATE_SECONDS
+
+    @property
+    def threads_in_use(self) -> int:
+        """Threads the kernels use now (the automatic choice when ``threads=None``)."""
+        return self._threads_now()
+
     def _run_kernel(self, nsteps, sv, stop):
-        return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad, self._rstar,
-                           self._mass, self._inv_m, self._inv_I, self._x0, self._fq,
-                           self._pidx, self._slot, self._ft, self._inc, self._inc_ptr,
-                           self._h, self._mf, self._href_inv, self._lg, self._par, sv, stop,
-                           self._acc, self._pcb, self._qcb, self._cp, self._cq)
+        return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad,
+                           self._rstar, self._mass, self._inv_m, self._inv_I, self._x_ref,
+                           self._net, self._pairs, self._slot, self._spring, self._slots,
+                           self._slot_ptr, self._h, self._flip_float, self._h_ref_inv,
+                           self._grad, self._par, sv, stop, self._acc, self._pair_chunks,
+                           self._particle_chunks, self._pair_sums, self._particle_sums)
 
     def _eval_forces(self, dt_incr: float) -> np.ndarray:
-        hr = np.ascontiguousarray(self._h @ self._mf)
+        hr = np.ascontiguousarray(self._h @ self._flip_float)
         return self._with_threads(
             K.compute_forces, self._x, self._u, self._w, self._rad, self._rstar, self._inv_m,
-            self._pidx,
-            self._slot, self._ft, self._inc, hr,
-            self._lg, dt_incr, self._par, self._pcb, self._cp)
+            self._pairs, self._slot, self._spring, self._slots, hr, self._grad, dt_incr,
+            self._par, self._pair_chunks, self._pair_sums)
 
     # ------------------------------------------------------------------ neighbour list
-    def _set_pairs(self, pi, pj, psh, ft) -> None:
+    def _set_pairs(self, pi, pj, psh, spring) -> None:
+        """Install a pair list (sorted by ``pi``) with its springs; derived arrays follow."""
         n = self.n
         p = np.asarray(pi).shape[0]
-        self._pidx = np.empty((p, 4), dtype=np.int32)
-        self._pidx[:, 0] = pi
-        self._pidx[:, 1] = pj
-        self._pidx[:, 2:] = psh
-        self._ft = np.ascontiguousarray(ft, dtype=float)
-        self._inc_ptr, self._slot = incidence(n, self._pidx[:, 0], self._pidx[:, 1])
-        self._inc = np.zeros((2 * p, 3))  # per-particle force/torque slots (see _kernels)
-        ri = self._rad[self._pidx[:, 0]]
-        rj = self._rad[self._pidx[:, 1]]
+        self._pairs = np.empty((p, 4), dtype=np.int32)  # (i, j, n0, n1) per pair
+        self._pairs[:, 0] = pi
+        self._pairs[:, 1] = pj
+        self._pairs[:, 2:] = psh
+        self._spring = np.ascontiguousarray(spring, dtype=float)
+        self._slot_ptr, self._slot = incidence(n, self._pairs[:, 0], self._pairs[:, 1])
+        self._slots = np.zeros((2 * p, 3))  # per-particle force/torque slots (see _kernels)
+        ri = self._rad[self._pairs[:, 0]]
+        rj = self._rad[self._pairs[:, 1]]
         self._rstar = ri * rj / (ri + rj)  # R* of each pair (m)
-        self._pi = self._pidx[:, 0]
-        self._pj = self._pidx[:, 1]
-        self._psh = self._pidx[:, 2:]
-        self._pcb = np.unique(np.r_[np.arange(0, p, PAIR_CHUNK), p]).astype(np.int64)
-        if self._pcb.shape[0] < 2:
-            self._pcb = np.array([0, p], dtype=np.int64)
-        self._qcb = np.unique(np.r_[np.arange(0, n, PARTICLE_CHUNK), n]).astype(np.int64)
-        self._cp = np.zeros((self._pcb.shape[0] - 1, K.NCP))
-        self._cq = np.zeros((self._qcb.shape[0] - 1, K.NCQ))
-        self._fq = np.zeros((n, 3))  # scratch: net force and torque per particle
+        self._pair_i = self._pairs[:, 0]
+        self._pair_j = self._pairs[:, 1]
+        self._pair_shift = self._pairs[:, 2:]
+        self._pair_chunks = np.unique(np.r_[np.arange(0, p, PAIR_CHUNK), p]).astype(np.int64)
+        if self._pair_chunks.shape[0] < 2:
+            self._pair_chunks = np.array([0, p], dtype=np.int64)
+        self._particle_chunks = np.unique(
+            np.r_[np.arange(0, n, PARTICLE_CHUNK), n]).astype(np.int64)
+        self._pair_sums = np.zeros((self._pair_chunks.shape[0] - 1, K.N_PAIR_SUMS))
+        self._particle_sums = np.zeros((self._particle_chunks.shape[0] - 1,
+                                        K.N_PARTICLE_SUMS))
+        self._net = np.zeros((n, 3))  # scratch: net force and torque per particle
         self._inv_m = 1.0 / self._mass
         self._inv_I = 1.0 / self._inertia
-        self._mf = self._m.astype(float)
+        self._flip_float = self._flip.astype(float)
 
     def _rebuild(self, initial: bool = False) -> None:
         """Re-map the cell if too skewed, wrap, sort spatially, rebuild the Verlet list and
         carry every tangential spring over (no physics is changed)."""
         n = self.n
-        pi = self._pi.astype(np.int64)
-        pj = self._pj.astype(np.int64)
-        sh = self._psh.astype(np.int64)
-        ft = self._ft
+        pi = self._pair_i.astype(np.int64)
+        pj = self._pair_j.astype(np.int64)
+        sh = self._pair_shift.astype(np.int64)
+        ft = self._spring
         # 1. flip to a less skewed basis of the same lattice
-        red = reduce_basis(self._h @ self._m, self.flip_threshold)
+        _, red = cell.reduce_basis(self._h @ self._flip, self.flip_threshold)
         if not np.array_equal(red, np.eye(2, dtype=np.int64)):
-            self._m = self._m @ red
+            self._flip = self._flip @ red
             sh = sh @ _imat_inverse(red).T
             if not initial:
                 self.n_flips += 1
-        hr = self._h @ self._m
+        hr = self._h @ self._flip
         # 2. wrap into the reduced cell; image labels follow
-        s = np.linalg.solve(hr, self._x.T).T
-        a = np.floor(s)
-        s -= a
-        over = s >= 1.0
-        a[over] += 1.0
-        s[over] -= 1.0
-        self._x = np.ascontiguousarray(s @ hr.T)
-        ai = a.astype(np.int64)
+        frac, ai = cell.wrap_fractional(self._x, hr)
+        self._x = np.ascontiguousarray(frac @ hr.T)
         sh = sh + ai[pj] - ai[pi]
         # 3. spatial sort (serpentine bin order)
         rcut = 2.0 * self._rad.max() + self.skin
@@ -528,12 +564,12 @@ class Simulation:
         lost = transfer_springs(n, oi, oj, sh, ft, npi, npj, npsh, nft)
         self.lost_springs += int(lost)
         self._set_pairs(npi, npj, npsh, nft)
-        self._x0 = self._x.copy()
-        self._href_inv = np.linalg.inv(self._h)
+        self._x_ref = self._x.copy()
+        self._h_ref_inv = np.linalg.inv(self._h)
         if not initial:
             self.n_rebuilds += 1
         if self._auto_dt:
-            self._par[K.P_DT] = self._auto_timestep()
+            self._par[K.PAR_DT] = self._auto_timestep()
 
     # ------------------------------------------------------------------ timestep
     def critical_timestep(self) -> float:
@@ -542,9 +578,10 @@ class Simulation:
         on the translations, Mindlin stiffness on translations and rotations), floored by a
         contact of the two smallest particles at ``REFERENCE_OVERLAP x R_min`` overlap (about
         the largest overlaps at 100 kPa for METHOD.md's material)."""
-        hr = np.ascontiguousarray(self._h @ self._mf)
-        lam = stiffness_rates(self._x, self._rad, self._mass, self._inertia, self._pi, self._pj,
-                              self._psh, hr, self._par[K.P_ESTAR], self._par[K.P_GSTAR])
+        hr = np.ascontiguousarray(self._h @ self._flip_float)
+        lam = stiffness_rates(self._x, self._rad, self._mass, self._inertia, self._pair_i,
+                              self._pair_j, self._pair_shift, hr, self._par[K.PAR_E_STAR],
+                              self._par[K.PAR_G_STAR])
         return 2.0 / math.sqrt(max(lam, self._reference_rate()))
 
     def _reference_rate(self) -> float:
@@ -583,13 +620,13 @@ class Simulation:
     def _seed_springs(self, snap: Snapshot) -> None:
         inv = np.empty(self.n, dtype=np.int64)
         inv[self._order] = np.arange(self.n)
-        hr = self._h @ self._m
+        hr = self._h @ self._flip
         hri = np.linalg.inv(hr)
         xs = np.asarray(snap.positions)
         key = {}
-        for k in range(self._pi.shape[0]):
-            key[(int(self._pi[k]), int(self._pj[k]), int(self._psh[k, 0]),
-                 int(self._psh[k, 1]))] = k
+        for k in range(self._pair_i.shape[0]):
+            key[(int(self._pair_i[k]), int(self._pair_j[k]), int(self._pair_shift[k, 0]),
+                 int(self._pair_shift[k, 1]))] = k
         for c in range(snap.contacts.shape[0]):
             i0, j0 = (int(v) for v in snap.contacts[c])
             branch = xs[j0] + snap.cell @ snap.contact_shifts[c] - xs[i0]
@@ -605,14 +642,16 @@ class Simulation:
             if d <= 0:
                 continue
             t = np.array([-branch[1], branch[0]]) / d
-            self._ft[k] = float(f_on_j @ t)
+            self._spring[k] = float(f_on_j @ t)
+
+    def _contact_measures(self, hr: np.ndarray) -> tuple:
+        return contact_measures(self._x, self._rad, self._pairs, self._slot, self._spring,
+                                self._slots, hr, self._par[K.PAR_E_STAR],
+                                self._par[K.PAR_G_STAR], self._slot_ptr)
 
     def _check_overlaps(self, src: str) -> None:
-        hr = np.ascontiguousarray(self._h @ self._mf)
-        *_, maxrel = contact_measures(self._x, self._rad, self._pidx, self._slot, self._ft,
-                                      self._inc, hr,
-                                      self._par[K.P_ESTAR], self._par[K.P_GSTAR],
-                                      self._inc_ptr)
+        hr = np.ascontiguousarray(self._h @ self._flip_float)
+        *_, maxrel = self._contact_measures(hr)
         if maxrel > MAX_INITIAL_OVERLAP:
             raise DataError(f"{src}: two particles overlap by {maxrel:.3g} of the smaller "
                             f"radius (limit {MAX_INITIAL_OVERLAP}); the packing is not a "
@@ -625,29 +664,26 @@ class Simulation:
         rate : shear rate (1/s) for the inertial number ``I = rate d50 sqrt(rho / p)``;
             default ``|L_xy - L_yx|`` ... the current ``|L_xy|`` (simple shear).
         """
-        hr = np.ascontiguousarray(self._h @ self._mf)
-        ncont, count, en, et, mean_cf, mean_net, maxrel = contact_measures(
-            self._x, self._rad, self._pidx, self._slot, self._ft, self._inc, hr,
-            self._par[K.P_ESTAR], self._par[K.P_GSTAR], self._inc_ptr)
-        nk, ck = rattler_free(self._x, self._rad, self._pi, self._pj, self._psh, hr, count, 2)
+        hr = np.ascontiguousarray(self._h @ self._flip_float)
+        ncont, count, en, et, mean_cf, mean_net, maxrel = self._contact_measures(hr)
+        nk, ck = rattler_free(self._x, self._rad, self._pair_i, self._pair_j, self._pair_shift,
+                              hr, count, 2)
         vol = self.volume
-        s = self._acc[K.A_SXX:K.A_SYY + 1].reshape(2, 2)
+        s = self._acc[K.ACC_SXX:K.ACC_SYY + 1].reshape(2, 2)
         sig = s / vol
         mu_ = self._mass[:, None, None] * self._u[:, :, None] * self._u[:, None, :]
         sk = mu_.sum(axis=0) / vol
         ke = 0.5 * float(np.sum(self._mass * np.sum(self._u**2, axis=1)))
         ke += 0.5 * float(np.sum(self._inertia * self._w**2))
         eel = en + et
-        fr = float(self._acc[K.A_FRIC])
-        dd = float(self._acc[K.A_VISC] + self._acc[K.A_LOCAL])
-        work = float(self._acc[K.A_WORK])
+        fr = float(self._acc[K.ACC_FRICTION])
+        dd = float(self._acc[K.ACC_VISCOUS] + self._acc[K.ACC_LOCAL])
+        work = float(self._acc[K.ACC_WORK])
         stress = _flip_offdiag(sig)
         p = 0.5 * (stress[0, 0] + stress[1, 1])
         if rate is None:
-            rate = abs(float(self._lg[0, 1]))
+            rate = abs(float(self._grad[0, 1]))
         inertial = self.inertial_number(rate, p)
-        area = abs(float(np.linalg.det(self._h)))
-        solid = float(np.pi * np.sum(self._rad**2))
         return Measurement(
             time=self.time, step=self.step_count, cell=self.H, stress=stress,
             stress_tensor=sig.copy(), kinetic_stress=_flip_offdiag(sk), pressure=float(p),
@@ -658,21 +694,19 @@ class Simulation:
             kinetic_energy=ke, elastic_energy=eel, elastic_normal=en, elastic_tangential=et,
             dissipated_friction=fr, dissipated_damping=dd, work_on_cell=work,
             energy_residual=work - (eel + ke - self._e0) - fr - dd,
-            void_ratio=(area - solid) / solid, volume=vol, thickness=self.thickness,
+            void_ratio=cell.void_ratio(self._h, self._rad), volume=vol, thickness=self.thickness,
             max_overlap=float(maxrel), inertial_number=inertial,
             extra={"dt": self.dt, "n_pairs": self.n_pairs, "n_rebuilds": self.n_rebuilds,
                    "n_flips": self.n_flips, "kinetic_stress_tensor": sk})
 
     def inertial_number(self, rate: float, pressure: float | None = None) -> float:
-        """``I = rate d50 sqrt(rho / p)`` with d50 the median diameter (m), rate (1/s) and
-        p (Pa) the mean contact stress (current one by default); inf when p <= 0."""
+        """Inertial number (:func:`voidfabric.cell.inertial_number`) at shear rate ``rate``
+        (1/s) and pressure p (Pa; default the current mean contact stress), with this
+        packing's d50 (:func:`voidfabric.cell.d50`)."""
         if pressure is None:
-            sig = self._acc[K.A_SXX:K.A_SYY + 1].reshape(2, 2) / self.volume
+            sig = self._acc[K.ACC_SXX:K.ACC_SYY + 1].reshape(2, 2) / self.volume
             pressure = 0.5 * float(sig[0, 0] + sig[1, 1])
-        if pressure <= 0:
-            return math.inf if rate != 0 else 0.0
-        d50 = 2.0 * float(np.median(self._rad))
-        return float(abs(rate) * d50 * math.sqrt(self.material.density / pressure))
+        return cell.inertial_number(rate, cell.d50(self._rad), self.material.density, pressure)
 
     @property
     def positions(self) -> np.ndarray:
@@ -705,8 +739,8 @@ class Simulation:
         """Net contact force on each particle (N, 2) in input order (N)."""
         f = np.zeros((self.n, 2))
         fj = self._pair_forces()
-        np.add.at(f, self._pi, -fj)
-        np.add.at(f, self._pj, fj)
+        np.add.at(f, self._pair_i, -fj)
+        np.add.at(f, self._pair_j, fj)
         out = np.empty_like(f)
         out[self._order] = f
         return out
@@ -714,19 +748,19 @@ class Simulation:
     # ------------------------------------------------------------------ snapshot & state
     def _pair_forces(self) -> np.ndarray:
         """Force on j from i of every pair (P, 2) in N (zero out of contact)."""
-        return self._inc[self._slot[:, 1], :2]
+        return self._slots[self._slot[:, 1], :2]
 
     def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Current contacts in input numbering and the *reduced* cell's image labels:
         ``(pairs (M,2), shifts (M,2), forces on i from j (M,2) in N, overlaps (M,) in m)``."""
-        hr = self._h @ self._mf
-        br = (self._x[self._pj] + self._psh @ hr.T - self._x[self._pi])
+        hr = self._h @ self._flip_float
+        br = (self._x[self._pair_j] + self._pair_shift @ hr.T - self._x[self._pair_i])
         d = np.hypot(br[:, 0], br[:, 1])
-        ov = self._rad[self._pi] + self._rad[self._pj] - d
+        ov = self._rad[self._pair_i] + self._rad[self._pair_j] - d
         sel = ov > 0
-        pairs = np.c_[self._order[self._pi[sel]], self._order[self._pj[sel]]]
+        pairs = np.c_[self._order[self._pair_i[sel]], self._order[self._pair_j[sel]]]
         forces = -self._pair_forces()[sel]
-        return pairs, self._psh[sel].astype(np.int64), forces, ov[sel]
+        return pairs, self._pair_shift[sel].astype(np.int64), forces, ov[sel]
 
     def to_snapshot(self, reduced: bool = False, source: str = "voidfabric.dem") -> Snapshot:
         """The current state as a :class:`Snapshot` in input order.
@@ -735,34 +769,25 @@ class Simulation:
         the full velocities ``u + L x`` at the wrapped positions (m/s); contacts, their image
         shifts (for the returned cell) and forces on i from j (N) are included.
         """
-        mm = self._m if reduced else np.eye(2, dtype=np.int64)
-        cell = self._h @ mm
-        hr = self._h @ self._m
-        x = self.positions
-        s = np.linalg.solve(cell, x.T).T
-        a = np.floor(s)
-        s -= a
-        over = s >= 1.0
-        a[over] += 1.0
-        s[over] -= 1.0
-        xw = s @ cell.T
+        mm = self._flip if reduced else np.eye(2, dtype=np.int64)
+        box = self._h @ mm
+        xw, ai = cell.wrap(self.positions, box)
         pairs, sh_red, forces, _ = self.contacts()
         # branch = x_j + hr n - x_i = xw_j + cell (n_c) - xw_i with n_c = (mm^-1 M) n + a_j - a_i
-        conv = _imat_inverse(mm) @ self._m
-        ai = a.astype(np.int64)
+        conv = _imat_inverse(mm) @ self._flip
         sh = sh_red @ conv.T + ai[pairs[:, 1]] - ai[pairs[:, 0]]
-        del hr
-        v = self.velocities + xw @ self._lg.T
-        meta = {"time": self.time, "step": self.step_count, "L": self._lg.tolist(),
+        v = self.velocities + xw @ self._grad.T
+        meta = {"time": self.time, "step": self.step_count, "L": self._grad.tolist(),
                 "material": self.material.to_dict(), "dt": self.dt,
                 "gamma_total": float(self._h[0, 1] / self._h[1, 1])}
-        return Snapshot(cell, xw, self.radii, velocities=v, angular_velocities=self.
+        return Snapshot(box, xw, self.radii, velocities=v, angular_velocities=self.
                         angular_velocities, contacts=pairs, contact_shifts=sh,
                         contact_forces=forces, thickness=self.thickness, metadata=meta,
                         source=source, wrap=False)
 
-    _STATE_ARRAYS = ("_order", "_x", "_rad", "_mass", "_inertia", "_u", "_w", "_h", "_m",
-                     "_lg", "_par", "_acc", "_x0", "_href_inv", "_pidx", "_ft", "_inc")
+    _STATE_ARRAYS = ("_order", "_x", "_rad", "_mass", "_inertia", "_u", "_w", "_h", "_flip",
+                     "_grad", "_par", "_acc", "_x_ref", "_h_ref_inv", "_pairs", "_spring",
+                     "_slots")
 
     def get_state(self) -> dict:
         """Everything needed for a bit-exact continuation, as plain data: numpy arrays of
@@ -796,8 +821,8 @@ class Simulation:
         self.lost_springs = int(state["lost_springs"])
         self._e0 = float(state["e0"])
         self._phase = int(state["phase"])
-        inc = self._inc
-        pidx = self._pidx
-        self._set_pairs(pidx[:, 0], pidx[:, 1], pidx[:, 2:], self._ft)
-        self._inc = inc
+        slots = self._slots
+        pairs = self._pairs
+        self._set_pairs(pairs[:, 0], pairs[:, 1], pairs[:, 2:], self._spring)
+        self._slots = slots
         return self

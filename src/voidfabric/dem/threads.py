@@ -1,0 +1,113 @@
+"""Thread policy of the engine: which numba threading layer, and how many threads.
+
+Results never depend on the thread count (fixed chunks, fixed summation order), so the policy
+only decides speed:
+
+* **Layer.** Each step has two short parallel regions (a few tens of microseconds each at
+  4,000 disks), so the cost of starting a region and of waiting at its end decides whether two
+  threads pay. numba's ``omp`` layer (GNU OpenMP) does both fastest; its ``tbb`` and
+  ``workqueue`` layers cost several times more per region. numba's own default picks ``tbb``
+  whenever a TBB library happens to be installed, so the engine asks for the order
+  ``omp, tbb, workqueue`` (unless the user chose a layer with ``NUMBA_THREADING_LAYER`` or
+  ``NUMBA_THREADING_LAYER_PRIORITY``). OpenMP's waiting policy is left at its default, spin
+  for a while, then sleep: short waits between the regions of one step stay cheap, and an
+  idle worker does not take a busy machine's core for long.
+* **Count** (``threads=None``): at most the CPUs this process may run on
+  (``os.sched_getaffinity``) divided by the number of engine processes sharing them
+  (``VOIDFABRIC_WORKERS``, set by a sweep that runs several cases at once; default 1); one
+  thread for small packings (:data:`MIN_PARTICLES_PER_THREAD`); otherwise a short timed trial of
+  each candidate count, repeated every :data:`RECALIBRATE_SECONDS` of wall time, picks the
+  fastest (two threads win on an idle machine and lose when the other core is busy).
+"""
+
+from __future__ import annotations
+
+import numbers
+import os
+
+import numba
+
+from ..errors import ConfigError
+
+__all__ = ["WORKERS_ENV", "MIN_PARTICLES_PER_THREAD", "RECALIBRATE_SECONDS", "CALIBRATION_STEPS",
+           "available_cpus", "workers_sharing", "max_threads", "candidate_threads",
+           "prefer_omp_layer", "threading_layer"]
+
+#: environment variable: number of engine processes sharing this process's CPUs (a sweep's
+#: workers); each process then uses at most ``cpus // workers`` threads
+WORKERS_ENV = "VOIDFABRIC_WORKERS"
+#: below this many particles per thread, a step is too short for a parallel region to pay
+MIN_PARTICLES_PER_THREAD = 1000
+#: wall-clock seconds between two timed trials of the thread counts (the load changes)
+RECALIBRATE_SECONDS = 20.0
+#: steps timed per candidate thread count in a trial
+CALIBRATION_STEPS = 40
+
+_LAYER_ORDER = ["omp", "tbb", "workqueue"]
+
+
+def prefer_omp_layer() -> None:
+    """Ask numba for the layers in the order omp, tbb, workqueue (no effect once a parallel
+    function has run, or when the user set ``NUMBA_THREADING_LAYER`` or a priority)."""
+    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
+        return
+    if numba.config.THREADING_LAYER not in ("default", None):
+        return
+    numba.config.THREADING_LAYER_PRIORITY = list(_LAYER_ORDER)
+
+
+def threading_layer() -> str:
+    """The layer numba loaded, or ``"not loaded yet"`` before the first parallel call."""
+    try:
+        return str(numba.threading_layer())
+    except ValueError:
+        return "not loaded yet"
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def workers_sharing() -> int:
+    """Engine processes sharing the CPUs, from ``VOIDFABRIC_WORKERS`` (default 1)."""
+    raw = os.environ.get(WORKERS_ENV, "").strip()
+    if not raw:
+        return 1
+    try:
+        value = int(raw)
+    except ValueError:
+        raise ConfigError(f"{WORKERS_ENV} = {raw!r} must be a whole number >= 1") from None
+    if value < 1:
+        raise ConfigError(f"{WORKERS_ENV} = {raw!r} must be a whole number >= 1")
+    return value
+
+
+def max_threads() -> int:
+    """Most threads one engine process should use: its share of the CPUs, within numba's
+    limit."""
+    share = available_cpus() // workers_sharing()
+    return max(1, min(share, numba.config.NUMBA_NUM_THREADS))
+
+
+def candidate_threads(n_particles: int) -> list[int]:
+    """Thread counts worth a trial for ``n_particles``: ``[1]`` when only one can pay, else
+    ``[1, max]`` (the trial decides)."""
+    top = min(max_threads(), max(1, n_particles // MIN_PARTICLES_PER_THREAD))
+    return [1] if top <= 1 else [1, top]
+
+
+def check_threads(threads: int | None) -> int | None:
+    """Validate a user's thread count (None = the automatic policy)."""
+    if threads is None:
+        return None
+    if isinstance(threads, bool) or not isinstance(threads, numbers.Integral):
+        raise ConfigError(f"Simulation: threads = {threads!r} must be a whole number or None")
+    threads = int(threads)
+    if threads < 1 or threads > numba.config.NUMBA_NUM_THREADS:
+        raise ConfigError(f"Simulation: threads = {threads!r} must lie in 1.."
+                          f"{numba.config.NUMBA_NUM_THREADS}")
+    return threads

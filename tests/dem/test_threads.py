@@ -1,0 +1,75 @@
+"""Thread policy: the CPU share, the sweep's worker count, and the same bits whatever the
+automatic policy chooses."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from voidfabric.dem import Material, Simulation
+from voidfabric.dem import threads as policy
+from voidfabric.errors import ConfigError
+
+from .conftest import load_dense200
+
+
+def test_workers_share_the_cpus(monkeypatch):
+    monkeypatch.setattr(policy, "available_cpus", lambda: 8)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
+    monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
+    assert policy.max_threads() == 8
+    monkeypatch.setenv(policy.WORKERS_ENV, "3")
+    assert policy.max_threads() == 2  # 8 // 3: never more threads than the share
+    monkeypatch.setenv(policy.WORKERS_ENV, "16")
+    assert policy.max_threads() == 1
+    assert policy.candidate_threads(10**6) == [1]
+    monkeypatch.setenv(policy.WORKERS_ENV, "2")
+    assert policy.candidate_threads(10**6) == [1, 4]
+    assert policy.candidate_threads(1500) == [1]  # too small for two threads
+
+
+@pytest.mark.parametrize("raw", ["0", "two", "-1"])
+def test_bad_worker_count_is_a_one_line_config_error(monkeypatch, raw):
+    monkeypatch.setenv(policy.WORKERS_ENV, raw)
+    with pytest.raises(ConfigError, match=policy.WORKERS_ENV) as err:
+        policy.max_threads()
+    assert "\n" not in str(err.value)
+
+
+def test_explicit_threads_are_checked():
+    with pytest.raises(ConfigError):
+        Simulation(load_dense200(), Material(), threads=0)
+    with pytest.raises(ConfigError):
+        Simulation(load_dense200(), Material(), threads=numba.config.NUMBA_NUM_THREADS + 1)
+
+
+def _state_arrays(sim):
+    return {k: v for k, v in sim.get_state().items() if isinstance(v, np.ndarray)}
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_automatic_policy_switching_threads_mid_run_keeps_the_bits(monkeypatch):
+    """Trials every call, 5 steps each, between 1 and 2 threads: the run is bit-identical
+    to a one-thread run (the choice only decides speed)."""
+    monkeypatch.setattr(policy, "MIN_PARTICLES_PER_THREAD", 10)
+    monkeypatch.setattr(policy, "RECALIBRATE_SECONDS", 0.0)
+    monkeypatch.setattr(policy, "CALIBRATION_STEPS", 5)
+    monkeypatch.setattr(policy, "available_cpus", lambda: 2)
+    monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
+    mat = Material(friction=0.5, local_damping=0.05)
+    auto = Simulation(load_dense200(), mat, dt=2e-8, skin=2e-5, threads=None)
+    one = Simulation(load_dense200(), mat, dt=2e-8, skin=2e-5, threads=1)
+    for sim in (auto, one):
+        sim.L = [[0.0, 300.0], [0.0, 0.0]]
+    used = set()
+    for _ in range(40):
+        auto.run(60)
+        used.add(auto.threads_in_use)
+        one.run(60)
+    assert auto.n_rebuilds > 0
+    a, b = _state_arrays(auto), _state_arrays(one)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    assert used <= {1, 2}
