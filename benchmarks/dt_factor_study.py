@@ -36,7 +36,7 @@ def run_one(out: Path, factor: float, seed: int, args) -> Path:
     summary = folder / "report" / "summary.json"
     if summary.exists():
         return folder
-    cli = [sys.executable, "-m", "voidfabric"]
+    cli = [sys.executable, "-m", "voidfabric.cli"]
     status = folder / "status.json"
     if status.exists():
         state = json.loads(status.read_text()).get("state")
@@ -133,13 +133,12 @@ def main(argv=None) -> int:
     factors = [float(v) for v in args.factors.split(",")]
     seeds = [int(v) for v in args.seeds.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for factor in factors:
+    if not args.table_only:  # seed by seed, so that a first look at every factor comes early
         for seed in seeds:
-            folder = args.out / f"f{factor:g}_s{seed}"
-            if not args.table_only:
+            for factor in factors:
                 run_one(args.out, factor, seed, args)
-            rows.append(row(folder, factor, seed))
+    rows = [row(args.out / f"f{factor:g}_s{seed}", factor, seed)
+            for factor in factors for seed in seeds]
     text = table(rows)
     (args.out / "dt_factor_table.md").write_text(text + "\n")
     print(text)

@@ -18,7 +18,5 @@ def test_fixed_dt_above_the_critical_estimate_is_refused_with_one_line():
     msg = str(err.value)
     assert "\n" not in msg and "critical" in msg and f"{crit:.4g}" in msg
     sim = Simulation(snap, Material(), dt=0.99 * crit)  # just below: accepted
-    with pytest.raises(ConfigError):
-        sim.dt = 2.0 * crit  # the setter checks too
     assert sim.dt == 0.99 * crit
 

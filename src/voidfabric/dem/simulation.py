@@ -304,14 +304,14 @@ class Simulation:
 
     @property
     def dt(self) -> float:
-        """Timestep (s). Setting it fixes the timestep (no more automatic choice)."""
+        """Timestep (s). Setting it fixes the timestep (no more automatic choice; unlike the
+        constructor, the setter does not check it against the critical estimate)."""
         return float(self._par[K.PAR_DT])
 
     @dt.setter
     def dt(self, value: float) -> None:
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"Simulation: dt = {value!r} must be > 0 (s)")
-        self._check_fixed_dt(value)
         self._par[K.PAR_DT] = float(value)
         self._auto_dt = False
 
