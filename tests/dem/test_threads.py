@@ -56,6 +56,7 @@ def test_automatic_policy_switching_threads_mid_run_keeps_the_bits(monkeypatch):
     monkeypatch.setattr(policy, "RECALIBRATE_SECONDS", 0.0)
     monkeypatch.setattr(policy, "CALIBRATION_STEPS", 5)
     monkeypatch.setattr(policy, "available_cpus", lambda: 2)
+    monkeypatch.setattr(policy, "machine_busy", lambda: False)
     monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
     mat = Material(friction=0.5, local_damping=0.05)
     auto = Simulation(load_dense200(), mat, dt=2e-8, skin=2e-5, threads=None)
@@ -73,3 +74,13 @@ def test_automatic_policy_switching_threads_mid_run_keeps_the_bits(monkeypatch):
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert used <= {1, 2}
+
+
+def test_a_busy_machine_gets_one_thread_without_a_trial(monkeypatch):
+    monkeypatch.setattr(policy, "MIN_PARTICLES_PER_THREAD", 10)
+    monkeypatch.setattr(policy, "available_cpus", lambda: 2)
+    monkeypatch.setattr(policy, "machine_busy", lambda: True)
+    monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
+    sim = Simulation(load_dense200(), Material(), dt=2e-8, threads=None)
+    sim.run(200)
+    assert sim.threads_in_use == 1 and not sim._trial_rates

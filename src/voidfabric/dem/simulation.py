@@ -456,7 +456,8 @@ class Simulation:
             if time.monotonic() < self._next_calibration:
                 return None
             candidates = thread_policy.candidate_threads(self.n)
-            if len(candidates) == 1:
+            if len(candidates) == 1 or thread_policy.machine_busy():
+                candidates = candidates[:1]
                 self._auto_threads = candidates[0]
                 self._next_calibration = time.monotonic() + thread_policy.RECALIBRATE_SECONDS
                 return None

@@ -15,9 +15,10 @@ only decides speed:
 * **Count** (``threads=None``): at most the CPUs this process may run on
   (``os.sched_getaffinity``) divided by the number of engine processes sharing them
   (``VOIDFABRIC_WORKERS``, set by a sweep that runs several cases at once; default 1); one
-  thread for small packings (:data:`MIN_PARTICLES_PER_THREAD`); otherwise a short timed trial of
-  each candidate count, repeated every :data:`RECALIBRATE_SECONDS` of wall time, picks the
-  fastest (two threads win on an idle machine and lose when the other core is busy).
+  thread for small packings (:data:`MIN_PARTICLES_PER_THREAD`) and while the load average
+  already fills the CPUs; otherwise a short timed trial of each candidate count, repeated every
+  :data:`RECALIBRATE_SECONDS` of wall time, picks the fastest (two threads win on an idle
+  machine and lose when the other core is busy).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numba
 from ..errors import ConfigError
 
 __all__ = ["WORKERS_ENV", "MIN_PARTICLES_PER_THREAD", "RECALIBRATE_SECONDS", "CALIBRATION_STEPS",
-           "available_cpus", "workers_sharing", "max_threads", "candidate_threads",
+           "available_cpus", "machine_busy", "workers_sharing", "max_threads", "candidate_threads",
            "prefer_omp_layer", "threading_layer"]
 
 #: environment variable: number of engine processes sharing this process's CPUs (a sweep's
@@ -70,6 +71,16 @@ def available_cpus() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
+
+
+def machine_busy() -> bool:
+    """True when the 1-minute load average already fills this process's CPUs (other work
+    is running): a trial of more threads would only cost time then."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return False
+    return load >= available_cpus() + 0.5
 
 
 def workers_sharing() -> int:
