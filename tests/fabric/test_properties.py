@@ -47,12 +47,12 @@ def test_routes_agree_and_cells_partition_the_cell(p):
 def test_equivalent_cell_and_rotation(p, k, m, alpha):
     pos, r, cell = p
     u = np.array([[1, k], [0, 1]]) @ np.array([[1, 0], [m, 1]])  # det 1
-    d0 = describe(pos, r, cell)
-    d1 = describe(pos, r, cell @ u)
+    d0 = describe(pos, r, cell, check=False)
+    d1 = describe(pos, r, cell @ u, check=False)
     np.testing.assert_allclose(d1.e_d, d0.e_d, rtol=1e-8, atol=1e-11)
     np.testing.assert_allclose(d1.cell_areas, d0.cell_areas, rtol=1e-9)
     q = rotation(alpha)
-    d2 = describe(pos @ q.T, r, q @ cell)
+    d2 = describe(pos @ q.T, r, q @ cell, check=False)
     np.testing.assert_allclose(d2.e_d, d0.e_d, rtol=1e-8, atol=1e-11)
     ok = np.isfinite(d0.theta_d) & (d0.e_d > 1e-8)
     dth = np.mod(d2.theta_d[ok] - d0.theta_d[ok] - alpha + math.pi / 2, math.pi) - math.pi / 2
@@ -72,7 +72,7 @@ def test_degenerate_rectangular_lattices_any_frame(ratio, alpha, k, m, method):
     pos, cell = rect_lattice(3, 2, a, b)
     q = rotation(alpha)
     u = np.array([[1, k], [0, 1]]) @ np.array([[1, 0], [m, 1]])
-    d = describe(pos @ q.T, np.full(len(pos), 0.2e-3), q @ cell @ u, method=method)
+    d = describe(pos @ q.T, np.full(len(pos), 0.2e-3), q @ cell @ u, method=method, check=False)
     t = d.tessellation
     assert np.all(np.diff(t.offsets) == 4)
     np.testing.assert_allclose(d.cell_areas, a * b, rtol=1e-9)

@@ -18,6 +18,9 @@ def test_centre_inside_larger_disk_names_the_particle(method):
     pos = [[1e-3, 1e-3], [3e-3, 3e-3], [1.2e-3, 1e-3], [3e-3, 1e-3]]
     r = [0.4e-3, 0.3e-3, 0.1e-3, 0.3e-3]
     with pytest.raises(DataError, match=r"particle 2 .*outside its own power cell.*particle 0"):
+        describe(pos, r, CELL, method=method, check=False)
+    # with the plausibility checks (the default) the cause is named: a 75 % overlap
+    with pytest.raises(DataError, match=r"particle 0 and particle 2 overlap by 0\.0003 = 300"):
         describe(pos, r, CELL, method=method)
 
 
@@ -52,7 +55,8 @@ def test_centre_on_the_edge_of_the_limit_is_accepted():
     "pos,r,cell,msg",
     [
         ([[0, 0], [1e-3, 1e-3]], [1e-4], CELL, "radii has shape"),
-        ([[0, 0, 0]], [1e-4], CELL, "positions has shape"),
+        ([[0, 0, 0, 0]], [1e-4], CELL, "positions have shape"),
+        ([[0, 0, 0], [1e-3, 1e-3, 1e-4]], [1e-4, 1e-4], CELL, "z varies"),
         ([[np.nan, 0]], [1e-4], CELL, "non-finite"),
         ([[0, 0]], [-1e-4], CELL, "radius of particle 0"),
         ([[0, 0]], [1e-4], np.array([[1e-3, 2e-3], [1e-3, 2e-3]]), "singular"),
@@ -93,6 +97,8 @@ def test_snapshot_input_equals_arrays_and_outside_particles_are_wrapped():
 def test_error_message_starts_with_the_source():
     snap = Snapshot(CELL, [[1e-3, 1e-3], [1.05e-3, 1e-3]], [0.4e-3, 0.1e-3], source="pack.json")
     with pytest.raises(DataError, match=r"^pack.json: particle 1 "):
+        describe(snap, check=False)
+    with pytest.raises(DataError, match=r"^pack.json: particle 0 and particle 1 overlap"):
         describe(snap)
 
 

@@ -18,8 +18,15 @@ TRI_POS = np.array([[0.5, 0.25], [1.5, 0.25], [1.0, 0.75]])
 TRI_RADII = np.array([0.1, 0.15, 0.2])
 
 
-def test_lammps_orthogonal_radius_sorted_by_id():
+def test_lammps_keeps_file_order_with_ids():
     s = read_snapshot(DATA / "ortho_radius.dump")
+    assert s.metadata["ids"] == [3, 1, 2]
+    np.testing.assert_array_equal(s.positions, [[0.75, 1.5], [0.25, 0.5], [0.5, 1.0]])
+    np.testing.assert_array_equal(s.radii, [0.125, 0.0625, 0.09375])
+
+
+def test_lammps_orthogonal_radius_sorted_by_id():
+    s = read_snapshot(DATA / "ortho_radius.dump", sort_by_id=True)
     assert s.source.endswith("ortho_radius.dump")
     np.testing.assert_array_equal(s.cell, [[1.0, 0.0], [0.0, 2.0]])
     np.testing.assert_array_equal(s.positions, [[0.25, 0.5], [0.5, 1.0], [0.75, 1.5]])
@@ -33,10 +40,10 @@ def test_lammps_orthogonal_radius_sorted_by_id():
 
 def test_lammps_frames():
     path = DATA / "ortho_radius.dump"
-    second = read_snapshot(path, frame=1)
+    second = read_snapshot(path, frame=1, sort_by_id=True)
     assert second.metadata["timestep"] == 2000
     np.testing.assert_array_equal(second.positions[:, 0], [0.375, 0.5, 0.625])
-    last = read_lammps(path, frame=-1)
+    last = read_lammps(path, frame=-1, sort_by_id=True)
     np.testing.assert_array_equal(last.positions, second.positions)
     frames = list(iter_lammps(path))
     assert [f.metadata["timestep"] for f in frames] == [1000, 2000]
@@ -48,7 +55,7 @@ def test_lammps_frames():
 
 
 def test_lammps_triclinic_diameter_columns_in_any_order():
-    s = read_snapshot(DATA / "triclinic_diameter.dump")
+    s = read_snapshot(DATA / "triclinic_diameter.dump", sort_by_id=True)
     np.testing.assert_array_equal(s.cell, [[2.0, 0.5], [0.0, 1.0]])
     np.testing.assert_array_equal(s.positions, TRI_POS)
     np.testing.assert_array_equal(s.radii, TRI_RADII)
@@ -57,13 +64,13 @@ def test_lammps_triclinic_diameter_columns_in_any_order():
 
 
 def test_lammps_triclinic_negative_tilt():
-    s = read_snapshot(DATA / "triclinic_negative_tilt.lammpstrj")
+    s = read_snapshot(DATA / "triclinic_negative_tilt.lammpstrj", sort_by_id=True)
     np.testing.assert_array_equal(s.cell, [[2.0, -0.5], [0.0, 1.0]])
     np.testing.assert_array_equal(s.positions, [[0.25, 0.25], [1.25, 0.25], [0.5, 0.75]])
 
 
 def test_lammps_triclinic_scaled_coordinates_time_units():
-    s = read_snapshot(DATA / "triclinic_scaled.lammpstrj")
+    s = read_snapshot(DATA / "triclinic_scaled.lammpstrj", sort_by_id=True)
     np.testing.assert_array_equal(s.cell, [[2.0, 0.5], [0.0, 1.0]])
     np.testing.assert_allclose(s.positions, TRI_POS, atol=1e-15)
     np.testing.assert_array_equal(s.radii, TRI_RADII)

@@ -276,16 +276,23 @@ def describe_tessellation(t: Tessellation) -> Description:
         e_L_mean=float(e_l.mean()), e_L_std=float(e_l.std()), timings={"descriptors": dt})
 
 
-def describe(positions, radii=None, cell=None, method: str = "fast") -> Description:
+def describe(positions, radii=None, cell=None, method: str = "fast", *,
+             plane: str | None = None, check: bool = True) -> Description:
     """Particle-void descriptors of a periodic 2D packing.
 
     Parameters
     ----------
-    positions : (N, 2) centres (m), or a :class:`~voidfabric.snapshot.Snapshot` (then omit
-        ``radii`` and ``cell``). Centres outside the cell are wrapped into it.
+    positions : (N, 2) centres (m), (N, 3) centres with a constant third coordinate (any
+        third coordinate with ``plane``), or a :class:`~voidfabric.snapshot.Snapshot` (then
+        omit ``radii`` and ``cell``). Centres outside the cell are wrapped into it.
     radii : (N,) radii (m), > 0.
-    cell : (2, 2) cell matrix H (m), columns = lattice vectors, det H > 0.
+    cell : the cell (m): a 2x2 matrix H (columns = lattice vectors, det H > 0), a 3x3 matrix
+        (Yade ``hSize``, freud ``to_matrix()``), 4 numbers h11 h12 h21 h22, LAMMPS bounds
+        ``{"xlo":..., "xhi":..., "ylo":..., "yhi":..., "xy":...}``, or a freud ``Box``
+        (see :mod:`voidfabric.boxes`).
     method : "fast" (compiled kernel, default) or "qhull" (scipy reference route).
+    plane : "xy", "xz" or "yz": the plane of (N, 3) positions and of a 3x3 cell to analyse.
+    check : refuse implausible packings (see :mod:`voidfabric.fabric.plausibility`).
 
     Returns
     -------
@@ -295,12 +302,29 @@ def describe(positions, radii=None, cell=None, method: str = "fast") -> Descript
     Raises
     ------
     DataError
-        Invalid input, or a particle centre outside its own power cell (named in the message).
+        Invalid input, an implausible packing (overlaps beyond 20 % of the smaller radius,
+        coincident centres, radii larger than the cell: the message names the pair), or a
+        particle centre outside its own power cell (named in the message).
     """
-    snap = as_snapshot(positions, radii, cell, source="describe")
+    from ..errors import DataError
+    from . import plausibility as P
+
+    snap = as_snapshot(positions, radii, cell, source="describe", plane=plane)
+    src = snap.source
+    ids = snap.metadata.get("ids") if isinstance(snap.metadata, dict) else None
+    ids = None if ids is None else np.asarray(ids)
+    if check:
+        P.check_before(snap.positions, snap.radii, snap.cell, src, ids)
     t0 = time.perf_counter()
-    t = _tessellate_snapshot(snap, method)
+    try:
+        t = _tessellate_snapshot(snap, method)
+    except DataError:
+        if check:  # a clearer cause (overlap, diameters given as radii) where there is one
+            P.diagnose(snap.positions, snap.radii, snap.cell, src, ids)
+        raise
     t1 = time.perf_counter()
+    if check:
+        P.check_overlaps(t, src, ids)
     d = describe_tessellation(t)
     d.timings["tessellation"] = t1 - t0
     return d

@@ -83,16 +83,28 @@ class Tessellation:
                 for j, s in zip(self.neighbors[sl], self.shifts[sl], strict=True)]
 
 
-def as_snapshot(positions, radii=None, cell=None, source: str = "describe") -> Snapshot:
-    """Validated :class:`Snapshot` from a Snapshot or from arrays (positions (N,2) m, radii (N,)
-    m, cell (2,2) m)."""
+def as_snapshot(positions, radii=None, cell=None, source: str = "describe", *,
+                plane: str | None = None) -> Snapshot:
+    """Validated :class:`Snapshot` from a Snapshot or from arrays.
+
+    ``positions`` (N, 2) m, or (N, 3) with a constant third coordinate (or any, with
+    ``plane``); ``radii`` (N,) m; ``cell`` any layout :func:`voidfabric.boxes.as_cell`
+    accepts (2x2, 3x3, 4 numbers, LAMMPS bounds, a freud Box).
+    """
+    from ..boxes import as_cell, as_positions
+
     if isinstance(positions, Snapshot):
         if radii is not None or cell is not None:
             raise DataError(f"{source}: give either a Snapshot or positions, radii and cell")
         return positions
     if radii is None or cell is None:
         raise DataError(f"{source}: positions, radii and cell are all required")
-    return Snapshot(cell, positions, radii, source=source)
+    if isinstance(radii, bool) or (np.ndim(radii) and any(isinstance(v, bool | np.bool_)
+                                                         for v in np.ravel(radii)[:1])):
+        raise DataError(f"{source}: radii are booleans, not numbers")
+    h = as_cell(cell, plane=plane, source=source)
+    x = as_positions(positions, plane=plane, source=source)
+    return Snapshot(h, x, radii, source=source)
 
 
 def tessellate(positions, radii=None, cell=None, method: str = "fast") -> Tessellation:

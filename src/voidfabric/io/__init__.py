@@ -30,9 +30,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import DataError
 from ..snapshot import Snapshot
-from ._common import PathLike, check_file
+from ._common import COMPRESSED_SUFFIXES, PathLike, check_file, compression_of, read_head
 from .hdf5 import HDF5_SIGNATURE, read_hdf5, write_hdf5
 from .jsonfmt import read_json, write_json
 from .lammps import iter_lammps, read_lammps
@@ -41,7 +43,7 @@ from .text import _is_number, read_text, split_row, write_text
 from .yade import read_yade
 
 __all__ = ["FORMATS", "WRITABLE", "detect_format", "iter_snapshots", "read_snapshot",
-           "write_snapshot"]
+           "sort_snapshot_by_id", "write_snapshot"]
 
 FORMATS: tuple[str, ...] = ("json", "text", "npz", "lammps", "yade", "hdf5")
 WRITABLE: tuple[str, ...] = ("json", "text", "npz", "hdf5")
@@ -52,6 +54,7 @@ _ALIASES = {"json": "json", "text": "text", "txt": "text", "dat": "text", "csv":
 _EXT = {".json": "json", ".npz": "npz", ".dump": "lammps", ".lammpstrj": "lammps",
         ".h5": "hdf5", ".hdf5": "hdf5"}
 _TEXT_EXT = (".txt", ".dat", ".csv", ".tsv", ".text", ".xyzr")
+_PLANAR = ("lammps", "yade")
 _READERS = {"json": read_json, "text": read_text, "npz": read_npz, "lammps": read_lammps,
             "yade": read_yade, "hdf5": read_hdf5}
 
@@ -65,9 +68,9 @@ def _normalise(format: str, path: PathLike) -> str:
 
 
 def _sniff(path: PathLike) -> str | None:
-    """Guess a format from the first bytes of a file (None if nothing fits)."""
-    with open(path, "rb") as fh:
-        head = fh.read(65536)
+    """Guess a format from the first bytes of a file (None if nothing fits); compressed files
+    are looked at decompressed."""
+    head = read_head(path)
     if head.startswith(b"PK\x03\x04"):
         return "npz"
     if head.startswith(HDF5_SIGNATURE):
@@ -81,7 +84,7 @@ def _sniff(path: PathLike) -> str | None:
         return "json"
     lines = [ln.strip() for ln in text.splitlines()]
     lines = [ln for ln in lines if ln]
-    if lines and lines[0] == "ITEM: TIMESTEP":
+    if lines and lines[0] in ("ITEM: TIMESTEP", "ITEM: UNITS", "ITEM: TIME"):
         return "lammps"
     has_columns = False
     for ln in lines:
@@ -108,7 +111,9 @@ def detect_format(path: PathLike, format: str | None = None) -> str:
         return _normalise(format, path)
     p = check_file(path)
     ext = p.suffix.lower()
-    if ext in _EXT:
+    if ext in COMPRESSED_SUFFIXES:  # dump.lammpstrj.gz: the extension under the codec's
+        ext = Path(p.stem).suffix.lower()
+    if ext in _EXT and (compression_of(p) is None or ext != ".npz"):
         return _EXT[ext]
     guess = _sniff(p)
     if guess is None or (ext not in _TEXT_EXT and guess == "text"
@@ -119,8 +124,7 @@ def detect_format(path: PathLike, format: str | None = None) -> str:
 
 
 def _looks_like_vf_text(p: Path) -> bool:
-    with open(p, "rb") as fh:
-        head = fh.read(65536).decode("utf-8", errors="replace").lower()
+    head = read_head(p).decode("utf-8", errors="replace").lower()
     return "# cell" in head or "# columns" in head
 
 
@@ -139,7 +143,9 @@ def read_snapshot(path: PathLike, format: str | None = None, cell: Any = None,
         ``[h11, h12, h21, h22]``; replaces the file's cell. Required for a Yade export without
         a cell header.
     **opts:
-        Format options: ``frame=`` (lammps; 0 = first, -1 = last).
+        Format options: ``frame=`` (lammps; 0 = first, -1 = last); ``plane=`` ("xy", "xz",
+        "yz": the plane of a 3D-coordinate file, lammps and yade); ``sort_by_id=True``
+        (particles ordered by their ids instead of the file's order, where ids exist).
 
     Raises
     ------
@@ -148,19 +154,60 @@ def read_snapshot(path: PathLike, format: str | None = None, cell: Any = None,
     """
     fmt = detect_format(path, format)
     check_file(path)
-    return _READERS[fmt](path, cell=cell, **opts)
+    sort_by_id = bool(opts.pop("sort_by_id", False))
+    if fmt in _PLANAR:
+        return _READERS[fmt](path, cell=cell, sort_by_id=sort_by_id, **opts)
+    plane = opts.pop("plane", None)
+    if plane is not None and str(plane).lower() != "xy":
+        raise DataError(f"{path}: plane={plane!r} applies to 3D-coordinate files (lammps, "
+                        f"yade); the {fmt} format is 2D")
+    snap = _READERS[fmt](path, cell=cell, **opts)
+    return sort_snapshot_by_id(snap) if sort_by_id else snap
+
+
+def sort_snapshot_by_id(snap: Snapshot) -> Snapshot:
+    """The snapshot with its particles ordered by ``metadata["ids"]`` (unchanged without ids;
+    contacts are renumbered)."""
+    ids = snap.metadata.get("ids")
+    if ids is None:
+        return snap
+    ids = np.asarray(ids)
+    order = np.argsort(ids, kind="stable")
+    if np.all(order == np.arange(len(order))):
+        return snap
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    meta = dict(snap.metadata)
+    meta["ids"] = ids[order].tolist()
+
+    def pick(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else a[order]
+
+    return Snapshot(snap.cell, snap.positions[order], snap.radii[order],
+                    velocities=pick(snap.velocities),
+                    angular_velocities=pick(snap.angular_velocities),
+                    contacts=None if snap.contacts is None else inv[snap.contacts],
+                    contact_shifts=snap.contact_shifts, contact_forces=snap.contact_forces,
+                    thickness=snap.thickness, metadata=meta, source=snap.source, wrap=False)
 
 
 def iter_snapshots(path: PathLike, format: str | None = None, cell: Any = None,
                    **opts: Any) -> Iterator[Snapshot]:
-    """Yield every frame of ``path`` (several for a LAMMPS dump, one for the other formats)."""
+    """Yield every frame of ``path`` as a Snapshot, streaming (several for a LAMMPS dump, one
+    for the other formats).
+
+    Options as for :func:`read_snapshot` (``plane=``, ``sort_by_id=``; not ``frame=``). Each
+    snapshot's ``metadata`` carries ``timestep``, ``time`` (if the dump has it), ``frame``
+    and ``ids``. Parsing a 4,000-particle frame takes a few milliseconds.
+    """
     fmt = detect_format(path, format)
     if fmt == "lammps":
-        if opts:
-            raise DataError(f"{path}: unknown option(s) for iterating frames: {sorted(opts)}")
-        yield from iter_lammps(path, cell=cell)
+        unknown = set(opts) - {"plane", "sort_by_id"}
+        if unknown:
+            raise DataError(f"{path}: unknown option(s) for iterating frames: {sorted(unknown)}")
+        yield from iter_lammps(path, cell=cell, **opts)
     else:
-        yield _READERS[fmt](path, cell=cell, **opts)
+        yield read_snapshot(path, fmt, cell=cell, **opts)
 
 
 def write_snapshot(snapshot: Snapshot, path: PathLike, format: str | None = None) -> None:

@@ -7,10 +7,11 @@ missing file or a binary NPZ archive).
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -28,22 +29,88 @@ def located(path: PathLike, line: int | None, message: str) -> DataError:
 
 
 def check_file(path: PathLike) -> Path:
-    """Return ``path`` as a Path; raise DataError if it is missing or not a regular file."""
+    """Return ``path`` as a Path; raise DataError if it is missing, not a regular file, or
+    cannot be opened for reading (permission, I/O error)."""
     p = Path(path)
-    if not p.exists():
-        raise DataError(f"{path}: no such file")
-    if p.is_dir():
-        raise DataError(f"{path}: is a directory, not a snapshot file")
+    try:
+        if not p.exists():
+            raise DataError(f"{path}: no such file")
+        if p.is_dir():
+            raise DataError(f"{path}: is a directory, not a snapshot file")
+        with open(p, "rb") as fh:
+            fh.read(1)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     return p
+
+
+#: leading bytes of the compressed containers read transparently -> codec name
+MAGIC: tuple[tuple[bytes, str], ...] = (
+    (b"\x1f\x8b", "gzip"), (b"BZh", "bz2"), (b"\xfd7zXZ\x00", "xz"),
+    (b"\x28\xb5\x2f\xfd", "zstd"))
+#: file name suffixes of those containers (stripped before looking at the extension)
+COMPRESSED_SUFFIXES = (".gz", ".bz2", ".xz", ".zst")
+
+
+def compression_of(path: PathLike) -> str | None:
+    """The codec of a compressed file, by its content (gzip, bz2, xz, zstd), or None."""
+    p = check_file(path)
+    with open(p, "rb") as fh:
+        head = fh.read(6)
+    return next((name for magic, name in MAGIC if head.startswith(magic)), None)
+
+
+def open_binary(path: PathLike) -> BinaryIO:
+    """Open ``path`` for binary reading, decompressing gzip, bz2 and xz (detected by content,
+    not by name; zstd needs the ``zstandard`` package)."""
+    codec = compression_of(path)
+    try:
+        if codec is None:
+            return open(path, "rb", buffering=1 << 20)
+        if codec == "gzip":
+            import gzip
+
+            return io.BufferedReader(gzip.GzipFile(path, "rb"), 1 << 20)
+        if codec == "bz2":
+            import bz2
+
+            return io.BufferedReader(bz2.BZ2File(path, "rb"), 1 << 20)
+        if codec == "xz":
+            import lzma
+
+            return io.BufferedReader(lzma.LZMAFile(path, "rb"), 1 << 20)
+        try:
+            import zstandard
+        except ImportError:
+            raise DataError(f"{path}: is zstd-compressed; install the 'zstandard' package or "
+                            "decompress it (zstd -d)") from None
+        raw = open(path, "rb")
+        return io.BufferedReader(zstandard.ZstdDecompressor().stream_reader(raw), 1 << 20)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
+def read_head(path: PathLike, size: int = 65536) -> bytes:
+    """The first ``size`` bytes of the (decompressed) content of ``path``."""
+    try:
+        with open_binary(path) as fh:
+            return fh.read(size)
+    except (OSError, EOFError) as exc:
+        raise DataError(f"{path}: cannot be read or decompressed ({exc})") from None
+
+
+def read_bytes(path: PathLike) -> bytes:
+    """The whole (decompressed) content of ``path``; a broken archive is a DataError."""
+    try:
+        with open_binary(path) as fh:
+            return fh.read()
+    except (OSError, EOFError) as exc:
+        raise DataError(f"{path}: cannot be read or decompressed ({exc})") from None
 
 
 def read_lines(path: PathLike) -> list[str]:
     """Read a text file as a list of lines (without newlines); undecodable bytes are an error."""
-    p = check_file(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot be read ({exc.strerror})") from None
+    raw = read_bytes(path)
     lines = raw.split(b"\n")
     out = []
     for k, b in enumerate(lines, start=1):
@@ -59,8 +126,7 @@ def read_lines(path: PathLike) -> list[str]:
 
 def iter_lines(path: PathLike) -> Iterator[tuple[int, str]]:
     """Yield ``(line_number, line)`` of a text file lazily (1-based numbers, no newline)."""
-    p = check_file(path)
-    with p.open("rb") as fh:
+    with open_binary(path) as fh:
         for k, b in enumerate(fh, start=1):
             try:
                 yield k, b.decode("utf-8").rstrip("\r\n")
@@ -117,11 +183,16 @@ def check_cell(cell: Any, path: PathLike, line: int | None, origin: str = "cell"
     return h
 
 
-def cell_argument(cell: Any) -> np.ndarray | None:
-    """Normalise a user's ``cell=`` argument: None, 4 numbers (h11 h12 h21 h22) or 2x2."""
+def cell_argument(cell: Any, plane: str | None = None, path: PathLike | None = None
+                  ) -> np.ndarray | None:
+    """Normalise a user's ``cell=`` argument (None, or any layout of
+    :func:`voidfabric.boxes.as_cell`: 2x2, 3x3, 4 numbers, LAMMPS bounds, a freud Box)."""
     if cell is None:
         return None
-    return check_cell(cell, "cell argument", None, origin="the cell argument")
+    from ..boxes import as_cell
+
+    where = f"{path}: the cell argument" if path is not None else "the cell argument"
+    return as_cell(cell, plane=plane, source=where)
 
 
 def make_snapshot(path: PathLike, cell: np.ndarray, positions: np.ndarray, radii: np.ndarray,

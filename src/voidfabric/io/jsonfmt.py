@@ -29,7 +29,7 @@ import numpy as np
 
 from .._json import to_plain
 from ..snapshot import Snapshot
-from ._common import PathLike, check_cell, check_file, located, make_snapshot
+from ._common import PathLike, cell_argument, check_cell, check_file, located, make_snapshot
 
 __all__ = ["read_json", "write_json", "snapshot_to_dict"]
 
@@ -47,6 +47,15 @@ def _line_of(text: str, key: str) -> int:
     return text.count("\n", 0, m.start()) + 1 if m else 1
 
 
+def _has_bool(value: Any) -> bool:
+    """True if a (nested) JSON value holds a boolean anywhere."""
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, list):
+        return any(_has_bool(v) for v in value)
+    return False
+
+
 def _array(doc: dict, key: str, text: str, path: PathLike, n: int | None,
            integer: bool = False) -> np.ndarray:
     line = _line_of(text, key)
@@ -59,6 +68,9 @@ def _array(doc: dict, key: str, text: str, path: PathLike, n: int | None,
     if integer and not all(isinstance(v, int) and not isinstance(v, bool)
                            for v in np.array(value, dtype=object).ravel()):
         raise located(path, line, f"{key!r} must hold integers")
+    if _has_bool(value):
+        raise located(path, line, f"{key!r} holds a boolean (true/false); booleans are not "
+                                  "numbers")
     shape = _SHAPES[key]
     if arr.ndim != len(shape) or (len(shape) == 2 and arr.shape[1] != shape[1]):
         want = "(N, 2)" if len(shape) == 2 else "(N,)"
@@ -100,8 +112,11 @@ def read_json(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
             raise located(path, 1, f"missing required key {key!r} "
                                    f"(a snapshot needs {', '.join(_REQUIRED)})")
     if cell is not None:
-        h = check_cell(cell, path, None, origin="the cell argument")
+        h = cell_argument(cell, path=path)
     else:
+        if _has_bool(doc["cell"]):
+            raise located(path, _line_of(text, "cell"), "'cell' holds a boolean (true/false); "
+                                                        "booleans are not numbers")
         h = check_cell(doc["cell"], path, _line_of(text, "cell"), origin="'cell'")
     positions = _array(doc, "positions", text, path, None)
     n = positions.shape[0]

@@ -1,7 +1,13 @@
-"""LAMMPS text dump files (``.dump``, ``.lammpstrj``; ``dump custom`` / ``dump atom`` style).
+"""LAMMPS text dump files (``.dump``, ``.lammpstrj``; ``dump atom`` / ``dump custom`` style),
+plain or compressed (gzip, bz2, xz, zstd: detected by content, as LAMMPS's ``*/gz`` and
+``*/zstd`` dump styles or ``gzip`` afterwards write them).
 
-Each frame reads::
+Each frame is what LAMMPS's dump header writer prints (``dump.cpp`` / ``dump_custom.cpp``)::
 
+    ITEM: UNITS                                  optional, first frame only (dump_modify units yes)
+    si
+    ITEM: TIME                                   optional, every frame (dump_modify time yes)
+    0.0125
     ITEM: TIMESTEP
     1000
     ITEM: NUMBER OF ATOMS
@@ -14,24 +20,33 @@ Each frame reads::
     3 1 0.7 0.8 0.0 0.05 0.0 0.0
     ...
 
-or, for a triclinic box, ``ITEM: BOX BOUNDS xy xz yz pp pp pp`` followed by
-``xlo_bound xhi_bound xy`` / ``ylo_bound yhi_bound xz`` / ``zlo_bound zhi_bound yz``.
-LAMMPS writes the *bounding box* of the tilted cell there, so the cell edges are recovered as
+A restricted triclinic box reads ``ITEM: BOX BOUNDS xy xz yz pp pp pp`` followed by
+``xlo_bound xhi_bound xy`` / ``ylo_bound yhi_bound xz`` / ``zlo_bound zhi_bound yz``: the
+*bounding box* of the tilted cell, from which the cell is recovered by LAMMPS's documented rule
+(:func:`voidfabric.boxes.from_lammps_bounds`). A general triclinic box (LAMMPS 2024+,
+``ITEM: BOX BOUNDS abc origin pp pp pp``) gives ``ax ay az ox`` / ``bx by bz oy`` /
+``cx cy cz oz``: the three edge vectors and the origin.
 
-    xlo = xlo_bound - min(0, xy, xz, xy + xz),   xhi = xhi_bound - max(0, xy, xz, xy + xz),
-    ylo = ylo_bound - min(0, yz),                yhi = yhi_bound - max(0, yz),
+The 3D cell (columns a, b, c) is cut to the analysed plane (``plane="xy"`` by default, or
+``"xz"``, ``"yz"``) with :func:`voidfabric.boxes.cell_from_3x3`, which checks that the
+out-of-plane part is trivial. Positions are taken relative to the cell origin (kept in
+``metadata["lammps_origin"]``). A ``z`` column that varies (a 3D packing) is an error unless
+``plane=`` is given.
 
-and the 2D cell (x-y plane) is ``H = [[xhi - xlo, xy], [0, yhi - ylo]]``. Positions are taken
-relative to the cell origin (xlo, ylo), which is kept in ``metadata["lammps_origin"]``.
+Columns: coordinates ``x y z`` (else ``xu yu zu``, ``xs ys zs`` or ``xsu ysu zsu``; scaled ones
+are fractional, x = origin + H s); ``radius`` or ``diameter`` (required); ``id`` (optional:
+``metadata["ids"]``, particles in file order unless ``sort_by_id=True``); ``vx vy`` (in-plane
+components) -> velocities, ``omegaz`` (the component normal to the plane) -> angular
+velocities. Other columns, numeric or not (``element``, type labels), are ignored. ``ITEM:
+TIME`` and ``ITEM: UNITS`` go to ``metadata["time"]`` and ``metadata["units"]``; no unit
+conversion is done (use ``units si`` in LAMMPS, or convert afterwards).
 
-Columns: coordinates from ``x y`` (else ``xu yu``, ``xs ys`` or ``xsu ysu``; scaled ones are
-fractional, x = H s); ``radius`` or ``diameter`` (required); ``id`` (optional: particles are
-sorted by id); ``vx vy`` -> velocities, ``omegaz`` -> angular velocities. Other columns are
-ignored. Optional ``ITEM: TIME`` and ``ITEM: UNITS`` sections are read into metadata; no
-unit conversion is done (use ``units si`` in LAMMPS, or convert afterwards).
+Coordinates written with fewer than 8 significant digits (LAMMPS's default ``%g`` format keeps
+6) give one warning per file: at 6 digits e_d carries errors of order 1e-4. Write the dump
+with ``dump_modify ID format float %.17g``.
 
 A dump with several frames: ``read_lammps(path, frame=k)`` (default 0, negative counts from
-the end) or ``iter_lammps(path)`` over all of them. A non-periodic x or y boundary is kept
+the end) or ``iter_lammps(path)`` over all of them. A non-periodic in-plane boundary is kept
 with a warning (the fabric analysis treats the cell as periodic).
 """
 
@@ -39,60 +54,41 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterator
+from itertools import islice
 from typing import Any
 
 import numpy as np
 
+from ..boxes import cell_from_3x3, check_constant, from_lammps_bounds, plane_axes
 from ..errors import DataError
 from ..snapshot import Snapshot
-from ._common import (
-    PathLike,
-    check_cell,
-    fast_table,
-    iter_lines,
-    located,
-    make_snapshot,
-    to_float,
-)
+from ._common import PathLike, cell_argument, check_file, located, make_snapshot, open_binary
 
-__all__ = ["read_lammps", "iter_lammps", "cell_from_bounds"]
+__all__ = ["DumpReader", "PrecisionWarning", "cell_from_bounds", "count_frames", "iter_lammps",
+           "read_lammps", "significant_digits"]
 
-_COORDS = (("x", "y", False), ("xu", "yu", False), ("xs", "ys", True), ("xsu", "ysu", True))
+#: coordinate column families, in order of preference; the flag says "scaled"
+_COORDS = (("x", "y", "z", False), ("xu", "yu", "zu", False), ("xs", "ys", "zs", True),
+           ("xsu", "ysu", "zsu", True))
+#: fewer significant digits than this in the coordinates gives a PrecisionWarning
+MIN_DIGITS = 8
 
 
-class _Lines:
-    """Line reader with one line of push-back; tracks line numbers."""
+class PrecisionWarning(UserWarning):
+    """Numbers in a file carry too few significant digits for exact descriptors."""
 
-    def __init__(self, path: PathLike) -> None:
-        self.path = path
-        self._it = iter_lines(path)
-        self._back: tuple[int, str] | None = None
-        self.last = 0
 
-    def next(self) -> tuple[int, str] | None:
-        if self._back is not None:
-            item, self._back = self._back, None
-        else:
-            item = next(self._it, None)
-        if item is not None:
-            self.last = item[0]
-        return item
+def significant_digits(token: str) -> int:
+    """Significant digits of a decimal number as written (``"0.012500"`` -> 5)."""
+    t = token.strip().lstrip("+-").lower()
+    mant = t.split("e", 1)[0].replace(".", "").lstrip("0")
+    return len(mant) if mant else 1
 
-    def push(self, item: tuple[int, str]) -> None:
-        self._back = item
 
-    def need(self, what: str) -> tuple[int, str]:
-        item = self.next()
-        if item is None:
-            raise located(self.path, self.last + 1, f"file ends where {what} was expected "
-                                                    "(truncated file?)")
-        return item
-
-    def next_nonblank(self) -> tuple[int, str] | None:
-        while True:
-            item = self.next()
-            if item is None or item[1].strip():
-                return item
+def precision_message(path: PathLike, digits: int, what: str = "coordinates") -> str:
+    return (f"{path}: {what} carry only {digits} significant digits; e_d and theta_d are then "
+            "accurate to about 1e-4 only. Write full precision (LAMMPS: dump_modify ID format "
+            "float %.17g; Yade/numpy: '%.17g')")
 
 
 def cell_from_bounds(bounds: np.ndarray, tilts: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -102,234 +98,438 @@ def cell_from_bounds(bounds: np.ndarray, tilts: tuple[float, float, float] = (0.
     ``bounds`` is the (3, 2) array of the BOX BOUNDS lines; ``tilts`` = (xy, xz, yz).
     """
     xy, xz, yz = tilts
-    xlo = bounds[0, 0] - min(0.0, xy, xz, xy + xz)
-    xhi = bounds[0, 1] - max(0.0, xy, xz, xy + xz)
-    ylo = bounds[1, 0] - min(0.0, yz)
-    yhi = bounds[1, 1] - max(0.0, yz)
-    return np.array([[xhi - xlo, xy], [0.0, yhi - ylo]]), np.array([xlo, ylo])
+    return from_lammps_bounds(bounds[0, 0], bounds[0, 1], bounds[1, 0], bounds[1, 1], xy,
+                              bounding_box=any(tilts), xz=xz, yz=yz, source="BOX BOUNDS")
 
 
-def _int(token: str, path: PathLike, line: int, what: str) -> int:
+def _int(token: bytes | str, path: PathLike, line: int, what: str) -> int:
     try:
         return int(token)
     except ValueError:
-        raise located(path, line, f"{what} {token!r} is not an integer") from None
+        tok = token.decode(errors="replace") if isinstance(token, bytes) else token
+        raise located(path, line, f"{what} {tok.strip()!r} is not an integer") from None
 
 
-def _frame(lines: _Lines, frame_index: int, cell: np.ndarray | None, parse: bool
-           ) -> Snapshot | None:
-    """Read one frame; return None at a clean end of file (or when ``parse`` is False)."""
-    path = lines.path
-    first = lines.next_nonblank()
-    if first is None:
-        raise EOFError
-    k, s = first
-    if s.strip() != "ITEM: TIMESTEP":
-        raise located(path, k, f"expected 'ITEM: TIMESTEP', found {s.strip()[:40]!r}")
-    k, s = lines.need("the timestep")
-    timestep = _int(s.strip(), path, k, "timestep")
-    meta: dict[str, Any] = {"format": "lammps", "timestep": timestep, "frame": frame_index}
-    n_atoms = None
-    bounds = None
-    tilts = (0.0, 0.0, 0.0)
-    triclinic = False
-    box_line: int | None = None
-    while True:
-        k, s = lines.need("an 'ITEM:' line")
-        head = s.strip()
-        if not head.startswith("ITEM:"):
-            raise located(path, k, f"expected an 'ITEM:' line, found {head[:40]!r}")
-        item = head[5:].strip()
-        if item == "TIME":
-            kk, v = lines.need("the time")
-            meta["time"] = to_float(v.strip(), path, kk, "time")
-        elif item == "UNITS":
-            kk, v = lines.need("the unit style")
-            meta["units"] = v.strip()
-        elif item == "NUMBER OF ATOMS":
-            kk, v = lines.need("the number of atoms")
-            n_atoms = _int(v.strip(), path, kk, "number of atoms")
-            if n_atoms <= 0:
-                raise located(path, kk, f"number of atoms is {n_atoms}; the packing is empty")
-        elif item.startswith("BOX BOUNDS"):
-            flags = item[len("BOX BOUNDS"):].split()
-            if "abc" in flags or "origin" in flags:
-                raise located(path, k, "general triclinic boxes (BOX BOUNDS abc origin) are not "
-                                       "supported; dump with the restricted triclinic box")
-            triclinic = "xy" in flags
-            box_line = k
-            ncol = 3 if triclinic else 2
-            bounds = np.empty((3, 2))
-            tilt = [0.0, 0.0, 0.0]
-            for d, axis in enumerate("xyz"):
-                kk, v = lines.need(f"the {axis} box bounds")
-                toks = v.split()
-                if len(toks) != ncol:
-                    want = "lo hi tilt" if triclinic else "lo hi"
-                    raise located(path, kk, f"{axis} box bounds line has {len(toks)} values, "
-                                            f"expected {ncol} ({want})")
-                vals = [to_float(t, path, kk, f"{axis} box bound") for t in toks]
-                bounds[d] = vals[:2]
-                if triclinic:
-                    tilt[d] = vals[2]
-            tilts = (tilt[0], tilt[1], tilt[2])
-            periodic = [f for f in flags if f not in ("xy", "xz", "yz")]
-            meta["boundary"] = " ".join(periodic)
-            if len(periodic) >= 2 and (periodic[0] != "pp" or periodic[1] != "pp"):
-                warnings.warn(f"{path}:{k}: x-y boundaries are '{periodic[0]} {periodic[1]}', "
-                              "not periodic; the cell is treated as periodic", stacklevel=4)
-        elif item.startswith("ATOMS"):
-            columns = item[len("ATOMS"):].split()
-            atoms_line = k
-            break
-        else:
-            raise located(path, k, f"unknown dump section 'ITEM: {item}'")
-    if n_atoms is None:
-        raise located(path, atoms_line, "no 'ITEM: NUMBER OF ATOMS' before 'ITEM: ATOMS'")
-    if bounds is None and cell is None:
-        raise located(path, atoms_line, "no 'ITEM: BOX BOUNDS' before 'ITEM: ATOMS'")
-    if not parse:
-        for j in range(n_atoms):
-            kk, v = lines.need(f"atom line {j + 1} of {n_atoms}")
-            if v.lstrip().startswith("ITEM:"):
-                raise located(path, kk, f"frame has {j} atom lines, 'ITEM: NUMBER OF ATOMS' "
-                                        f"says {n_atoms} (truncated frame?)")
-        return None
-    if len(set(columns)) != len(columns):
-        raise located(path, atoms_line, "duplicate column names in 'ITEM: ATOMS'")
-    col = {name: j for j, name in enumerate(columns)}
-    pair = next(((a, b, sc) for a, b, sc in _COORDS if a in col and b in col), None)
-    size = "radius" if "radius" in col else "diameter" if "diameter" in col else None
-    missing = []
-    if pair is None:
-        missing.append("x y (or xu yu, xs ys, xsu ysu)")
-    if size is None:
-        missing.append("radius or diameter")
-    if missing:
-        raise located(path, atoms_line, f"'ITEM: ATOMS {' '.join(columns)}' lacks "
-                                        f"{' and '.join(missing)}")
-    wanted = [pair[0], pair[1], size]
-    has_id = "id" in col
-    if has_id:
-        wanted.append("id")
-    vel = "vx" in col and "vy" in col
-    if vel:
-        wanted += ["vx", "vy"]
-    if "omegaz" in col:
-        wanted.append("omegaz")
-    idx = [col[w] for w in wanted]
-    nc = len(columns)
-    first_line = atoms_line + 1
-    raw: list[list[str]] = []
-    for j in range(n_atoms):
-        kk, v = lines.need(f"atom line {j + 1} of {n_atoms}")
-        if j == 0:
-            first_line = kk
-        toks = v.split()
-        if len(toks) != nc:
-            if v.lstrip().startswith("ITEM:"):
-                raise located(path, kk, f"frame has {j} atom lines, 'ITEM: NUMBER OF ATOMS' "
-                                        f"says {n_atoms} (truncated frame?)")
-            what = "missing" if len(toks) < nc else "extra"
-            raise located(path, kk, f"{len(toks)} values, expected {nc} ({' '.join(columns)}); "
-                                    f"{what} column(s)")
-        raw.append(toks)
-    data = fast_table(raw, idx)
-    if data is None:  # find and report the first bad value
-        data = np.empty((n_atoms, len(wanted)))
-        for j, toks in enumerate(raw):
-            for c, (w, i) in enumerate(zip(wanted, idx, strict=True)):
-                data[j, c] = to_float(toks[i], path, first_line + j, f"column {w!r}")
-    line_of = first_line + np.arange(n_atoms)
-    if has_id:
-        ids = data[:, wanted.index("id")]
-        if not np.all(ids == np.round(ids)):
-            j = int(np.argmax(ids != np.round(ids)))
-            raise located(path, int(line_of[j]), f"atom id {ids[j]!r} is not an integer")
-        order = np.argsort(ids, kind="stable")
-        sids = ids[order]
-        dup = np.flatnonzero(sids[1:] == sids[:-1])
-        if dup.size:
-            j = int(order[dup[0] + 1])
-            raise located(path, int(line_of[j]), f"atom id {int(ids[j])} appears twice")
-        data = data[order]
-        line_of = line_of[order]
-        meta["ids"] = sids.astype(np.int64).tolist()
-    sizes = data[:, 2]
-    radii = sizes if size == "radius" else 0.5 * sizes
-    if np.any(radii <= 0):
-        j = int(np.argmax(radii <= 0))
-        raise located(path, int(line_of[j]), f"{size} {sizes[j]:g} must be > 0")
-    if bounds is not None:
-        h, origin = cell_from_bounds(bounds, tilts)
-        meta["lammps_origin"] = origin.tolist()
-        meta["lammps_tilts"] = list(tilts)
-    if cell is not None:
-        h = cell
-    else:
-        h = check_cell(h, path, box_line, origin="box")
-    xy = data[:, :2]
-    if pair[2]:
-        positions = xy @ h.T
-    else:
-        positions = xy - (np.asarray(meta["lammps_origin"]) if bounds is not None else 0.0)
-    fields: dict[str, Any] = {}
-    if vel:
-        fields["velocities"] = data[:, [wanted.index("vx"), wanted.index("vy")]]
-    if "omegaz" in col:
-        fields["angular_velocities"] = data[:, wanted.index("omegaz")]
-    return make_snapshot(path, h, positions, radii, metadata=meta, **fields)
+def _float(token: bytes | str, path: PathLike, line: int, what: str) -> float:
+    try:
+        v = float(token)
+    except ValueError:
+        tok = token.decode(errors="replace") if isinstance(token, bytes) else token
+        raise located(path, line, f"{what} {tok.strip()!r} is not a number") from None
+    if not np.isfinite(v):
+        raise located(path, line, f"{what} is {v!r}; values must be finite")
+    return v
 
 
-def iter_lammps(path: PathLike, cell: Any = None) -> Iterator[Snapshot]:
-    """Yield every frame of a LAMMPS dump as a Snapshot, in file order.
+class DumpReader:
+    """Streaming reader of a LAMMPS dump: one frame at a time, in file order.
 
-    ``cell`` (2x2 or h11 h12 h21 h22, m), when given, replaces every frame's box.
+    ``cell`` (any layout of :func:`voidfabric.boxes.as_cell`) replaces every frame's box;
+    ``plane`` picks the analysed plane of 3D coordinates; ``sort_by_id`` orders the particles
+    of each frame by id. ``offset``/``line``/``frame`` start the reader inside the file (at a
+    frame boundary found by :meth:`scan`; uncompressed files only).
     """
-    h = None if cell is None else check_cell(cell, path, None, origin="the cell argument")
-    lines = _Lines(path)
-    k = 0
-    while True:
+
+    def __init__(self, path: PathLike, *, cell: Any = None, plane: str | None = None,
+                 sort_by_id: bool = False, offset: int = 0, line: int = 0, frame: int = 0,
+                 units: str | None = None, warn_precision: bool = True) -> None:
+        check_file(path)
+        self.path = path
+        self.plane = plane
+        self.axes = plane_axes(plane, str(path))
+        self.cell = cell_argument(cell, plane=plane, path=path)
+        self.sort_by_id = bool(sort_by_id)
+        self.fh = open_binary(path)
+        if offset:
+            self.fh.seek(offset)
+        self.line = line
+        self.frame = frame
+        self.units = units
+        self._warn = warn_precision
+        self._columns_key: tuple | None = None
+        self._layout: dict[str, Any] = {}
+
+    def close(self) -> None:
+        self.fh.close()
+
+    def __enter__(self) -> DumpReader:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def tell(self) -> int:
+        """Byte offset of the next unread line (uncompressed files)."""
+        return self.fh.tell()
+
+    # -- lines -------------------------------------------------------------------------
+    def _broken(self, exc: Exception) -> DataError:
+        return located(self.path, self.line + 1, f"cannot be read or decompressed ({exc})")
+
+    def _lines(self, n: int) -> list[bytes]:
         try:
-            snap = _frame(lines, k, h, parse=True)
-        except EOFError:
-            if k == 0:
-                raise located(path, 1, "empty file (expected 'ITEM: TIMESTEP')") from None
-            return
+            return list(islice(self.fh, n))
+        except (OSError, EOFError, ValueError) as exc:  # zlib/lzma errors are OSError
+            raise self._broken(exc) from None
+
+    def _next(self) -> bytes | None:
+        try:
+            b = self.fh.readline()
+        except (OSError, EOFError, ValueError) as exc:
+            raise self._broken(exc) from None
+        if not b:
+            return None
+        self.line += 1
+        return b
+
+    def _need(self, what: str) -> bytes:
+        b = self._next()
+        if b is None:
+            raise located(self.path, self.line + 1, f"file ends where {what} was expected "
+                                                    "(truncated file?)")
+        return b
+
+    def _first(self) -> bytes | None:
+        while True:
+            b = self._next()
+            if b is None or b.strip():
+                return b
+
+    # -- frames ------------------------------------------------------------------------
+    def _header(self) -> dict[str, Any] | None:
+        """Read a frame header up to and including 'ITEM: ATOMS'; None at a clean end."""
+        path = self.path
+        b = self._first()
+        if b is None:
+            return None
+        head = b.strip().decode("utf-8", errors="replace")
+        if head not in ("ITEM: TIMESTEP", "ITEM: UNITS", "ITEM: TIME"):
+            raise located(path, self.line, f"expected 'ITEM: TIMESTEP', found {head[:40]!r}")
+        h: dict[str, Any] = {"start_line": self.line}
+        while True:
+            item = head[5:].strip() if head.startswith("ITEM:") else None
+            k = self.line
+            if item is None:
+                raise located(path, k, f"expected an 'ITEM:' line, found {head[:40]!r}")
+            if item == "UNITS":
+                self.units = self._need("the unit style").strip().decode(errors="replace")
+            elif item == "TIME":
+                h["time"] = _float(self._need("the time"), path, self.line, "time")
+            elif item == "TIMESTEP":
+                h["timestep"] = _int(self._need("the timestep"), path, self.line, "timestep")
+            elif item == "NUMBER OF ATOMS":
+                n = _int(self._need("the number of atoms"), path, self.line, "number of atoms")
+                if n <= 0:
+                    raise located(path, self.line, f"number of atoms is {n}; the packing is "
+                                                   "empty")
+                h["n"] = n
+            elif item.startswith("BOX BOUNDS"):
+                self._box(item[len("BOX BOUNDS"):].split(), h)
+            elif item.startswith("ATOMS"):
+                h["columns"] = item[len("ATOMS"):].split()
+                h["atoms_line"] = k
+                break
+            else:
+                raise located(path, k, f"unknown dump section 'ITEM: {item}'")
+            head = self._need("an 'ITEM:' line").strip().decode("utf-8", errors="replace")
+        if "timestep" not in h:
+            raise located(path, h["atoms_line"], "no 'ITEM: TIMESTEP' before 'ITEM: ATOMS'")
+        if "n" not in h:
+            raise located(path, h["atoms_line"], "no 'ITEM: NUMBER OF ATOMS' before "
+                                                 "'ITEM: ATOMS'")
+        if "h3" not in h and self.cell is None:
+            raise located(path, h["atoms_line"], "no 'ITEM: BOX BOUNDS' before 'ITEM: ATOMS'")
+        return h
+
+    def _box(self, flags: list[str], h: dict[str, Any]) -> None:
+        path = self.path
+        k = self.line
+        general = "abc" in flags
+        triclinic = "xy" in flags
+        ncol = 4 if general else 3 if triclinic else 2
+        rows = []
+        for axis in ("a", "b", "c") if general else "xyz":
+            v = self._need(f"the {axis} box bounds").split()
+            if len(v) != ncol:
+                want = ("vx vy vz origin" if general else "lo hi tilt" if triclinic
+                        else "lo hi")
+                raise located(path, self.line, f"{axis} box bounds line has {len(v)} values, "
+                                               f"expected {ncol} ({want})")
+            rows.append([_float(t, path, self.line, f"{axis} box bound") for t in v])
+        r = np.array(rows)
+        if general:
+            h3 = r[:, :3].T.copy()  # rows are the edge vectors a, b, c
+            origin = r[:, 3].copy()
+            tilts = None
+        else:
+            xy, xz, yz = (r[0, 2], r[1, 2], r[2, 2]) if triclinic else (0.0, 0.0, 0.0)
+            h2, o2 = from_lammps_bounds(r[0, 0], r[0, 1], r[1, 0], r[1, 1], xy,
+                                        bounding_box=triclinic, xz=xz, yz=yz,
+                                        source=f"{path}:{k}: box")
+            lz = r[2, 1] - r[2, 0]
+            h3 = np.array([[h2[0, 0], xy, xz], [0.0, h2[1, 1], yz], [0.0, 0.0, lz]])
+            origin = np.array([o2[0], o2[1], r[2, 0]])
+            tilts = [float(xy), float(xz), float(yz)]
+        h["h3"], h["origin3"], h["tilts"], h["box_line"] = h3, origin, tilts, k
+        periodic = [f for f in flags if f not in ("xy", "xz", "yz", "abc", "origin")]
+        h["boundary"] = " ".join(periodic)
+        a, b, _ = self.axes
+        if len(periodic) == 3 and (periodic[a] != "pp" or periodic[b] != "pp"):
+            warnings.warn(f"{path}:{k}: in-plane boundaries are '{periodic[a]} {periodic[b]}', "
+                          "not periodic; the cell is treated as periodic", stacklevel=5)
+
+    def _layout_for(self, columns: list[str], line: int) -> dict[str, Any]:
+        key = tuple(columns)
+        if key == self._columns_key:
+            return self._layout
+        path = self.path
+        if len(set(columns)) != len(columns):
+            raise located(path, line, "duplicate column names in 'ITEM: ATOMS'")
+        col = {name: j for j, name in enumerate(columns)}
+        a, b, c = self.axes
+        fam = None
+        for names in _COORDS:
+            if names[a] in col and names[b] in col:
+                fam = names
+                break
+        size = "radius" if "radius" in col else "diameter" if "diameter" in col else None
+        missing = []
+        if fam is None:
+            pa, pb = "xyz"[a], "xyz"[b]
+            missing.append(f"{pa} {pb} (or {pa}u {pb}u, {pa}s {pb}s, {pa}su {pb}su)")
+        if size is None:
+            missing.append("radius or diameter")
+        if missing:
+            raise located(path, line, f"'ITEM: ATOMS {' '.join(columns)}' lacks "
+                                      f"{' and '.join(missing)}")
+        lay: dict[str, Any] = {"ncol": len(columns), "scaled": fam[3], "size": size,
+                               "col": col, "columns": columns}
+        lay["coord"] = [col.get(fam[d]) for d in range(3)]
+        lay["radius"] = col[size]
+        lay["id"] = col.get("id")
+        va, vb = "v" + "xyz"[a], "v" + "xyz"[b]
+        lay["vel"] = (col[va], col[vb]) if va in col and vb in col else None
+        om = "omega" + "xyz"[c]
+        lay["omega"] = col.get(om)
+        lay["omega_sign"] = -1.0 if self.axes == (0, 2, 1) else 1.0  # x-z plane: normal -y
+        self._columns_key, self._layout = key, lay
+        return lay
+
+    def skip(self) -> dict[str, Any] | None:
+        """Skip one frame without parsing its atoms; return its header (None at the end)."""
+        h = self._header()
+        if h is None:
+            return None
+        n = h["n"]
+        for j in range(n):
+            b = self._need(f"atom line {j + 1} of {n}")
+            if b.startswith(b"ITEM:"):
+                raise located(self.path, self.line, f"frame has {j} atom lines, 'ITEM: NUMBER "
+                                                    f"OF ATOMS' says {n} (truncated frame?)")
+        self.frame += 1
+        return h
+
+    def read(self) -> Snapshot | None:
+        """Parse the next frame as a Snapshot (None at a clean end of file)."""
+        h = self._header()
+        if h is None:
+            return None
+        n = h["n"]
+        lay = self._layout_for(h["columns"], h["atoms_line"])
+        first_line = self.line + 1
+        lines = self._lines(n)
+        self.line += len(lines)
+        nc = lay["ncol"]
+        block = b"".join(lines)
+        data = None
+        if len(lines) == n:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    flat = np.fromstring(block, dtype=float, sep=" ")
+            except ValueError:  # a non-numeric token: the slow path reads or reports it
+                flat = np.zeros(0)
+            if flat.size == n * nc and np.all(np.isfinite(flat)):
+                data = flat.reshape(n, nc)
+        if data is None:
+            data = self._slow_table(lines, lay, n, first_line)
+        if self._warn:
+            self._warn = False
+            self._check_precision(lines[: min(n, 100)], lay, first_line)
+        snap = self._snapshot(h, lay, data, first_line)
+        self.frame += 1
+        return snap
+
+    def _slow_table(self, lines: list[bytes], lay: dict, n: int, first_line: int) -> np.ndarray:
+        """Token by token: report the first malformed line, or read non-numeric columns."""
+        path = self.path
+        nc = lay["ncol"]
+        want = [lay["radius"], *[c for c in lay["coord"] if c is not None]]
+        for extra in (lay["id"], lay["omega"], *(lay["vel"] or ())):
+            if extra is not None:
+                want.append(extra)
+        out = np.full((n, nc), np.nan)
+        for j in range(n):
+            if j >= len(lines):
+                raise located(path, first_line + j, f"file ends in atom line {j + 1} of {n} "
+                                                    "(truncated file?)")
+            raw = lines[j]
+            toks = raw.split()
+            k = first_line + j
+            if raw.startswith(b"ITEM:"):
+                raise located(path, k, f"frame has {j} atom lines, 'ITEM: NUMBER OF ATOMS' "
+                                       f"says {n} (truncated frame?)")
+            if len(toks) != nc:
+                what = "missing" if len(toks) < nc else "extra"
+                raise located(path, k, f"{len(toks)} values, expected {nc} "
+                                       f"({' '.join(lay['columns'])}); {what} column(s)")
+            for c in want:
+                out[j, c] = _float(toks[c], path, k, f"column {lay['columns'][c]!r}")
+        return out
+
+    def _check_precision(self, lines: list[bytes], lay: dict, first_line: int) -> None:
+        cols = [c for c in lay["coord"] if c is not None] + [lay["radius"]]
+        best = 0
+        for raw in lines:
+            toks = raw.split()
+            if len(toks) < lay["ncol"]:
+                continue
+            for c in cols:
+                best = max(best, significant_digits(toks[c].decode(errors="replace")))
+        if 0 < best < MIN_DIGITS:
+            warnings.warn(precision_message(self.path, best), PrecisionWarning, stacklevel=4)
+
+    def _snapshot(self, h: dict, lay: dict, data: np.ndarray, first_line: int) -> Snapshot:
+        path = self.path
+        n = data.shape[0]
+        a, b, c = self.axes
+        meta: dict[str, Any] = {"format": "lammps", "timestep": h["timestep"],
+                                "frame": self.frame}
+        if "time" in h:
+            meta["time"] = h["time"]
+        if self.units is not None:
+            meta["units"] = self.units
+        line_of = first_line + np.arange(n)
+        if lay["id"] is not None:
+            ids = data[:, lay["id"]]
+            if not np.all(ids == np.round(ids)):
+                j = int(np.argmax(ids != np.round(ids)))
+                raise located(path, int(line_of[j]), f"atom id {ids[j]!r} is not an integer")
+            order = np.argsort(ids, kind="stable")
+            sids = ids[order]
+            dup = np.flatnonzero(sids[1:] == sids[:-1])
+            if dup.size:
+                j = int(order[dup[0] + 1])
+                raise located(path, int(line_of[j]), f"atom id {int(ids[j])} appears twice")
+            if self.sort_by_id:
+                data = data[order]
+                line_of = line_of[order]
+                ids = sids
+            meta["ids"] = ids.astype(np.int64).tolist()
+        sizes = data[:, lay["radius"]]
+        radii = sizes if lay["size"] == "radius" else 0.5 * sizes
+        if not np.all(radii > 0):
+            j = int(np.argmax(~(radii > 0)))
+            raise located(path, int(line_of[j]), f"{lay['size']} {sizes[j]:g} must be > 0")
+        if "h3" in h:
+            h3, origin = h["h3"], h["origin3"]
+            hh = cell_from_3x3(h3, self.plane, f"{path}:{h['box_line']}: box")
+            meta["lammps_origin"] = [float(origin[a]), float(origin[b])]
+            if h["tilts"] is not None:
+                meta["lammps_tilts"] = h["tilts"]
+            meta["boundary"] = h["boundary"]
+        else:
+            h3, origin, hh = None, np.zeros(3), None
+        cell = self.cell if self.cell is not None else hh
+        ca, cb, cc = (lay["coord"][d] for d in (a, b, c))
+        if lay["scaled"]:
+            if h3 is None:
+                raise located(path, h["atoms_line"], "scaled coordinates need the dump's box "
+                                                     "(a cell argument cannot replace it)")
+            s = np.zeros((n, 3))
+            for d, cidx in enumerate(lay["coord"]):
+                if cidx is not None:
+                    s[:, d] = data[:, cidx]
+            x3 = s @ h3.T
+            positions = x3[:, [a, b]]
+            third = x3[:, c] if cc is not None else None
+        else:
+            positions = np.column_stack([data[:, ca] - origin[a], data[:, cb] - origin[b]])
+            third = data[:, cc] if cc is not None else None
+        if third is not None and self.plane is None:
+            check_constant(third, positions, f"{path}:{first_line}", "xyz"[c])
+        fields: dict[str, Any] = {}
+        if lay["vel"] is not None:
+            fields["velocities"] = data[:, list(lay["vel"])]
+        if lay["omega"] is not None:
+            fields["angular_velocities"] = lay["omega_sign"] * data[:, lay["omega"]]
+        return make_snapshot(path, cell, positions, radii, metadata=meta, **fields)
+
+    def __iter__(self) -> Iterator[Snapshot]:
+        while True:
+            snap = self.read()
+            if snap is None:
+                return
+            yield snap
+
+    def scan(self) -> list[dict[str, Any]]:
+        """Index the remaining frames without parsing atoms: one dict per frame with
+        ``offset`` (bytes), ``line``, ``frame``, ``timestep``, ``time`` (or None), ``units``."""
+        out = []
+        while True:
+            off, line, units, frame = self.tell(), self.line, self.units, self.frame
+            h = self.skip()
+            if h is None:
+                return out
+            out.append({"offset": off, "line": line, "frame": frame, "units": units,
+                        "timestep": h["timestep"], "time": h.get("time"), "n": h["n"]})
+
+
+def iter_lammps(path: PathLike, cell: Any = None, *, plane: str | None = None,
+                sort_by_id: bool = False) -> Iterator[Snapshot]:
+    """Yield every frame of a LAMMPS dump as a Snapshot, in file order (see the module
+    docstring for ``cell``, ``plane`` and ``sort_by_id``)."""
+    with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id) as rd:
+        snap = rd.read()
+        if snap is None:
+            raise located(path, 1, "empty file (expected 'ITEM: TIMESTEP')")
         yield snap
-        k += 1
+        yield from rd
 
 
-def read_lammps(path: PathLike, frame: int = 0, cell: Any = None, **opts: Any) -> Snapshot:
+def count_frames(path: PathLike) -> int:
+    """Number of frames of a dump (atoms are skipped, not parsed)."""
+    with DumpReader(path) as rd:
+        k = 0
+        while rd.skip() is not None:
+            k += 1
+    return k
+
+
+def read_lammps(path: PathLike, frame: int = 0, cell: Any = None, *, plane: str | None = None,
+                sort_by_id: bool = False, **opts: Any) -> Snapshot:
     """Read frame ``frame`` (0 = first, -1 = last) of a LAMMPS dump as a Snapshot."""
     if opts:
         raise located(path, None, f"unknown option(s) for the lammps format: {sorted(opts)}")
     if isinstance(frame, bool) or not isinstance(frame, int | np.integer):
         raise DataError(f"{path}: frame must be an integer, got {frame!r}")
     frame = int(frame)
-    h = None if cell is None else check_cell(cell, path, None, origin="the cell argument")
     if frame < 0:
-        count = 0
-        lines = _Lines(path)
-        while True:
-            try:
-                _frame(lines, count, h, parse=False)
-            except EOFError:
-                break
-            count += 1
+        count = count_frames(path)
         if count == 0:
             raise located(path, 1, "empty file (expected 'ITEM: TIMESTEP')")
         if frame < -count:
             raise DataError(f"{path}: frame {frame} requested, the dump has {count} frame(s)")
         frame += count
-    lines = _Lines(path)
-    for k in range(frame + 1):
-        try:
-            snap = _frame(lines, k, h, parse=(k == frame))
-        except EOFError:
-            if k == 0:
-                raise located(path, 1, "empty file (expected 'ITEM: TIMESTEP')") from None
-            raise DataError(f"{path}: frame {frame} requested, the dump has {k} frame(s)"
-                            ) from None
-    assert snap is not None
+    with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id) as rd:
+        for k in range(frame):
+            if rd.skip() is None:
+                if k == 0:
+                    raise located(path, 1, "empty file (expected 'ITEM: TIMESTEP')")
+                raise DataError(f"{path}: frame {frame} requested, the dump has {k} frame(s)")
+        snap = rd.read()
+    if snap is None:
+        if frame == 0:
+            raise located(path, 1, "empty file (expected 'ITEM: TIMESTEP')")
+        raise DataError(f"{path}: frame {frame} requested, the dump has {frame} frame(s)")
     return snap

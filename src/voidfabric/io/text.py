@@ -36,6 +36,7 @@ import numpy as np
 from ..snapshot import Snapshot
 from ._common import (
     PathLike,
+    cell_argument,
     check_cell,
     fast_table,
     located,
@@ -143,7 +144,7 @@ def read_text(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
         rows.append((k, toks))
 
     if cell is not None:
-        h = check_cell(cell, path, None, origin="the cell argument")
+        h = cell_argument(cell, path=path)
     elif header_cell is not None:
         h = header_cell
     else:

@@ -32,7 +32,8 @@ _WORD = re.compile(r"\b[A-Za-z_][A-Za-z_0-9]*\b")
 _NAMES = ("x", "y", "z", "r")
 
 
-def read_yade(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
+def read_yade(path: PathLike, cell: Any = None, *, plane: str | None = None,
+              sort_by_id: bool = False, **opts: Any) -> Snapshot:
     """Read a Yade ``x y z r`` text export; ``cell`` (2x2 or h11 h12 h21 h22, m) as above."""
     if opts:
         raise located(path, None, f"unknown option(s) for the yade format: {sorted(opts)}")

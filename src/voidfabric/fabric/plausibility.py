@@ -1,0 +1,153 @@
+"""Physical plausibility of a packing handed to :func:`voidfabric.fabric.describe`.
+
+A tessellation is defined for any set of weighted points, so nonsense input (radii given as
+diameters, two copies of one particle, disks larger than the cell) would otherwise give
+numbers. These checks refuse such input with one line (a :class:`voidfabric.errors.DataError`):
+
+* **radii larger than the cell**: a disk whose radius reaches half the smallest width of the
+  (reduced) cell overlaps its own periodic image; disks whose total area exceeds the cell area
+  give a negative void ratio;
+* **coincident centres**: two particles at the same place (closer than ``COINCIDENT_RTOL``
+  times the smaller radius);
+* **overlaps**: two disks overlapping by more than ``MAX_OVERLAP_FRACTION`` (20 %) of the
+  smaller radius, delta = R_i + R_j - |x_j - x_i| > 0.2 min(R_i, R_j). The message names the
+  pair and, where halving every radius would leave no such overlap, asks "radii given as
+  diameters?". DEM contact overlaps are orders of magnitude smaller (a Hertzian contact at
+  100 kPa between glass-stiff grains overlaps by about 1e-4 of the radius).
+
+Overlapping pairs are found among the power-cell neighbours of the tessellation (two disks
+that overlap share a cell edge unless a third disk covers their lens), and, where the
+tessellation fails, by a direct search over the periodic images.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import DataError
+from .lattice import cell_widths, reduce_basis
+
+__all__ = ["MAX_OVERLAP_FRACTION", "COINCIDENT_RTOL", "check_before", "check_overlaps",
+           "overlap_pairs"]
+
+#: largest accepted overlap delta = R_i + R_j - d, as a fraction of min(R_i, R_j)
+MAX_OVERLAP_FRACTION = 0.2
+#: centres closer than this fraction of the smaller radius are coincident
+COINCIDENT_RTOL = 1e-9
+
+
+def _name(ids: np.ndarray | None, i: int) -> str:
+    return f"particle {i}" + (f" (id {int(ids[i])})" if ids is not None else "")
+
+
+def check_before(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray, source: str,
+                 ids: np.ndarray | None = None) -> None:
+    """Checks needing no neighbours: radii against the cell, exactly coincident centres."""
+    hr, _ = reduce_basis(cell)
+    wmin = min(cell_widths(hr))
+    i = int(np.argmax(radii))
+    if radii[i] >= 0.5 * wmin:
+        raise DataError(f"{source}: {_name(ids, i)} has radius {radii[i]:.6g}, at least half the "
+                        f"cell's smallest width {wmin:.6g}: it overlaps its own periodic image "
+                        "(radii larger than the cell; wrong units or diameters?)")
+    area = abs(float(np.linalg.det(cell)))
+    solid = float(np.pi * np.sum(radii**2))
+    if solid > area:
+        hint = " (radii given as diameters?)" if solid / 4.0 < area else ""
+        raise DataError(f"{source}: the disks cover {solid:.6g}, more than the cell area "
+                        f"{area:.6g} (void ratio {(area - solid) / solid:.4g} < 0){hint}")
+    if positions.shape[0] > 1:
+        order = np.lexsort((positions[:, 1], positions[:, 0]))
+        xs = positions[order]
+        same = np.flatnonzero(np.all(xs[1:] == xs[:-1], axis=1))
+        if same.size:
+            a, b = sorted((int(order[same[0]]), int(order[same[0] + 1])))
+            raise DataError(f"{source}: {_name(ids, a)} and {_name(ids, b)} have the same centre "
+                            f"{positions[a].tolist()} (a duplicated particle?)")
+
+
+def overlap_pairs(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every overlapping pair (i < j, through any periodic image): (i, j, overlap delta).
+
+    A direct search (scipy cKDTree over the 3x3 images of the reduced cell); used where the
+    tessellation cannot be built, and by the tests as the independent route.
+    """
+    from scipy.spatial import cKDTree
+
+    hr, _ = reduce_basis(cell)
+    s = np.linalg.solve(hr, positions.T).T
+    s -= np.floor(s)
+    base = s @ hr.T
+    n = base.shape[0]
+    shifts = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], dtype=float)
+    pts = (base[None, :, :] + (shifts @ hr.T)[:, None, :]).reshape(-1, 2)
+    owner = np.tile(np.arange(n), len(shifts))
+    tree = cKDTree(pts)
+    centre = cKDTree(base)
+    rmax = float(radii.max())
+    found = centre.query_ball_tree(tree, 2.0 * rmax)
+    ii, jj, dd = [], [], []
+    for i, lst in enumerate(found):
+        if not lst:
+            continue
+        lst = np.asarray(lst)
+        j = owner[lst]
+        d = np.hypot(*(pts[lst] - base[i]).T)
+        delta = radii[i] + radii[j] - d
+        keep = (delta > 0) & (j > i)
+        ii.append(np.full(int(keep.sum()), i))
+        jj.append(j[keep])
+        dd.append(delta[keep])
+    if not ii:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    return np.concatenate(ii), np.concatenate(jj), np.concatenate(dd)
+
+
+def _refuse(i: int, j: int, d: float, delta: float, radii: np.ndarray, source: str,
+            ids: np.ndarray | None, halved_ok: bool) -> DataError:
+    rmin = min(radii[i], radii[j])
+    what = ("have coincident centres" if d <= COINCIDENT_RTOL * rmin else
+            f"overlap by {delta:.4g} = {delta / rmin:.1%} of the smaller radius (more than "
+            f"{MAX_OVERLAP_FRACTION:.0%})")
+    hint = "; radii given as diameters?" if halved_ok and d > COINCIDENT_RTOL * rmin else ""
+    return DataError(f"{source}: {_name(ids, i)} and {_name(ids, j)} {what}: R = "
+                     f"{radii[i]:.6g}, {radii[j]:.6g}, centre distance {d:.6g}{hint}")
+
+
+def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, source: str,
+           ids: np.ndarray | None) -> None:
+    rmin = np.minimum(radii[i], radii[j])
+    delta = radii[i] + radii[j] - d
+    bad = (delta > MAX_OVERLAP_FRACTION * rmin) | (d <= COINCIDENT_RTOL * rmin)
+    if not np.any(bad):
+        return
+    # radii given as diameters: halving them leaves no implausible overlap
+    delta_half = 0.5 * (radii[i] + radii[j]) - d
+    halved_ok = bool(np.all(delta_half <= MAX_OVERLAP_FRACTION * 0.5 * rmin))
+    k = int(np.argmax(np.where(bad, delta / rmin, -np.inf)))
+    if np.any(d[bad] <= COINCIDENT_RTOL * rmin[bad]):
+        k = int(np.flatnonzero(bad & (d <= COINCIDENT_RTOL * rmin))[0])
+    a, b = sorted((int(i[k]), int(j[k])))
+    raise _refuse(a, b, float(d[k]), float(delta[k]), radii, source, ids, halved_ok)
+
+
+def check_overlaps(t, source: str, ids: np.ndarray | None = None) -> None:
+    """Refuse implausible overlaps and coincident centres among the tessellation's neighbours."""
+    owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
+    j = np.asarray(t.neighbors)
+    keep = owner < j
+    i, j = owner[keep], j[keep]
+    if i.size == 0:
+        return
+    branch = t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]
+    d = np.hypot(branch[:, 0], branch[:, 1])
+    _judge(i, j, d, t.radii, source, ids)
+
+
+def diagnose(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray, source: str,
+             ids: np.ndarray | None = None) -> None:
+    """Search every overlapping pair directly; raise the plausibility error if one is found."""
+    i, j, delta = overlap_pairs(positions, radii, cell)
+    if i.size:
+        _judge(i, j, radii[i] + radii[j] - delta, radii, source, ids)

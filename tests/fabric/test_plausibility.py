@@ -1,0 +1,105 @@
+"""describe refuses implausible packings with one line naming the pair (issue 9.6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from voidfabric.errors import DataError
+from voidfabric.fabric import describe
+from voidfabric.fabric.plausibility import MAX_OVERLAP_FRACTION, overlap_pairs
+
+
+def hex_packing(n_side=6, gap=1.02, seed=5):
+    """Equal disks of radius R on a triangular lattice, spacing gap * 2R (no overlap)."""
+    r = 0.3e-3
+    a = gap * 2 * r
+    rows = 2 * n_side
+    pos = np.array([((i + 0.5 * (j % 2)) * a, j * a * np.sqrt(3) / 2)
+                    for j in range(rows) for i in range(n_side)])
+    cell = np.array([[n_side * a, 0.0], [0.0, rows * a * np.sqrt(3) / 2]])
+    rng = np.random.default_rng(seed)
+    pos = pos + rng.normal(0, 1e-3 * r, pos.shape)
+    return pos, np.full(len(pos), r), cell
+
+
+def test_plausible_packing_passes():
+    pos, r, cell = hex_packing()
+    assert describe(pos, r, cell).n == len(r)
+
+
+def test_diameters_given_as_radii_dense():
+    # a dense packing with doubled radii covers more than the cell
+    pos, r, cell = hex_packing(gap=1.02)
+    with pytest.raises(DataError, match=r"more than the cell area .*radii given as "
+                                        r"diameters\?") as exc:
+        describe(pos, 2 * r, cell)
+    assert "\n" not in str(exc.value)
+
+
+def test_diameters_given_as_radii_pairs_named():
+    # a sparse gas of touching dimers: doubled radii overlap by one radius within each dimer
+    rng = np.random.default_rng(1)
+    r = 0.1e-3
+    centres = (np.array([(i, j) for i in range(4) for j in range(4)]) + 0.5) * 1e-3
+    ang = rng.uniform(0, np.pi, len(centres))
+    off = np.column_stack([np.cos(ang), np.sin(ang)]) * r * 1.001
+    pos = np.vstack([centres - off, centres + off])
+    cell = np.eye(2) * 4e-3
+    radii = np.full(len(pos), 2 * r)
+    with pytest.raises(DataError, match=r"particle (\d+) and particle \d+ overlap by .* of the "
+                                        r"smaller radius.*radii given as diameters\?"):
+        describe(pos, radii, cell)
+
+
+def test_moderate_overlap_without_the_hint():
+    # 30 % overlaps everywhere: halving the radii would leave none, but here only a few
+    # pairs overlap strongly
+    pos, r, cell = hex_packing(gap=1.3)
+    pos = pos.copy()
+    pos[1] = pos[0] + [2 * r[0] * 0.7, 0.0]  # overlap 0.6 R
+    with pytest.raises(DataError, match=r"particle 0 and particle 1 overlap by .* 60\.0% "):
+        describe(pos, r, cell)
+
+
+def test_small_overlaps_are_accepted():
+    pos, r, cell = hex_packing(gap=1.0)
+    r2 = r * (1 + 0.2 * MAX_OVERLAP_FRACTION)  # overlaps of ~0.08 R
+    assert describe(pos, r2, cell).n == len(r)
+
+
+def test_coincident_centres():
+    pos, r, cell = hex_packing()
+    pos = np.vstack([pos, pos[3]])
+    r = np.append(r, r[3])
+    with pytest.raises(DataError, match=r"particle 3 and particle 72 have the same centre"):
+        describe(pos, r, cell)
+
+
+def test_radius_larger_than_the_cell():
+    cell = np.eye(2) * 1e-3
+    with pytest.raises(DataError, match="overlaps its own periodic image"):
+        describe([[0.5e-3, 0.5e-3]], [0.6e-3], cell)
+    with pytest.raises(DataError, match="more than the cell area.*void ratio"):
+        describe([[0.2e-3, 0.2e-3], [0.7e-3, 0.7e-3]], [0.45e-3, 0.45e-3], cell)
+
+
+def test_direct_search_finds_the_same_pairs_as_brute_force():
+    rng = np.random.default_rng(2)
+    cell = np.array([[2e-3, 0.7e-3], [0.0, 1.8e-3]])
+    s = rng.uniform(size=(40, 2))
+    pos = s @ cell.T
+    r = rng.uniform(0.1e-3, 0.2e-3, 40)
+    i, j, delta = overlap_pairs(pos, r, cell)
+    got = {(int(a), int(b)): float(d) for a, b, d in zip(i, j, delta, strict=True)}
+    want = {}
+    for a in range(40):
+        for b in range(a + 1, 40):
+            for n1 in range(-2, 3):
+                for n2 in range(-2, 3):
+                    d = np.linalg.norm(pos[b] + cell @ [n1, n2] - pos[a])
+                    if r[a] + r[b] - d > 0:
+                        want[(a, b)] = max(want.get((a, b), -1), r[a] + r[b] - d)
+    assert got.keys() == want.keys()
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v, rel=1e-12)
