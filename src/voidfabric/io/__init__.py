@@ -1,7 +1,7 @@
 """Snapshot files: the project's formats and those of other DEM codes.
 
 ``read_snapshot(path, format=None, cell=None, **opts)`` reads one packing state;
-``write_snapshot(snapshot, path, format=None)`` writes one; ``iter_snapshots`` walks every
+``write_snapshot(snapshot, path, format=None)`` writes one; ``iter_snapshots`` streams every
 frame of a multi-frame file (LAMMPS dumps). Formats (exact layouts in the modules' docstrings):
 
 ========  ==========================  =====================================  =======
@@ -12,16 +12,21 @@ text      .txt .dat .csv              :mod:`voidfabric.io.text`              yes
 npz       .npz                        :mod:`voidfabric.io.npz`               yes
 lammps    .dump .lammpstrj            :mod:`voidfabric.io.lammps`            no
 yade      (sniffed from .txt etc.)    :mod:`voidfabric.io.yade`              no
+vtk       .vtk (legacy spheres)       :func:`voidfabric.io.yade.read_yade_vtk`  no
 hdf5      .h5 .hdf5                   :mod:`voidfabric.io.hdf5`              yes
 ========  ==========================  =====================================  =======
 
-With ``format=None`` the format comes from the extension, and for ``.txt``/``.dat``/``.csv``
-or unknown extensions from the content: an HDF5 signature is hdf5, a zip archive npz, a
-leading ``{`` json, a first line ``ITEM: TIMESTEP`` lammps; a table with Yade's
-``#format x_y_z_r`` or ``# hSize`` header, or whose first data row has 4 or more values without
-a ``# columns`` line, is yade; any other
-table is text. Every reader error is a :class:`voidfabric.errors.DataError` naming the file
-and, for text formats, the line. ParaView export: :func:`voidfabric.io.vtk.write_vtk`.
+Compressed files (gzip, bz2, xz; zstd with the ``zstandard`` package) are read transparently,
+detected by their content; ``dump.lammpstrj.gz`` is looked at as ``dump.lammpstrj``. With
+``format=None`` the format comes from the extension, and for ``.txt``/``.dat``/``.csv`` or
+unknown extensions from the content: an HDF5 signature is hdf5, a zip archive npz, a leading
+``{`` json, a first line ``ITEM: TIMESTEP`` (or ``ITEM: UNITS``/``ITEM: TIME``) lammps,
+``# vtk DataFile`` vtk; Yade's ``#format ...`` or ``##PERIODIC::`` first line, a ``# hSize``
+header, or a first data row of 4 or more values without a ``# columns`` line is yade; any
+other table is text. Every reader error is a :class:`voidfabric.errors.DataError` naming the
+file and, for text formats, the line. ParaView export: :func:`voidfabric.io.vtk.write_vtk`.
+Particle ids (LAMMPS ``id``, Yade ``id_x_y_z_r_matId``, the text ``id`` column) are kept in
+``snapshot.metadata["ids"]``, particles in file order unless ``sort_by_id=True``.
 """
 
 from __future__ import annotations
@@ -40,23 +45,23 @@ from .jsonfmt import read_json, write_json
 from .lammps import iter_lammps, read_lammps
 from .npz import read_npz, write_npz
 from .text import _is_number, read_text, split_row, write_text
-from .yade import read_yade
+from .yade import read_yade, read_yade_vtk
 
 __all__ = ["FORMATS", "WRITABLE", "detect_format", "iter_snapshots", "read_snapshot",
            "sort_snapshot_by_id", "write_snapshot"]
 
-FORMATS: tuple[str, ...] = ("json", "text", "npz", "lammps", "yade", "hdf5")
+FORMATS: tuple[str, ...] = ("json", "text", "npz", "lammps", "yade", "vtk", "hdf5")
 WRITABLE: tuple[str, ...] = ("json", "text", "npz", "hdf5")
 
 _ALIASES = {"json": "json", "text": "text", "txt": "text", "dat": "text", "csv": "text",
             "npz": "npz", "lammps": "lammps", "dump": "lammps", "lammpstrj": "lammps",
-            "yade": "yade", "hdf5": "hdf5", "h5": "hdf5"}
+            "yade": "yade", "vtk": "vtk", "hdf5": "hdf5", "h5": "hdf5"}
 _EXT = {".json": "json", ".npz": "npz", ".dump": "lammps", ".lammpstrj": "lammps",
-        ".h5": "hdf5", ".hdf5": "hdf5"}
+        ".h5": "hdf5", ".hdf5": "hdf5", ".vtk": "vtk"}
 _TEXT_EXT = (".txt", ".dat", ".csv", ".tsv", ".text", ".xyzr")
-_PLANAR = ("lammps", "yade")
+_PLANAR = ("lammps", "yade", "vtk")
 _READERS = {"json": read_json, "text": read_text, "npz": read_npz, "lammps": read_lammps,
-            "yade": read_yade, "hdf5": read_hdf5}
+            "yade": read_yade, "vtk": read_yade_vtk, "hdf5": read_hdf5}
 
 
 def _normalise(format: str, path: PathLike) -> str:
@@ -86,6 +91,10 @@ def _sniff(path: PathLike) -> str | None:
     lines = [ln for ln in lines if ln]
     if lines and lines[0] in ("ITEM: TIMESTEP", "ITEM: UNITS", "ITEM: TIME"):
         return "lammps"
+    if lines and lines[0].lower().startswith("# vtk datafile"):
+        return "vtk"
+    if lines and (lines[0].startswith("##PERIODIC::") or lines[0].startswith("#format ")):
+        return "yade"
     has_columns = False
     for ln in lines:
         if ln.startswith("#"):

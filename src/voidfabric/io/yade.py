@@ -1,88 +1,317 @@
-"""Yade text exports (``yade.export.text`` / ``textExt``: ``x y z r`` per sphere).
+"""Yade's sphere files: ``yade.export.textExt`` / ``text``, ``textClumps``, ``SpherePack.save``,
+and ``export.VTKExporter.exportSpheres`` (legacy VTK).
 
-Layout (SI units)::
+**textExt** (``yade/py/export.py``) writes a first line ``#format NAME`` and, for each sphere,
+tab-separated ``%g`` values whose columns NAME fixes:
 
-    #format x_y_z_r                     Yade's own first line (optional)
-    # cell h11 h12 h21 h22              2D cell H row by row (columns are lattice vectors), or
-    # hSize Matrix3(a,b,c, d,e,f, g,h,i)  Yade's O.cell.hSize, row by row, any punctuation;
-    #                                   its upper-left 2x2 block is taken
-    0.1 0.2 0 0.05
-    0.3 0.4 0 0.04 ...                  further columns (textExt attrs) are ignored
+====================  ==========================================================
+``x_y_z_r``           x y z r (the default, also ``export.text``)
+``x_y_z_r_matId``     x y z r materialId
+``id_x_y_z_r_matId``  bodyId x y z r materialId (bodyId -> ``metadata["ids"]``)
+``x_y_z_r_attrs``     x y z r, then the ``attrs`` values; the column names are on the
+                      comment line ``# x y z r NAME ...`` Yade writes before the data
+``x_y_z_r_clumpId``   x y z r clumpId (``export.textClumps``)
+====================  ==========================================================
 
-The 2D packing is the x-y plane: z is read (and must be numeric) but dropped. A ``cell=``
-argument replaces any header cell; without either, reading fails with a clear error. Yade's
-periodic cell has its origin at (0, 0); positions outside are wrapped.
+Further comment lines (``# ...``) are skipped. ``jointedPM`` (no radius) and ``liggghts_in``
+(a LIGGGHTS data file) are refused with a message.
+
+**SpherePack.save** (``SpherePack::toFile``): an optional first line
+``##PERIODIC:: Lx Ly Lz`` (the periodic cell, orthogonal) and ``x y z r [clumpId]`` rows
+(space separated, C++ default precision: 6 digits).
+
+**VTKExporter.exportSpheres**: ``# vtk DataFile Version 3.0.`` / comment / ``ASCII`` /
+``DATASET POLYDATA`` / ``POINTS n double`` + n rows / ``POINT_DATA n`` / ``SCALARS radius
+double 1`` / ``LOOKUP_TABLE default`` + n values / further ``SCALARS``/``VECTORS``/``TENSORS``.
+The cell is not in that file: it comes from ``cell=``, or from the ``exportPeriodicCell`` file
+of the same export (``BASE-periCell-NNNNNNNN.vtk`` beside ``BASE-spheres-NNNNNNNN.vtk``: 8
+corner points, ``hSize`` times the unit cube corners).
+
+Cells: a ``# cell h11 h12 h21 h22`` line (H row by row), a ``# hSize ...`` line (Yade's
+``O.cell.hSize``, 9 numbers row by row, its in-plane block taken after checking the
+out-of-plane part is trivial), the ``##PERIODIC::`` header, or ``cell=`` (any layout of
+:func:`voidfabric.boxes.as_cell`), which wins. Yade's periodic cell has its origin at 0.
+
+The analysed plane is x-y unless ``plane="xz"|"yz"`` says otherwise; a third coordinate that
+varies (a 3D packing) is an error without ``plane``. Yade writes ``%g`` (6 significant
+digits): a :class:`~voidfabric.io.lammps.PrecisionWarning` says so (write the file with
+``numpy.savetxt(..., fmt="%.17g")`` from ``O.bodies`` for exact descriptors).
 """
 
 from __future__ import annotations
 
 import re
+import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..boxes import cell_from_3x3, check_constant, plane_axes
 from ..snapshot import Snapshot
-from ._common import PathLike, check_cell, located, make_snapshot, read_lines, to_float
+from ._common import (
+    PathLike,
+    cell_argument,
+    check_cell,
+    fast_table,
+    located,
+    make_snapshot,
+    read_lines,
+    to_float,
+)
+from .lammps import MIN_DIGITS, PrecisionWarning, precision_message, significant_digits
 from .text import split_row
 
-__all__ = ["read_yade"]
+__all__ = ["read_yade", "read_yade_vtk", "YADE_FORMATS"]
 
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 _WORD = re.compile(r"\b[A-Za-z_][A-Za-z_0-9]*\b")
-_NAMES = ("x", "y", "z", "r")
+
+#: textExt format name -> its columns (None: the attrs names come from the header line)
+YADE_FORMATS: dict[str, tuple[str, ...] | None] = {
+    "x_y_z_r": ("x", "y", "z", "r"),
+    "x_y_z_r_matId": ("x", "y", "z", "r", "matId"),
+    "id_x_y_z_r_matId": ("id", "x", "y", "z", "r", "matId"),
+    "x_y_z_r_attrs": None,
+    "x_y_z_r_clumpId": ("x", "y", "z", "r", "clumpId"),
+}
+_REFUSED = {"jointedPM": "has no radius column (it lists joint normals)",
+            "liggghts_in": "is a LIGGGHTS data file, not a sphere table"}
+
+
+def _precision(path: PathLike, toks: list[list[str]], cols: list[int]) -> None:
+    best = 0
+    for row in toks[:100]:
+        for c in cols:
+            if c < len(row):
+                best = max(best, significant_digits(row[c]))
+    if 0 < best < MIN_DIGITS:
+        warnings.warn(precision_message(path, best), PrecisionWarning, stacklevel=4)
+
+
+def _hsize(rest: str, path: PathLike, k: int, plane: str | None) -> np.ndarray:
+    nums = _NUMBER.findall(_WORD.sub(" ", rest))  # drop "Matrix3" and the like
+    if len(nums) != 9:
+        raise located(path, k, f"'# hSize' needs the 9 entries of Yade's O.cell.hSize, found "
+                               f"{len(nums)}")
+    m = np.array([to_float(t, path, k, "hSize entry") for t in nums]).reshape(3, 3)
+    return cell_from_3x3(m, plane, f"{path}:{k}: hSize")
 
 
 def read_yade(path: PathLike, cell: Any = None, *, plane: str | None = None,
               sort_by_id: bool = False, **opts: Any) -> Snapshot:
-    """Read a Yade ``x y z r`` text export; ``cell`` (2x2 or h11 h12 h21 h22, m) as above."""
+    """Read a Yade textExt / textClumps / SpherePack.save file (layouts in the module
+    docstring); ``cell`` replaces the file's cell; ``plane`` picks the analysed plane."""
     if opts:
         raise located(path, None, f"unknown option(s) for the yade format: {sorted(opts)}")
+    a, b, c = plane_axes(plane, str(path))
     lines = read_lines(path)
     header = None
+    fmt: str | None = None
+    names: tuple[str, ...] | None = None
+    last_comment: str | None = None
     rows: list[int] = []
-    data: list[list[float]] = []
+    toks_all: list[list[str]] = []
     for k, raw in enumerate(lines, start=1):
         s = raw.strip()
         if not s:
             continue
+        if s.startswith("##PERIODIC::"):
+            nums = s.split()[1:]
+            if len(nums) != 3:
+                raise located(path, k, "'##PERIODIC::' needs the 3 cell sizes Lx Ly Lz, found "
+                                       f"{len(nums)}")
+            size = [to_float(t, path, k, "cell size") for t in nums]
+            header = cell_from_3x3(np.diag(size), plane, f"{path}:{k}: ##PERIODIC::")
+            fmt = fmt or "SpherePack"
+            continue
         if s.startswith("#"):
             words = s[1:].split(None, 1)
-            key = words[0].lower().rstrip(":") if words else ""
+            key = words[0].rstrip(":") if words else ""
             rest = words[1] if len(words) > 1 else ""
-            if key == "cell":
-                toks = split_row(rest)
-                if len(toks) != 4:
-                    raise located(path, k, f"'# cell' needs 4 numbers h11 h12 h21 h22, "
-                                           f"found {len(toks)}")
-                header = check_cell([to_float(t, path, k, "cell entry") for t in toks], path, k)
-            elif key in ("hsize", "periodic"):
-                nums = _NUMBER.findall(_WORD.sub(" ", rest))  # drop "Matrix3" and the like
-                if len(nums) != 9:
-                    raise located(path, k, f"'# hSize' needs the 9 entries of Yade's "
-                                           f"O.cell.hSize, found {len(nums)}")
-                m = np.array([to_float(t, path, k, "hSize entry") for t in nums]).reshape(3, 3)
-                header = check_cell(m[:2, :2], path, k, origin="hSize (x-y block)")
+            if key == "format" and not rows:
+                fmt = rest.strip()
+                if fmt in _REFUSED:
+                    raise located(path, k, f"Yade format {fmt!r} {_REFUSED[fmt]}")
+                if fmt not in YADE_FORMATS:
+                    raise located(path, k, f"unknown Yade #format {fmt!r}; known: "
+                                           f"{', '.join(YADE_FORMATS)}")
+                names = YADE_FORMATS[fmt]
+            elif key.lower() == "cell":
+                t = split_row(rest)
+                if len(t) != 4:
+                    raise located(path, k, f"'# cell' needs 4 numbers h11 h12 h21 h22, found "
+                                           f"{len(t)}")
+                header = check_cell([to_float(v, path, k, "cell entry") for v in t], path, k)
+            elif key.lower() in ("hsize", "periodic"):
+                header = _hsize(rest, path, k, plane)
+            else:
+                last_comment = s[1:].strip()
             continue
-        toks = split_row(s)
-        if len(toks) < 4:
-            raise located(path, k, f"{len(toks)} values, expected at least 4 (x y z r); "
-                                   f"missing column {_NAMES[len(toks)]!r}")
-        data.append([to_float(t, path, k, f"column {name!r}") for t, name in
-                     zip(toks[:4], _NAMES, strict=True)])
         rows.append(k)
+        toks_all.append(split_row(s))
+    if fmt == "x_y_z_r_attrs":
+        got = (last_comment or "").split()
+        if got[:4] != ["x", "y", "z", "r"]:
+            raise located(path, rows[0] if rows else None, "#format x_y_z_r_attrs needs the "
+                          "comment line '# x y z r NAME ...' Yade writes with comment=")
+        names = tuple(got)
+    if names is None:  # no #format line (SpherePack.save, or a plain table): x y z r [...]
+        ncol = len(toks_all[0]) if toks_all else 4
+        names = ("x", "y", "z", "r") + tuple(f"col{j}" for j in range(4, ncol))
+        if fmt == "SpherePack" and ncol == 5:
+            names = ("x", "y", "z", "r", "clumpId")
     if cell is not None:
-        h = check_cell(cell, path, None, origin="the cell argument")
+        h = cell_argument(cell, plane=plane, path=path)
     elif header is not None:
         h = header
     else:
         raise located(path, None, "no periodic cell: a Yade text export does not store it; "
-                                  "pass cell=[h11, h12, h21, h22] (CLI: --cell) or add a "
-                                  "'# cell h11 h12 h21 h22' line")
-    if not data:
+                                  "pass cell=[h11, h12, h21, h22] (CLI: --cell), or add a "
+                                  "'# hSize ...' line with O.cell.hSize")
+    if not rows:
         raise located(path, len(lines) or 1, "no data rows (the packing has no particles)")
-    arr = np.array(data)
-    radii = arr[:, 3]
-    if np.any(radii <= 0):
-        i = int(np.argmax(radii <= 0))
+    ncol = len(names)
+    for k, t in zip(rows, toks_all, strict=True):
+        if len(t) != ncol:
+            what = (f"missing column {names[len(t)]!r}" if len(t) < ncol
+                    else "extra column(s)")
+            raise located(path, k, f"{len(t)} values, expected {ncol} ({' '.join(names)}, "
+                                   f"#format {fmt or 'x_y_z_r'}); {what}")
+    data = fast_table(toks_all, list(range(ncol)))
+    if data is None:
+        data = np.empty((len(rows), ncol))
+        for i, (k, t) in enumerate(zip(rows, toks_all, strict=True)):
+            for j, v in enumerate(t):
+                data[i, j] = to_float(v, path, k, f"column {names[j]!r}")
+    col = {n: j for j, n in enumerate(names)}
+    xyz = data[:, [col["x"], col["y"], col["z"]]]
+    _precision(path, toks_all, [col["x"], col["y"], col["r"]])
+    radii = data[:, col["r"]]
+    if not np.all(radii > 0):
+        i = int(np.argmax(~(radii > 0)))
         raise located(path, rows[i], f"radius {radii[i]:g} must be > 0")
-    return make_snapshot(path, h, arr[:, :2], radii, metadata={"format": "yade"})
+    if plane is None:
+        check_constant(xyz[:, c], xyz[:, [a, b]], str(path), "xyz"[c])
+    meta: dict[str, Any] = {"format": "yade", "yade_format": fmt or "x_y_z_r"}
+    order = np.arange(len(rows))
+    if "id" in col:
+        ids = data[:, col["id"]].astype(np.int64)
+        if sort_by_id:
+            order = np.argsort(ids, kind="stable")
+        meta["ids"] = ids[order].tolist()
+    extra = {n: data[order, j].tolist() for n, j in col.items()
+             if n not in ("x", "y", "z", "r", "id")}
+    if extra:
+        meta["extra_columns"] = extra
+    return make_snapshot(path, h, xyz[order][:, [a, b]], radii[order], metadata=meta)
+
+
+def _peri_cell(path: Path) -> Path | None:
+    m = re.fullmatch(r"(.*)-spheres-(\d+)\.vtk", path.name)
+    if not m:
+        return None
+    cand = path.with_name(f"{m.group(1)}-periCell-{m.group(2)}.vtk")
+    return cand if cand.exists() else None
+
+
+def read_yade_vtk(path: PathLike, cell: Any = None, *, plane: str | None = None,
+                  sort_by_id: bool = False, **opts: Any) -> Snapshot:
+    """Read a legacy-VTK sphere file (Yade's ``VTKExporter.exportSpheres``, or the package's
+    own ``.vtk`` export): POINTS and the ``radius`` point scalars; the cell from ``cell=``, the
+    matching ``-periCell-`` file, or the file's ``cell`` field data."""
+    if opts:
+        raise located(path, None, f"unknown option(s) for the vtk format: {sorted(opts)}")
+    a, b, c = plane_axes(plane, str(path))
+    lines = read_lines(path)
+    toks = [ln.split() for ln in lines]
+    pts = radii = field_cell = ids = ghost = None
+    n = None
+    k = 0
+    while k < len(toks):
+        t = toks[k]
+        if not t:
+            k += 1
+            continue
+        head = t[0].upper()
+        if head == "DATASET" and len(t) > 1 and t[1].upper() != "POLYDATA":
+            raise located(path, k + 1, f"VTK dataset {t[1]!r} holds no spheres (expected "
+                                       "POLYDATA)")
+        if head == "POINTS":
+            n = int(t[1])
+            _precision(path, toks[k + 1:k + 1 + min(n, 100)], [0, 1, 2])
+            vals, k = _numbers(toks, k + 1, 3 * n, path)
+            pts = np.array(vals).reshape(n, 3)
+            continue
+        if head == "FIELD":
+            nf = int(t[2])
+            k += 1
+            for _ in range(nf):
+                name, ncomp, ntup = toks[k][0], int(toks[k][1]), int(toks[k][2])
+                vals, k = _numbers(toks, k + 1, ncomp * ntup, path)
+                if name == "cell" and ncomp * ntup == 4:
+                    field_cell = np.array(vals).reshape(2, 2)
+            continue
+        if head == "SCALARS" and n is not None:
+            name = t[1]
+            k += 1
+            if k < len(toks) and toks[k] and toks[k][0].upper() == "LOOKUP_TABLE":
+                k += 1
+            vals, k = _numbers(toks, k, n, path)
+            if name in ("radius", "radii"):
+                radii = np.array(vals)
+            elif name in ("id", "ids"):
+                ids = np.array(vals, dtype=np.int64)
+            elif name == "ghost":  # the package's own export: periodic image points
+                ghost = np.array(vals) != 0
+            continue
+        k += 1
+    if pts is None or radii is None:
+        raise located(path, None, "a VTK sphere file needs POINTS and a 'radius' point scalar")
+    if ghost is not None:
+        keep = ~ghost
+        pts, radii = pts[keep], radii[keep]
+        ids = ids[keep] if ids is not None and ids.size == keep.size else ids
+    n = radii.size
+    if cell is not None:
+        h = cell_argument(cell, plane=plane, path=path)
+    elif (peri := _peri_cell(Path(path))) is not None:
+        ptoks = [ln.split() for ln in read_lines(peri)]
+        start = next((i + 1 for i, t in enumerate(ptoks) if t and t[0].upper() == "POINTS"),
+                     None)
+        if start is None:
+            raise located(peri, None, "no POINTS in Yade's periodic cell file")
+        corners, _ = _numbers(ptoks, start, 24, peri)
+        v = np.array(corners).reshape(8, 3)  # hSize * (001, 011, 111, 101, 000, 010, 110, 100)
+        h3 = np.column_stack([v[7] - v[4], v[5] - v[4], v[0] - v[4]])
+        h = cell_from_3x3(h3, plane, f"{peri}: periodic cell")
+    elif field_cell is not None:
+        h = field_cell
+    else:
+        raise located(path, None, "no periodic cell: pass cell= (CLI: --cell), or keep Yade's "
+                                  "exportPeriodicCell file (BASE-periCell-N.vtk) beside it")
+    pts = pts[:n]
+    if plane is None:
+        check_constant(pts[:, c], pts[:, [a, b]], str(path), "xyz"[c])
+    meta: dict[str, Any] = {"format": "vtk"}
+    order = np.arange(n)
+    if ids is not None and ids.size >= n:
+        ids = ids[:n]
+        if sort_by_id:
+            order = np.argsort(ids, kind="stable")
+        meta["ids"] = ids[order].tolist()
+    if not np.all(radii > 0):
+        i = int(np.argmax(~(radii > 0)))
+        raise located(path, None, f"radius of point {i} is {radii[i]:g}, must be > 0")
+    return make_snapshot(path, h, pts[order][:, [a, b]], radii[order], metadata=meta)
+
+
+def _numbers(toks: list[list[str]], k: int, count: int, path: PathLike
+             ) -> tuple[list[float], int]:
+    out: list[float] = []
+    while len(out) < count:
+        if k >= len(toks):
+            raise located(path, k, f"file ends after {len(out)} of {count} values")
+        out += [to_float(v, path, k + 1, "value") for v in toks[k]]
+        k += 1
+    return out[:count], k
