@@ -1,6 +1,16 @@
 """Benchmark of voidfabric.fabric: ms per snapshot, tessellation and descriptors separately.
 
     python benchmarks/bench_describe.py [--json] [--sizes 1000 4000 16000 64000] [--repeats 7]
+    python benchmarks/bench_describe.py --trajectory [--frames 1000] [--particles 4000]
+                                        [--workers 1 2]
+
+``--trajectory``: a LAMMPS dump (``dump custom`` layout with ``units``/``time`` sections and
+``%.17g`` numbers, ``id type x y z radius vx vy``, rows shuffled as LAMMPS's atom sorting
+leaves them) of ``--frames`` frames of a dense ``--particles``-disk packing (20 distinct
+frames of small displacements, cycled) is written to a temporary folder; then, end to end,
+``voidfabric.describe_trajectory`` (read + describe + series row) with each ``--workers``
+count, and the parsing alone (``iter_snapshots``). Prints ms per frame, frames/s and the
+machine (with its load average: on a shared machine the figures are upper bounds).
 
 For each N: a dense polydisperse packing (radii uniform 0.15-0.45 mm, packing fraction 0.80,
 square periodic cell) is made cheaply: disks on a jittered hexagonal lattice sized for that
@@ -217,8 +227,69 @@ def machine() -> dict:
             "load_average_1min": round(os.getloadavg()[0], 2)}
 
 
+def write_dump(path: str, frames: int, n: int, seed: int = 0) -> None:
+    """A LAMMPS-style dump of ``frames`` frames (20 distinct ones, cycled), %.17g numbers."""
+    pos, radii, cell, _ = dense_packing(n, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    side = float(cell[0, 0])
+    ids = rng.permutation(n) + 1
+    texts = []
+    for _k in range(min(20, frames)):
+        p = (pos + rng.normal(0, 1e-3 * RMIN, pos.shape)) % side
+        v = rng.normal(0, 1e-3, pos.shape)
+        rows = np.column_stack([p, np.zeros(n), radii, v])
+        body = "\n".join(f"{i} 1 " + " ".join(repr(float(x)) for x in r)
+                         for i, r in zip(ids, rows, strict=True))
+        texts.append(body + "\n")
+    with open(path, "w") as fh:
+        for k in range(frames):
+            if k == 0:
+                fh.write("ITEM: UNITS\nsi\n")
+            fh.write(f"ITEM: TIME\n{k * 1e-4!r}\nITEM: TIMESTEP\n{k * 100}\n"
+                     f"ITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp pp\n"
+                     f"0.0 {side!r}\n0.0 {side!r}\n-0.5 0.5\n"
+                     "ITEM: ATOMS id type x y z radius vx vy\n")
+            fh.write(texts[k % len(texts)])
+
+
+def bench_trajectory(frames: int, n: int, workers: list[int], seed: int) -> dict:
+    """End-to-end timings of describe_trajectory on a generated dump (s, ms per frame)."""
+    import tempfile
+
+    import voidfabric as vf
+
+    out: dict = {"frames": frames, "particles": n}
+    with tempfile.TemporaryDirectory(prefix="vf-bench-") as tmp:
+        dump = os.path.join(tmp, "traj.lammpstrj")
+        t0 = time.perf_counter()
+        write_dump(dump, frames, n, seed)
+        out["write_s"] = time.perf_counter() - t0
+        out["dump_mb"] = os.path.getsize(dump) / 1e6
+        vf.describe_trajectory(dump, format="lammps")  # warm-up: numba caches, page cache
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        k = sum(1 for _ in vf.iter_snapshots(dump))
+        out["parse_ms_per_frame"] = 1e3 * (time.perf_counter() - t0) / k
+        out["parse_cpu_ms_per_frame"] = 1e3 * (time.process_time() - c0) / k
+        for w in workers:
+            t0 = time.perf_counter()
+            c0 = time.process_time()
+            series = vf.describe_trajectory(dump, workers=w)
+            wall = time.perf_counter() - t0
+            assert len(series) == frames
+            out[f"workers_{w}"] = {"wall_s": wall, "ms_per_frame": 1e3 * wall / frames,
+                                   "frames_per_s": frames / wall,
+                                   "main_cpu_s": time.process_time() - c0}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trajectory", action="store_true",
+                    help="time describe_trajectory on a generated multi-frame dump")
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--particles", type=int, default=4000)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 4000, 16000, 64000])
     ap.add_argument("--repeats", type=int, default=7)
@@ -227,6 +298,22 @@ def main(argv: list[str] | None = None) -> int:
                     help="largest N timed with pyvoro (it is slow), when pyvoro is installed")
     args = ap.parse_args(argv)
     numba.set_num_threads(1)
+    if args.trajectory:
+        res = bench_trajectory(args.frames, args.particles, args.workers, args.seed)
+        info = machine()
+        if args.json:
+            print(json.dumps({"machine": info, "trajectory": res}, indent=1))
+            return 0
+        print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
+        print(f"trajectory: {res['frames']} frames x {res['particles']} disks, dump "
+              f"{res['dump_mb']:.0f} MB (%.17g), written in {res['write_s']:.1f} s")
+        print(f"  parsing alone (iter_snapshots): {res['parse_ms_per_frame']:.2f} ms/frame "
+              f"(cpu {res['parse_cpu_ms_per_frame']:.2f})")
+        for w in args.workers:
+            r = res[f"workers_{w}"]
+            print(f"  describe_trajectory, workers={w}: {r['wall_s']:.2f} s, "
+                  f"{r['ms_per_frame']:.2f} ms/frame, {r['frames_per_s']:.1f} frames/s")
+        return 0
     rows = []
     for n in args.sizes:
         rows.append(bench_one(n, args.seed, args.repeats, args.pyvoro_max))

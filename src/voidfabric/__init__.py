@@ -6,6 +6,8 @@ The public API is small and stable:
   of a periodic packing, from arrays or a :class:`Snapshot`;
 * :class:`Snapshot` -- one packing state (cell, positions, radii, ...);
 * :func:`read_snapshot` / :func:`write_snapshot` -- snapshot files;
+* :func:`iter_snapshots` -- stream every frame of a trajectory (LAMMPS dumps);
+* :func:`describe_trajectory` -- descriptors of every frame, one row per frame;
 * :func:`run` / :func:`load_run` -- run the cyclic simple shear test and read its records.
 """
 
@@ -25,6 +27,8 @@ __all__ = [
     "Snapshot",
     "VoidfabricError",
     "describe",
+    "describe_trajectory",
+    "iter_snapshots",
     "load_run",
     "read_snapshot",
     "run",
@@ -44,6 +48,21 @@ def read_snapshot(*args: Any, **kwargs: Any) -> Snapshot:
     from .io import read_snapshot as _read
 
     return _read(*args, **kwargs)
+
+
+def iter_snapshots(*args: Any, **kwargs: Any) -> Any:
+    """Stream every frame of a snapshot file; see :func:`voidfabric.io.iter_snapshots`."""
+    from .io import iter_snapshots as _iter
+
+    return _iter(*args, **kwargs)
+
+
+def describe_trajectory(*args: Any, **kwargs: Any) -> Any:
+    """Descriptors of every frame of a trajectory, one row per frame (a pandas DataFrame); see
+    :func:`voidfabric.io.trajectory.describe_trajectory`."""
+    from .io.trajectory import describe_trajectory as _dt
+
+    return _dt(*args, **kwargs)
 
 
 def write_snapshot(*args: Any, **kwargs: Any) -> None:

@@ -208,8 +208,8 @@ class SyntheticSnapshotRef:
 
 def synthetic_snapshot(side: int = 12, *, z_target: float = 4.0, seed: int = 0,
                        gamma: float = 0.0) -> Snapshot:
-    """A jittered hexagonal packing of ``side`` x ``side`` polydisperse disks (radii 0.15 to
-    0.45 mm) in a periodic cell sheared by ``gamma``, with contacts between overlapping
+    """A jittered hexagonal packing of ``side`` x ``side`` polydisperse disks (radii 0.22 to
+    0.30 mm) in a periodic cell sheared by ``gamma``, with contacts between overlapping
     neighbours kept at random until Z = 2 N_c / N reaches ``z_target``, and Hertz-like forces
     (N). Positions in m."""
     rng = np.random.default_rng(seed)
@@ -218,8 +218,10 @@ def synthetic_snapshot(side: int = 12, *, z_target: float = 4.0, seed: int = 0,
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     x0 = (i + 0.5 * (j % 2)) * a
     y0 = j * a * math.sqrt(3) / 2
-    pos = np.column_stack([x0.ravel(), y0.ravel()]) + rng.normal(0, 0.04 * a, (nx * ny, 2))
-    radii = rng.uniform(0.26e-3, 0.36e-3, nx * ny)
+    # radii and jitter keep overlaps below 12 % of the smaller radius: describe refuses
+    # implausible packings (voidfabric.fabric.plausibility)
+    pos = np.column_stack([x0.ravel(), y0.ravel()]) + rng.normal(0, 0.02 * a, (nx * ny, 2))
+    radii = rng.uniform(0.22e-3, 0.30e-3, nx * ny)
     L, Hh = nx * a, ny * a * math.sqrt(3) / 2
     cell = np.array([[L, gamma * Hh], [0.0, Hh]])
     pos[:, 0] += gamma * pos[:, 1]

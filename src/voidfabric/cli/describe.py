@@ -22,14 +22,20 @@ from ..errors import ConfigError, DataError
 
 METHODS = ("fast", "qhull")
 
-_FORMAT_HELP = ("Input format: json, text, npz, lammps, yade or hdf5 (a run's snapshot files; "
-                "default: from the file).")
+_FORMAT_HELP = ("Input format: json, text, npz, lammps, yade, vtk or hdf5 (a run's snapshot "
+                "files; default: from the file, compressed files too).")
 _CELL_HELP = ("Cell matrix H row by row, in m (columns of H are the lattice vectors); "
               "replaces the file's cell; needed for Yade exports without a cell header.")
 
 
 def _input_options(func: Any) -> Any:
-    """The options shared by the three commands: format, cell, frame, method."""
+    """The options shared by the three commands: format, cell, frame, plane, ids, method."""
+    func = click.option("--sort-by-id", "sort_by_id", is_flag=True,
+                        help="Order the particles by their ids (LAMMPS id, Yade body id) "
+                             "instead of the file's order.")(func)
+    func = click.option("--plane", default=None, metavar="xy|xz|yz",
+                        help="Plane of a 3D-coordinate file (LAMMPS, Yade) to analyse; "
+                             "needed when the third coordinate varies.")(func)
     func = click.option("--method", default="fast", show_default=True, metavar="fast|qhull",
                         help="Tessellation route: the compiled kernel or scipy's qhull "
                              "reference.")(func)
@@ -42,8 +48,18 @@ def _input_options(func: Any) -> Any:
     return click.argument("file", type=click.Path(path_type=Path, dir_okay=True))(func)
 
 
+def _read_opts(plane: str | None, sort_by_id: bool) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    if plane is not None:
+        opts["plane"] = plane
+    if sort_by_id:
+        opts["sort_by_id"] = True
+    return opts
+
+
 def _load(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
-          method: str) -> tuple[Any, Any, dict[str, float]]:
+          method: str, plane: str | None = None, sort_by_id: bool = False
+          ) -> tuple[Any, Any, dict[str, float]]:
     """Read ``file`` and describe it; return (snapshot, description, timings in s)."""
     from ..fabric import describe
     from ..io import detect_format, read_snapshot
@@ -51,7 +67,9 @@ def _load(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: in
     if method not in METHODS:
         raise ConfigError(f"--method {method!r} is unknown; choose one of: "
                           f"{', '.join(METHODS)}")
-    opts = {} if frame is None else {"frame": frame}
+    opts = _read_opts(plane, sort_by_id)
+    if frame is not None:
+        opts["frame"] = frame
     if frame is not None and detect_format(file, fmt) != "lammps":
         raise ConfigError(f"--frame applies to LAMMPS dumps only; {file} is "
                           f"{detect_format(file, fmt)}")
@@ -75,10 +93,40 @@ def _deg(angle: float) -> str:
     return f"{math.degrees(angle):.2f} deg" if math.isfinite(angle) else "undefined"
 
 
+def _ids(snap: Any) -> np.ndarray | None:
+    ids = snap.metadata.get("ids") if isinstance(snap.metadata, dict) else None
+    return None if ids is None else np.asarray(ids, dtype=np.int64)
+
+
 def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
-    """CSV of the per-particle descriptors (input order; NaN written as ``nan``)."""
+    """Per-particle descriptors with the input ids, in the snapshot's order: CSV (NaN as
+    ``nan``), JSON (NaN as null) or HDF5 (one dataset per column, with units)."""
+    ext = path.suffix.lower()
+    if ext in (".h5", ".hdf5", ".json"):
+        from ..io.trajectory import PARTICLE_FIELDS, particle_arrays
+
+        arrays = particle_arrays(snap, d)
+        try:
+            if ext == ".json":
+                doc = {k: [None if not math.isfinite(float(v)) else
+                           (int(v) if k == "ids" else float(v)) for v in a]
+                       for k, a in arrays.items()}
+                doc["units"] = PARTICLE_FIELDS
+                path.write_text(json.dumps(doc, allow_nan=False) + "\n", encoding="utf-8")
+            else:
+                import h5py
+
+                with h5py.File(path, "w") as f:
+                    for k, a in arrays.items():
+                        f.create_dataset(k, data=a).attrs["units"] = PARTICLE_FIELDS[k]
+        except OSError as exc:
+            raise DataError(f"{path}: cannot write the per-particle table "
+                            f"({exc.strerror or exc})") from None
+        return
+    ids = _ids(snap)
     cols = {
         "index": np.arange(d.n),
+        "id": ids if ids is not None else np.arange(d.n),
         "x_m": snap.positions[:, 0],
         "y_m": snap.positions[:, 1],
         "radius_m": snap.radii,
@@ -91,8 +139,8 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
     lines = [",".join(cols)]
     table = np.column_stack([np.asarray(v, dtype=float) for v in cols.values()])
     for row in table:
-        cells = [str(int(row[0]))] + [repr(float(v)) if math.isfinite(v) else "nan"
-                                      for v in row[1:]]
+        cells = [str(int(row[0])), str(int(row[1]))] + [
+            repr(float(v)) if math.isfinite(v) else "nan" for v in row[2:]]
         lines.append(",".join(cells))
     try:
         path.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -106,21 +154,49 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object (per-particle lists in input order, NaN as null).")
 @click.option("--per-particle", "per_particle", type=click.Path(path_type=Path), default=None,
-              metavar="OUT.csv", help="Also write the per-particle descriptors as CSV.")
+              metavar="OUT.csv|.json|.h5",
+              help="Also write the per-particle descriptors with the input ids (file order "
+                   "unless --sort-by-id).")
+@click.option("--all-frames", "all_frames", is_flag=True,
+              help="Describe every frame of a trajectory: one row per frame (timestep, time, "
+                   "E_d, A_d, Theta_d, mean e_L, Z) to --out.")
+@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
+              metavar="SERIES.csv|.h5", help="With --all-frames: the series file.")
+@click.option("--with-particles", "with_particles", is_flag=True,
+              help="With --all-frames and an .h5 --out: also per-particle arrays per frame.")
+@click.option("--workers", type=int, default=1, show_default=True, metavar="N",
+              help="With --all-frames: processes describing frames.")
+@click.option("--resume", is_flag=True,
+              help="With --all-frames: continue an interrupted --out (frames already "
+                   "written are skipped).")
+@click.option("--progress/--no-progress", "show_progress", default=None,
+              help="With --all-frames: progress bar (default: on a terminal).")
 @click.option("--repeat", type=int, default=1, show_default=True, metavar="N",
               help="Describe N times and also report the fastest warm run (the first run "
                    "includes loading the compiled kernels).")
 def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
-             method: str, as_json: bool, per_particle: Path | None, repeat: int) -> None:
+             method: str, plane: str | None, sort_by_id: bool, as_json: bool,
+             per_particle: Path | None, all_frames: bool, out: Path | None,
+             with_particles: bool, workers: int, resume: bool, show_progress: bool | None,
+             repeat: int) -> None:
     """Particle-void descriptors of the packing in FILE.
 
     Prints N, the void ratio, E_d, the signed A_d, Theta_d (rad and degrees) and the time
     taken. With --json, prints one JSON object with keys n_particles, void_ratio, E_d, A_d,
-    Theta_d, e_d, theta_d, e_L (and a few more).
+    Theta_d, e_d, theta_d, e_L, ids (and a few more). With --all-frames, describes every frame
+    of a trajectory and writes one row per frame to --out.
     """
     if repeat < 1:
         raise ConfigError(f"--repeat {repeat} must be >= 1")
-    snap, d, timings = _load(file, fmt, cell, frame, method)
+    if all_frames:
+        _all_frames(file, fmt, cell, method, plane, sort_by_id, out, with_particles, workers,
+                    resume, show_progress, as_json, frame, per_particle)
+        return
+    for flag, given in (("--out", out is not None), ("--with-particles", with_particles),
+                        ("--resume", resume), ("--workers", workers != 1)):
+        if given:
+            raise ConfigError(f"{flag} applies with --all-frames only")
+    snap, d, timings = _load(file, fmt, cell, frame, method, plane, sort_by_id)
     if repeat > 1:
         from ..fabric import describe as _describe
 
@@ -133,11 +209,13 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
     if per_particle is not None:
         _write_per_particle(per_particle, snap, d)
     if as_json:
-        out: dict[str, Any] = {"file": str(file), "method": method}
-        out.update(d.to_dict(per_particle=True))
-        out["Theta_d_deg"] = math.degrees(d.Theta_d)
-        out["time_s"] = timings
-        click.echo(json.dumps(to_plain(out), allow_nan=False))
+        doc: dict[str, Any] = {"file": str(file), "method": method}
+        doc.update(d.to_dict(per_particle=True))
+        ids = _ids(snap)
+        doc["ids"] = ids.tolist() if ids is not None else None
+        doc["Theta_d_deg"] = math.degrees(d.Theta_d)
+        doc["time_s"] = timings
+        click.echo(json.dumps(to_plain(doc), allow_nan=False))
         return
     fabric_time = timings.get("tessellation", timings["describe"])
     rows = [
@@ -160,6 +238,42 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         click.echo(f"{key:<{width}}  {value}")
+
+
+def _all_frames(file: Path, fmt: str | None, cell: tuple[float, ...] | None, method: str,
+                plane: str | None, sort_by_id: bool, out: Path | None, with_particles: bool,
+                workers: int, resume: bool, show_progress: bool | None, as_json: bool,
+                frame: int | None, per_particle: Path | None) -> None:
+    import sys
+
+    from ..io.trajectory import describe_trajectory
+
+    if method not in METHODS:
+        raise ConfigError(f"--method {method!r} is unknown; choose one of: "
+                          f"{', '.join(METHODS)}")
+    if frame is not None:
+        raise ConfigError("--frame and --all-frames exclude each other")
+    if per_particle is not None:
+        raise ConfigError("with --all-frames, per-particle arrays go to the .h5 --out "
+                          "(--with-particles), not --per-particle")
+    if out is None:
+        raise ConfigError("--all-frames needs --out SERIES.csv or SERIES.h5")
+    if with_particles and out.suffix.lower() not in (".h5", ".hdf5"):
+        raise ConfigError(f"--with-particles needs an .h5 --out, got {out}")
+    show = sys.stderr.isatty() if show_progress is None else show_progress
+    t0 = time.perf_counter()
+    series = describe_trajectory(file, out, format=fmt, cell=list(cell) if cell else None,
+                                 plane=plane, sort_by_id=sort_by_id, method=method,
+                                 per_particle=with_particles, workers=workers, resume=resume,
+                                 progress=show)
+    wall = time.perf_counter() - t0
+    n = len(series)
+    if as_json:
+        click.echo(json.dumps({"file": str(file), "out": str(out), "frames": n,
+                               "wall_s": wall}, allow_nan=False))
+        return
+    click.echo(f"{file}: {n} frame(s) described -> {out}  ({_ms(wall)}"
+               + (f", {1e3 * wall / n:.1f} ms per frame" if n else "") + ")")
 
 
 def _save(fig: Any, out: Path, dpi: int) -> None:
@@ -190,13 +304,14 @@ _DPI = click.option("--dpi", type=int, default=300, show_default=True,
               help="--images: whole cells around their own centres with faded periodic "
                    "images; --clip (default): cells and their images clipped to the cell.")
 def plot_cells(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
-               method: str, out: Path, dpi: int, color_by: str, images: bool) -> None:
+               method: str, plane: str | None, sort_by_id: bool, out: Path, dpi: int,
+               color_by: str, images: bool) -> None:
     """Draw the tessellated packing of FILE: disks, power cells, theta_d bars."""
     from ..plots.fabric import plot_cells as _plot
 
     if color_by not in ("e_d", "e_L", "none"):
         raise ConfigError(f"--color-by {color_by!r} is unknown; choose e_d, e_L or none")
-    _, d, _ = _load(file, fmt, cell, frame, method)
+    _, d, _ = _load(file, fmt, cell, frame, method, plane, sort_by_id)
     fig = _plot(d, color_by=color_by, periodic="images" if images else "clip")
     _save(fig, out, dpi)
     click.echo(f"wrote {out}")
@@ -205,19 +320,21 @@ def plot_cells(file: Path, fmt: str | None, cell: tuple[float, ...] | None, fram
 @click.command("plot-rtheta")
 @_input_options
 @click.option("--particle", "-p", "particle", type=int, required=True, metavar="I",
-              help="Particle index (0-based, in the file's order; LAMMPS: sorted by id).")
+              help="Particle index (0-based, in the file's order, or by id with "
+                   "--sort-by-id).")
 @_OUT
 @_DPI
 @click.option("--kind", default="both", show_default=True, metavar="both|polar|cartesian",
               help="Panels to draw.")
 def plot_rtheta(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
-                method: str, particle: int, out: Path, dpi: int, kind: str) -> None:
+                method: str, plane: str | None, sort_by_id: bool, particle: int, out: Path,
+                dpi: int, kind: str) -> None:
     """Draw r(theta) of the cell of one particle of FILE with its second-harmonic fit."""
     from ..plots.fabric import plot_rtheta as _plot
 
     if kind not in ("both", "polar", "cartesian"):
         raise ConfigError(f"--kind {kind!r} is unknown; choose both, polar or cartesian")
-    _, d, _ = _load(file, fmt, cell, frame, method)
+    _, d, _ = _load(file, fmt, cell, frame, method, plane, sort_by_id)
     if not 0 <= particle < d.n:
         raise ConfigError(f"--particle {particle} is out of range: {file} has {d.n} "
                           f"particles (0..{d.n - 1})")

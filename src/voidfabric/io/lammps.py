@@ -121,6 +121,60 @@ def _float(token: bytes | str, path: PathLike, line: int, what: str) -> float:
     return v
 
 
+def _pandas_reader():
+    """pandas.read_csv with a correctly rounded float parser, or None without pandas."""
+    try:
+        import pandas as pd
+    except ImportError:  # pragma: no cover - pandas is a dependency
+        return None
+    major = int(pd.__version__.split(".")[0])
+    opts: dict[str, Any] = {"sep": r"\s+", "header": None, "engine": "c"}
+    if major < 3:  # pandas 2's default float parser is not correctly rounded
+        opts["float_precision"] = "round_trip"
+    return pd.read_csv, opts
+
+
+_PANDAS = _pandas_reader()
+
+
+def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
+    """(n, ncol) float table of the atom lines (unused columns NaN), or None where a line is
+    malformed or holds non-numbers in a used column (the slow path then reads or reports).
+
+    pandas' C parser reads only the used columns (about 1.3 us per line for 8 columns,
+    twice as fast as numpy's text parsers); the token counts of the first and last lines are
+    checked here, shorter lines elsewhere show as NaN, longer ones as a parser error.
+    """
+    nc = lay["ncol"]
+    if len(lines[0].split()) != nc or len(lines[-1].split()) != nc:
+        return None
+    used = lay["used"]
+    n = len(lines)
+    if _PANDAS is not None:
+        import io
+
+        read_csv, opts = _PANDAS
+        try:
+            got = read_csv(io.BytesIO(b"".join(lines)), usecols=used, **opts)
+            arr = got.to_numpy(dtype=float)
+        except (ValueError, TypeError, IndexError, KeyError):
+            return None
+        if arr.shape != (n, len(used)) or not np.all(np.isfinite(arr)):
+            return None
+        table = np.full((n, nc), np.nan)
+        table[:, used] = arr
+        return table
+    try:  # pragma: no cover - without pandas
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            flat = np.fromstring(b"".join(lines), dtype=float, sep=" ")
+    except ValueError:
+        return None
+    if flat.size != n * nc or not np.all(np.isfinite(flat[...])):
+        return None
+    return flat.reshape(n, nc)
+
+
 class DumpReader:
     """Streaming reader of a LAMMPS dump: one frame at a time, in file order.
 
@@ -311,6 +365,11 @@ class DumpReader:
         lay["vel"] = (col[va], col[vb]) if va in col and vb in col else None
         om = "omega" + "xyz"[c]
         lay["omega"] = col.get(om)
+        used = {lay["radius"], *[k for k in lay["coord"] if k is not None]}
+        for extra in (lay["id"], lay["omega"], *(lay["vel"] or ())):
+            if extra is not None:
+                used.add(extra)
+        lay["used"] = sorted(used)
         lay["omega_sign"] = -1.0 if self.axes == (0, 2, 1) else 1.0  # x-z plane: normal -y
         self._columns_key, self._layout = key, lay
         return lay
@@ -339,18 +398,9 @@ class DumpReader:
         first_line = self.line + 1
         lines = self._lines(n)
         self.line += len(lines)
-        nc = lay["ncol"]
-        block = b"".join(lines)
         data = None
         if len(lines) == n:
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", DeprecationWarning)
-                    flat = np.fromstring(block, dtype=float, sep=" ")
-            except ValueError:  # a non-numeric token: the slow path reads or reports it
-                flat = np.zeros(0)
-            if flat.size == n * nc and np.all(np.isfinite(flat)):
-                data = flat.reshape(n, nc)
+            data = _fast_table(lines, lay)
         if data is None:
             data = self._slow_table(lines, lay, n, first_line)
         if self._warn:
@@ -364,10 +414,7 @@ class DumpReader:
         """Token by token: report the first malformed line, or read non-numeric columns."""
         path = self.path
         nc = lay["ncol"]
-        want = [lay["radius"], *[c for c in lay["coord"] if c is not None]]
-        for extra in (lay["id"], lay["omega"], *(lay["vel"] or ())):
-            if extra is not None:
-                want.append(extra)
+        want = lay["used"]
         out = np.full((n, nc), np.nan)
         for j in range(n):
             if j >= len(lines):

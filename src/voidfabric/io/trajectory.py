@@ -1,0 +1,399 @@
+"""Describe every frame of a trajectory (a multi-frame LAMMPS dump, or any snapshot file).
+
+``describe_trajectory(path, out=None, ...)`` streams the frames (:func:`voidfabric.io.
+iter_snapshots`), describes each (:func:`voidfabric.fabric.describe`) and returns a pandas
+DataFrame with one row per frame, columns (units in the names where there are any):
+
+=================  ===========================================================
+``frame``          0-based frame index in the file
+``timestep``       the dump's timestep (-1 where the file has none)
+``time_s``         ``ITEM: TIME`` (s, with ``units si``; NaN where absent)
+``n``              particles
+``void_ratio``     (cell area - disk area) / disk area
+``E_d``            mean e_d
+``A_d``            signed A_d (``abs_A_d`` its modulus)
+``Theta_d_rad``    principal direction of the orientation fabric (rad, NaN if undefined)
+``e_L_mean``       mean local void ratio
+``Z``              coordination number 2 N_c / N_p where the file has contacts, else NaN
+=================  ===========================================================
+
+With ``out`` the rows are also written as they come, to ``.csv`` (one header line, then one
+line per frame, flushed) or ``.h5``/``.hdf5`` (h5py: group ``series`` with one dataset per
+column and a ``units`` attribute each; with ``per_particle=True`` also group
+``frames/NNNNNNNN`` per frame with ``ids``, ``x_m``, ``y_m``, ``radius_m``, ``e_d``,
+``theta_d_rad``, ``e_L``, ``cell_area_m2``, particles in the file's order unless
+``sort_by_id``). ``resume=True`` continues an interrupted ``out``: the frames already written
+(checked against the file's timesteps) are skipped, a partly written last CSV line dropped.
+
+``workers > 1`` describes frames in that many processes (uncompressed dumps; the frames are
+indexed first, then described in order-preserving chunks); the result is the same, row for
+row, as with one worker. ``progress=True`` shows a rich progress bar on the terminal.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, DataError
+from ..snapshot import Snapshot
+from ._common import PathLike, check_file, compression_of
+
+__all__ = ["SERIES_COLUMNS", "SERIES_UNITS", "describe_trajectory", "frame_row"]
+
+SERIES_COLUMNS = ("frame", "timestep", "time_s", "n", "void_ratio", "E_d", "A_d", "abs_A_d",
+                  "Theta_d_rad", "e_L_mean", "Z")
+SERIES_UNITS = {"frame": "1", "timestep": "1", "time_s": "s", "n": "1", "void_ratio": "1",
+                "E_d": "1", "A_d": "1", "abs_A_d": "1", "Theta_d_rad": "rad", "e_L_mean": "1",
+                "Z": "1"}
+PARTICLE_FIELDS = {"ids": "1", "x_m": "m", "y_m": "m", "radius_m": "m", "e_d": "1",
+                   "theta_d_rad": "rad", "e_L": "1", "cell_area_m2": "m^2"}
+
+
+def frame_row(snap: Snapshot, d: Any, frame: int) -> dict[str, float]:
+    """The series row of one described frame (see the module docstring)."""
+    meta = snap.metadata
+    z = math.nan
+    if snap.contacts is not None:
+        z = 2.0 * len(snap.contacts) / snap.n
+    t = meta.get("time")
+    return {"frame": frame, "timestep": int(meta.get("timestep", -1)),
+            "time_s": float(t) if t is not None else math.nan, "n": snap.n,
+            "void_ratio": d.void_ratio, "E_d": d.E_d, "A_d": d.A_d, "abs_A_d": d.abs_A_d,
+            "Theta_d_rad": d.Theta_d, "e_L_mean": d.e_L_mean, "Z": z}
+
+
+def particle_arrays(snap: Snapshot, d: Any) -> dict[str, np.ndarray]:
+    """Per-particle arrays of one frame, in the snapshot's particle order."""
+    ids = snap.metadata.get("ids")
+    ids = np.asarray(ids, dtype=np.int64) if ids is not None else np.arange(snap.n)
+    return {"ids": ids, "x_m": snap.positions[:, 0], "y_m": snap.positions[:, 1],
+            "radius_m": snap.radii, "e_d": d.e_d, "theta_d_rad": d.theta_d, "e_L": d.e_L,
+            "cell_area_m2": d.cell_areas}
+
+
+# ----------------------------------------------------------------------------- outputs
+class _CsvOut:
+    def __init__(self, path: Path, resume: bool) -> None:
+        self.path = path
+        self.done: list[int] = []
+        if resume and path.exists():
+            self.done = _csv_resume(path)
+            self.fh = _open(path, "a")
+        else:
+            self.fh = _open(path, "w")
+            self.fh.write(",".join(SERIES_COLUMNS) + "\n")
+            self.fh.flush()
+
+    def add(self, row: dict, particles: dict | None) -> None:
+        cells = []
+        for c in SERIES_COLUMNS:
+            v = row[c]
+            if isinstance(v, int | np.integer):
+                cells.append(str(int(v)))
+            else:
+                cells.append(repr(float(v)) if math.isfinite(v) else "nan")
+        self.fh.write(",".join(cells) + "\n")
+        self.fh.flush()
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def _open(path: Path, mode: str):
+    try:
+        return open(path, mode, encoding="utf-8")
+    except OSError as exc:
+        raise DataError(f"{path}: cannot write the series ({exc.strerror or exc})") from None
+
+
+def _csv_resume(path: Path) -> list[int]:
+    """Timesteps of the complete rows of an existing series CSV; drops a partial last line."""
+    raw = path.read_bytes()
+    if not raw.endswith(b"\n"):
+        cut = raw.rfind(b"\n") + 1
+        with open(path, "r+b") as fh:
+            fh.truncate(cut)
+        raw = raw[:cut]
+    lines = raw.decode("utf-8").splitlines()
+    if not lines or lines[0].split(",") != list(SERIES_COLUMNS):
+        raise DataError(f"{path}: is not a series written by describe_trajectory (header "
+                        f"{lines[0][:60] if lines else ''!r}); cannot resume")
+    k = SERIES_COLUMNS.index("timestep")
+    return [int(ln.split(",")[k]) for ln in lines[1:] if ln]
+
+
+class _H5Out:
+    def __init__(self, path: Path, resume: bool, per_particle: bool) -> None:
+        import h5py
+
+        self.path = path
+        self.per_particle = per_particle
+        exists = resume and path.exists()
+        try:
+            self.f = h5py.File(path, "a" if exists else "w")
+        except OSError as exc:
+            raise DataError(f"{path}: cannot write the series ({exc})") from None
+        g = self.f.require_group("series")
+        for c in SERIES_COLUMNS:
+            if c not in g:
+                dt = "i8" if c in ("frame", "timestep", "n") else "f8"
+                ds = g.create_dataset(c, shape=(0,), maxshape=(None,), dtype=dt, chunks=(1024,))
+                ds.attrs["units"] = SERIES_UNITS[c]
+        self.g = g
+        # frames written completely: the shortest column (a kill between columns)
+        m = min(g[c].shape[0] for c in SERIES_COLUMNS)
+        for c in SERIES_COLUMNS:
+            g[c].resize((m,))
+        self.done = [int(v) for v in g["timestep"][:m]]
+        if per_particle:
+            fr = self.f.require_group("frames")
+            for name in list(fr):
+                if int(name) >= m:
+                    del fr[name]
+        self.f.attrs["layout"] = "voidfabric trajectory series v1"
+
+    def add(self, row: dict, particles: dict | None) -> None:
+        k = self.g["frame"].shape[0]
+        if self.per_particle and particles is not None:
+            grp = self.f.require_group("frames").create_group(f"{k:08d}")
+            for name, arr in particles.items():
+                grp.create_dataset(name, data=arr).attrs["units"] = PARTICLE_FIELDS[name]
+            grp.attrs["timestep"] = row["timestep"]
+        for c in SERIES_COLUMNS:
+            ds = self.g[c]
+            ds.resize((k + 1,))
+            ds[k] = row[c]
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def _output(out: PathLike | None, resume: bool, per_particle: bool):
+    if out is None:
+        if per_particle:
+            raise ConfigError("per_particle=True needs an .h5 output (out=...)")
+        return None
+    p = Path(out)
+    ext = p.suffix.lower()
+    if ext == ".csv":
+        if per_particle:
+            raise ConfigError(f"{out}: per-particle arrays go to HDF5; use an .h5 output")
+        return _CsvOut(p, resume)
+    if ext in (".h5", ".hdf5"):
+        return _H5Out(p, resume, per_particle)
+    raise ConfigError(f"{out}: unknown series output {ext or '(none)'!r}; use .csv or .h5")
+
+
+# ----------------------------------------------------------------------------- frames
+def _describe_one(snap: Snapshot, frame: int, method: str, check: bool, per_particle: bool
+                  ) -> tuple[dict, dict | None]:
+    from ..fabric import describe
+
+    try:
+        d = describe(snap, method=method, check=check)
+    except DataError as exc:
+        ts = snap.metadata.get("timestep")
+        raise DataError(f"frame {frame}" + (f" (timestep {ts})" if ts is not None else "")
+                        + f": {exc}") from None
+    return frame_row(snap, d, frame), (particle_arrays(snap, d) if per_particle else None)
+
+
+def _chunk_worker(args: tuple) -> list[tuple[dict, dict | None]]:
+    (path, entry, count, cell, plane, sort_by_id, method, check, per_particle) = args
+    from .lammps import DumpReader
+
+    out = []
+    with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id,
+                    offset=entry["offset"], line=entry["line"], frame=entry["frame"],
+                    units=entry["units"], warn_precision=False) as rd:
+        for k in range(count):
+            snap = rd.read()
+            if snap is None:  # pragma: no cover - the index said it is there
+                break
+            out.append(_describe_one(snap, entry["frame"] + k, method, check, per_particle))
+    return out
+
+
+def _serial(path: PathLike, fmt: str | None, cell: Any, plane: str | None, sort_by_id: bool,
+            done: list[int], out: PathLike | None) -> Iterator[tuple[int, Snapshot]]:
+    from . import detect_format, iter_snapshots
+
+    skip = len(done)
+    if detect_format(path, fmt) == "lammps":
+        from .lammps import DumpReader
+
+        with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id) as rd:
+            seen = []
+            for _ in range(skip):  # skipped, not parsed: only their timesteps are checked
+                h = rd.skip()
+                if h is None:
+                    break
+                seen.append(h["timestep"])
+            _check_resume(path, out, done, seen)
+            k = skip
+            while True:
+                snap = rd.read()
+                if snap is None:
+                    return
+                yield k, snap
+                k += 1
+    else:
+        opts: dict[str, Any] = {"sort_by_id": sort_by_id}
+        if plane is not None:
+            opts["plane"] = plane
+        for k, snap in enumerate(iter_snapshots(path, fmt, cell=cell, **opts)):
+            if k >= skip:
+                yield k, snap
+
+
+def _progress_bar(enabled: bool, total: int | None, label: str):
+    if not enabled:
+        return None
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                    TimeRemainingColumn(), transient=False)
+    prog.start()
+    prog.add_task(label, total=total, rate="")
+    return prog
+
+
+def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
+                        format: str | None = None, cell: Any = None, plane: str | None = None,
+                        sort_by_id: bool = False, method: str = "fast", check: bool = True,
+                        per_particle: bool = False, workers: int = 1, resume: bool = False,
+                        progress: bool = False, chunk: int = 16,
+                        on_frame: Callable[[dict], None] | None = None) -> Any:
+    """Describe every frame of ``path``; return the series as a pandas DataFrame.
+
+    Parameters
+    ----------
+    path : a trajectory (LAMMPS dump, plain or compressed) or any snapshot file (one frame).
+    out : optional ``.csv`` or ``.h5`` file the rows are streamed to (see the module doc).
+    format, cell, plane, sort_by_id : as for :func:`voidfabric.io.read_snapshot`.
+    method, check : as for :func:`voidfabric.fabric.describe`.
+    per_particle : also store per-particle arrays (ids, positions, e_d, theta_d, e_L, cell
+        area) per frame (``.h5`` output only).
+    workers : processes describing frames (uncompressed LAMMPS dumps; 1 = this process).
+    resume : continue an interrupted ``out`` instead of starting it again.
+    progress : show a progress bar (rich).
+    chunk : frames per task with several workers.
+    on_frame : called with each row as it is produced (in frame order).
+
+    Raises
+    ------
+    DataError
+        An unreadable or malformed frame (the message names the frame and its timestep),
+        an output that cannot be written, or a ``resume`` whose output does not match.
+    ConfigError
+        Inconsistent options (``per_particle`` without an ``.h5`` output, ``workers < 1``).
+    """
+    import pandas as pd
+
+    from . import detect_format
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers={workers!r} must be an integer >= 1")
+    check_file(path)
+    fmt = detect_format(path, format)
+    sink = _output(out, resume, per_particle)
+    rows: list[dict] = []
+    done = list(sink.done) if sink is not None else []
+    skip = len(done)
+    prog = None
+    try:
+        parallel = workers > 1 and fmt == "lammps" and compression_of(path) is None
+        if parallel:
+            from .lammps import DumpReader
+
+            with DumpReader(path) as rd:
+                index = rd.scan()
+            if not index:
+                raise DataError(f"{path}: no frames")
+            _check_resume(path, out, done, [e["timestep"] for e in index])
+            todo = index[skip:]
+            prog = _progress_bar(progress, len(index), str(Path(path).name))
+            if prog is not None:
+                prog.update(prog.task_ids[0], completed=skip)
+            tasks = [(str(path), todo[i], min(chunk, len(todo) - i), cell, plane, sort_by_id,
+                      method, check, per_particle) for i in range(0, len(todo), chunk)]
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                for results in pool.map(_chunk_worker, tasks):
+                    for row, parts in results:
+                        _emit(row, parts, sink, rows, on_frame, prog)
+        else:
+            prog = _progress_bar(progress, None, str(Path(path).name))
+            for k, snap in _serial(path, fmt, cell, plane, sort_by_id, done, out):
+                row, parts = _describe_one(snap, k, method, check, per_particle)
+                _emit(row, parts, sink, rows, on_frame, prog)
+    finally:
+        if prog is not None:
+            prog.stop()
+        if sink is not None:
+            sink.close()
+    frame = pd.DataFrame(rows, columns=list(SERIES_COLUMNS))
+    if out is not None and done:  # the whole series: what was there and what was added
+        frame = load_series(out)
+    frame.attrs["units"] = dict(SERIES_UNITS)
+    frame.attrs["source"] = str(path)
+    return frame
+
+
+def _emit(row: dict, parts: dict | None, sink, rows: list, on_frame, prog) -> None:
+    if sink is not None:
+        sink.add(row, parts)
+    rows.append(row)
+    if on_frame is not None:
+        on_frame(row)
+    if prog is not None:
+        task = prog.task_ids[0]
+        prog.advance(task)
+        t = prog.tasks[0]
+        if t.elapsed:
+            prog.update(task, rate=f"{t.completed / t.elapsed:.1f} frames/s")
+
+
+def _check_resume(path, out, done: list[int], timesteps: list[int]) -> None:
+    if len(done) > len(timesteps) or done != timesteps[:len(done)]:
+        raise DataError(f"{out}: its {len(done)} rows do not match the first frames of {path} "
+                        "(another trajectory?); remove it or write to another file")
+
+
+def load_series(path: PathLike) -> Any:
+    """Read a series written by :func:`describe_trajectory` (``.csv`` or ``.h5``) as a pandas
+    DataFrame with the units in ``DataFrame.attrs["units"]``."""
+    import pandas as pd
+
+    p = Path(path)
+    check_file(p)
+    if p.suffix.lower() == ".csv":
+        frame = pd.read_csv(p)
+    else:
+        import h5py
+
+        with h5py.File(p, "r") as f:
+            if "series" not in f:
+                raise DataError(f"{path}: has no 'series' group (not a trajectory series)")
+            g = f["series"]
+            frame = pd.DataFrame({c: g[c][()] for c in SERIES_COLUMNS if c in g})
+    frame.attrs["units"] = dict(SERIES_UNITS)
+    return frame
