@@ -107,11 +107,12 @@ def test_describe_per_particle_csv(capsys, packing_file, snap, tmp_path):
     assert main(["describe", str(packing_file), "--per-particle", str(out)]) == 0
     assert str(out) in capsys.readouterr().out
     header = out.read_text().splitlines()[0].split(",")
-    assert header[:4] == ["index", "x_m", "y_m", "radius_m"]
+    assert header[:5] == ["index", "id", "x_m", "y_m", "radius_m"]
     table = np.loadtxt(out, delimiter=",", skiprows=1)
     d = describe(snap)
     assert table.shape == (30, len(header))
     np.testing.assert_array_equal(table[:, 0], np.arange(30))
+    np.testing.assert_array_equal(table[:, 1], np.arange(30))  # no ids in the file: index
     np.testing.assert_allclose(table[:, header.index("e_d")], d.e_d, rtol=1e-12)
     np.testing.assert_allclose(table[:, header.index("theta_d_deg")], np.degrees(d.theta_d))
 
@@ -237,3 +238,117 @@ def test_subprocess_error_and_normal_run(tmp_path, packing_file):
                           capture_output=True, text=True, env=env, timeout=300)
     assert good.returncode == 0, good.stderr
     assert json.loads(good.stdout)["n_particles"] == 30
+
+
+# ------------------------------------------------------------------ ids, trajectories (issue 11)
+FIX = __import__("pathlib").Path(__file__).parent / "io" / "fixtures"
+
+
+def test_per_particle_carries_the_input_ids_in_file_order(tmp_path):
+    from voidfabric.io import read_snapshot
+
+    src = FIX / "lammps_custom.lammpstrj"
+    snap = read_snapshot(src)
+    for ext in ("csv", "json", "h5"):
+        out = tmp_path / f"pp.{ext}"
+        assert main(["describe", str(src), "--per-particle", str(out)]) == 0
+        if ext == "csv":
+            ids = np.loadtxt(out, delimiter=",", skiprows=1)[:, 1].astype(int).tolist()
+        elif ext == "json":
+            ids = json.loads(out.read_text())["ids"]
+        else:
+            import h5py
+
+            with h5py.File(out) as f:
+                ids = f["ids"][()].tolist()
+                np.testing.assert_array_equal(f["e_d"][()], describe(snap).e_d)
+        assert ids == snap.metadata["ids"] != sorted(ids)
+    out = tmp_path / "sorted.csv"
+    assert main(["describe", str(src), "--per-particle", str(out), "--sort-by-id"]) == 0
+    ids = np.loadtxt(out, delimiter=",", skiprows=1)[:, 1].astype(int).tolist()
+    assert ids == sorted(snap.metadata["ids"])
+
+
+def test_describe_json_has_ids(capsys):
+    src = FIX / "lammps_custom.lammpstrj"
+    assert main(["describe", str(src), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    from voidfabric.io import read_snapshot
+
+    assert doc["ids"] == read_snapshot(src).metadata["ids"]
+
+
+def test_all_frames_series_matches_one_describe_per_frame(tmp_path, capsys):
+    from voidfabric.io import iter_snapshots
+    from voidfabric.io.trajectory import load_series
+
+    src = FIX / "lammps_custom.lammpstrj"
+    out = tmp_path / "series.csv"
+    assert main(["describe", str(src), "--all-frames", "--out", str(out), "--no-progress"]) == 0
+    series = load_series(out)
+    snaps = list(iter_snapshots(src))
+    assert series["timestep"].tolist() == [s.metadata["timestep"] for s in snaps]
+    assert series["time_s"].tolist() == [s.metadata["time"] for s in snaps]
+    for k, s in enumerate(snaps):
+        d = describe(s)
+        assert series["E_d"][k] == d.E_d and series["A_d"][k] == d.A_d
+        assert series["e_L_mean"][k] == d.e_L_mean
+    assert series["Z"].isna().all()  # a dump has no contacts
+    # the same with two workers, into HDF5 with per-particle arrays
+    h5 = tmp_path / "series.h5"
+    assert main(["describe", str(src), "--all-frames", "--out", str(h5), "--with-particles",
+                 "--workers", "2", "--no-progress"]) == 0
+    s2 = load_series(h5)
+    np.testing.assert_array_equal(s2["E_d"].to_numpy(), series["E_d"].to_numpy())
+    import h5py
+
+    with h5py.File(h5) as f:
+        assert f["series/E_d"].attrs["units"] == "1"
+        assert f["series/time_s"].attrs["units"] == "s"
+        np.testing.assert_array_equal(f["frames/00000002/ids"][()], snaps[2].metadata["ids"])
+        np.testing.assert_array_equal(f["frames/00000002/e_d"][()], describe(snaps[2]).e_d)
+
+
+def test_all_frames_resume(tmp_path):
+    from voidfabric.io.trajectory import describe_trajectory, load_series
+
+    src = FIX / "lammps_custom.lammpstrj"
+    full = describe_trajectory(src)
+    out = tmp_path / "s.csv"
+    describe_trajectory(src, out)
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join(lines[:2]) + "\n" + lines[2][:10])  # killed inside row 2
+    seen = []
+    got = describe_trajectory(src, out, resume=True, on_frame=seen.append)
+    assert [r["frame"] for r in seen] == [1, 2]  # frame 0 was not described again
+    np.testing.assert_array_equal(got["E_d"].to_numpy(), full["E_d"].to_numpy())
+    np.testing.assert_array_equal(load_series(out)["timestep"], full["timestep"])
+    # a series of another trajectory is refused
+    other = tmp_path / "o.csv"
+    describe_trajectory(FIX / "lammps_triclinic.lammpstrj.gz", other)
+    assert main(["describe", str(src), "--all-frames", "--out", str(other), "--resume"]) == 2
+
+
+def test_all_frames_option_errors(tmp_path, capsys):
+    src = FIX / "lammps_custom.lammpstrj"
+    assert main(["describe", str(src), "--all-frames"]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert main(["describe", str(src), "--out", str(tmp_path / "x.csv")]) == 2
+    assert main(["describe", str(src), "--all-frames", "--out", str(tmp_path / "x.csv"),
+                 "--with-particles"]) == 2
+    assert main(["describe", str(src), "--all-frames", "--out", str(tmp_path / "x.txt")]) == 2
+
+
+def test_plane_option(tmp_path, capsys):
+    lines = ["ITEM: TIMESTEP", "0", "ITEM: NUMBER OF ATOMS", "4", "ITEM: BOX BOUNDS pp pp pp",
+             "0 4e-3", "0 1e-3", "0 4e-3", "ITEM: ATOMS id x y z radius"]
+    pts = [(1e-3, 0.2e-3, 1e-3), (3e-3, 0.5e-3, 1e-3), (1e-3, 0.7e-3, 3e-3), (3e-3, 0.9e-3, 3e-3)]
+    lines += [f"{i + 1} {x!r} {y!r} {z!r} 0.5e-3" for i, (x, y, z) in enumerate(pts)]
+    p = tmp_path / "xz.dump"
+    p.write_text("\n".join(lines) + "\n")
+    assert main(["describe", str(p)]) == 2
+    assert "z varies" in capsys.readouterr().err
+    assert main(["describe", str(p), "--plane", "xz", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["n_particles"] == 4
+    assert doc["void_ratio"] == pytest.approx(16 / (4 * np.pi * 0.25) - 1, rel=1e-12)

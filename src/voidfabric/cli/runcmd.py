@@ -1,4 +1,4 @@
-"""``voidfabric run``, ``voidfabric resume`` and ``voidfabric export-vtk``.
+"""``voidfabric run`` and ``voidfabric resume`` (``export-vtk`` lives in ``cli/vtkcmd.py``).
 
 ``voidfabric run`` with no options runs the study's headline case (Dr62, CSR 0.25, 4,000
 particles, 10 post-liquefaction cycles) into a new folder under ``runs/``. Ctrl-C writes a
@@ -17,7 +17,7 @@ import click
 
 from ..errors import ConfigError
 
-__all__ = ["run", "resume", "export_vtk"]
+__all__ = ["run", "resume"]
 
 
 def _summary(run: Any) -> str:
@@ -132,34 +132,3 @@ def resume(run_dir: Path, no_progress: bool) -> None:
         _interrupted(exc)
         return
     click.echo(_summary(result))
-
-
-@click.command("export-vtk")
-@click.argument("run_dir", metavar="RUN", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder (default RUN/vtk).")
-def export_vtk(run_dir: Path, out: Path | None) -> None:
-    """Export a run's snapshots for ParaView (one .vtp per snapshot and a .pvd series)."""
-    from ..store import load_run
-
-    try:
-        from ..io.vtk import write_vtk
-    except ImportError as exc:
-        raise ConfigError(f"export-vtk: voidfabric.io.vtk is not available ({exc})") from None
-    run_ = load_run(run_dir)
-    dest = out if out is not None else Path(run_dir) / "vtk"
-    dest.mkdir(parents=True, exist_ok=True)
-    entries = []
-    for ref in run_.snapshots:
-        file = dest / f"{ref.label}.vtp"
-        write_vtk(ref.load(), file)
-        entries.append((ref.t, file.name))
-    pvd = ['<?xml version="1.0"?>',
-           '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-           "  <Collection>"]
-    for k, (t, name) in enumerate(entries):
-        pvd.append(f'    <DataSet timestep="{t:.9g}" part="0" file="{name}" name="{k}"/>')
-    pvd += ["  </Collection>", "</VTKFile>"]
-    (dest / "snapshots.pvd").write_text("\n".join(pvd) + "\n")
-    click.echo(f"voidfabric: {len(entries)} snapshots -> {dest} (open snapshots.pvd in "
-               "ParaView)")
