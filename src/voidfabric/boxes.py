@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from .cell import checked_cell
 from .errors import DataError
 
 __all__ = ["PLANES", "as_cell", "as_positions", "cell_from_3x3", "check_constant",
@@ -103,10 +104,11 @@ def from_lammps_bounds(xlo: float, xhi: float, ylo: float, yhi: float, xy: float
 def _check(h: np.ndarray, source: str, what: str) -> np.ndarray:
     if not np.all(np.isfinite(h)):
         raise DataError(f"{source}: {what} {h.tolist()} has a non-finite entry")
+    try:
+        checked_cell(h)  # the package's one rule for (nearly) singular cells
+    except DataError as exc:
+        raise DataError(f"{source}: {what}: {exc}") from None
     det = float(np.linalg.det(h))
-    scale = float(np.abs(h).max())
-    if scale == 0.0 or abs(det) <= 1e-12 * scale * scale:
-        raise DataError(f"{source}: {what} {h.tolist()} is singular (det H = {det:.6g})")
     if det < 0:
         raise DataError(f"{source}: {what} {h.tolist()} is left-handed (det H = {det:.6g} < 0);"
                         " swap its columns")

@@ -88,10 +88,11 @@ def test_single_file_and_sort_by_id(tmp_path):
 
 
 def test_run_folder_export_has_fabric(tmp_path):
+    from voidfabric.protocols.writers import SERIES_COLUMNS
     from voidfabric.store import RunWriter
 
     snap = read_snapshot(FIX / "lammps_custom.lammpstrj")
-    w = RunWriter.create(tmp_path / "run", {"name": "x"})
+    w = RunWriter.create(tmp_path / "run", {"name": "x"}, SERIES_COLUMNS)
     w.append_records([{"t": 0.0, "step": 0}])
     w.add_snapshot(snap, step=0, t=0.0, gamma=0.0, reason="consolidated", record=0)
     w.set_status("finished", "test")

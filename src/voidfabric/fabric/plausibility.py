@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..cell import cell_widths, reduce_basis
 from ..errors import DataError
-from .lattice import cell_widths, reduce_basis
 
 __all__ = ["MAX_OVERLAP_FRACTION", "COINCIDENT_RTOL", "check_before", "check_overlaps",
            "overlap_pairs"]
