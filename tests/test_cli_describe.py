@@ -352,3 +352,9 @@ def test_plane_option(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["n_particles"] == 4
     assert doc["void_ratio"] == pytest.approx(16 / (4 * np.pi * 0.25) - 1, rel=1e-12)
+
+
+def test_precision_warning_is_one_line(capsys):
+    assert main(["describe", str(FIX / "lammps_g.dump")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "6 significant digits" in err[0] and "%.17g" in err[0]

@@ -22,6 +22,16 @@ from ..errors import ConfigError, DataError
 
 METHODS = ("fast", "qhull")
 
+
+def one_line_warnings() -> None:
+    """Show the readers' warnings (precision, boundaries) as one line each on stderr."""
+    import warnings
+
+    def _show(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+        click.echo(f"voidfabric: warning: {message}", err=True)
+
+    warnings.showwarning = _show
+
 _FORMAT_HELP = ("Input format: json, text, npz, lammps, yade, vtk or hdf5 (a run's snapshot "
                 "files; default: from the file, compressed files too).")
 _CELL_HELP = ("Cell matrix H row by row, in m (columns of H are the lattice vectors); "
@@ -186,6 +196,7 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
     Theta_d, e_d, theta_d, e_L, ids (and a few more). With --all-frames, describes every frame
     of a trajectory and writes one row per frame to --out.
     """
+    one_line_warnings()
     if repeat < 1:
         raise ConfigError(f"--repeat {repeat} must be >= 1")
     if all_frames:

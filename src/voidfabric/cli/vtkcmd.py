@@ -78,7 +78,9 @@ def export_vtk(source: Path, out: Path | None, fmt: str | None, cell: Any, plane
     """Export FILE (a snapshot or a trajectory) or a RUN folder's snapshots for ParaView."""
     from ..fabric import describe
     from ..io.vtk import export_frame, write_pvd
+    from .describe import one_line_warnings
 
+    one_line_warnings()
     if not source.exists():
         raise DataError(f"{source}: no such file or run folder")
     if source.is_dir() and (fmt or cell or plane):
