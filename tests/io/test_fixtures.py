@@ -66,11 +66,11 @@ def test_lammps_fixture_against_voro_plus_plus(name):
         # (in 2D voro++ reports the cell's volume: its area times the box's z extent)
         vor = atoms["c_vor[1]"] / (fr["box"][2, 1] - fr["box"][2, 0])
         digits = 1e-4 if name.endswith(".dump") else 1e-12
-        np.testing.assert_allclose(d.cell_area, vor, rtol=digits)
+        np.testing.assert_allclose(d.cell_areas, vor, rtol=digits)
         # and the qhull reference route agrees with the fast route
         q = describe(snap, method="qhull")
         np.testing.assert_allclose(d.e_d, q.e_d, rtol=1e-9, atol=1e-12)
-        assert np.sum(d.cell_area) == pytest.approx(np.linalg.det(snap.cell), rel=1e-12)
+        assert np.sum(d.cell_areas) == pytest.approx(np.linalg.det(snap.cell), rel=1e-12)
 
 
 def test_lammps_fixture_units_time_triclinic():
@@ -119,7 +119,7 @@ def test_yade_fixture_against_exact_values(name):
     # equal to what 6 digits allow
     d = describe(s)
     ref = describe(pos, TRUTH["radii"], cell, method="qhull")
-    np.testing.assert_allclose(d.cell_area, ref.cell_area, rtol=1e-4)
+    np.testing.assert_allclose(d.cell_areas, ref.cell_areas, rtol=1e-4)
     np.testing.assert_allclose(d.e_d, ref.e_d, atol=2e-4)
     assert d.E_d == pytest.approx(ref.E_d, abs=2e-5)
 

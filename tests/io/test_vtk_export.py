@@ -50,7 +50,7 @@ def test_trajectory_export_reads_back(tmp_path, capsys):
         np.testing.assert_array_equal(pts[:, :2], snap.positions)
         np.testing.assert_array_equal(_point_array(pd, "id")[:n], snap.metadata["ids"])
         np.testing.assert_array_equal(_point_array(pd, "e_d")[:n], d.e_d)
-        np.testing.assert_array_equal(_point_array(pd, "cell_area")[:n], d.cell_area)
+        np.testing.assert_array_equal(_point_array(pd, "cell_area")[:n], d.cell_areas)
         np.testing.assert_array_equal(_point_array(pd, "radius")[:n], snap.radii)
         # the power cells: N polygons whose areas (computed by vtk) are the cell areas
         cells = _read(dest / ds.get("file").replace(".vtp", "_cells.vtp"))
@@ -61,7 +61,7 @@ def test_trajectory_export_reads_back(tmp_path, capsys):
                                                                 .GetNumberOfPoints())),
                                                      [0.0, 0.0, 0.0])
                           for i in range(n)])
-        np.testing.assert_allclose(areas, d.cell_area, rtol=1e-9)
+        np.testing.assert_allclose(areas, d.cell_areas, rtol=1e-9)
         cid = vtk_to_numpy(cells.GetCellData().GetArray("id"))
         np.testing.assert_array_equal(cid, snap.metadata["ids"])
         # the cell outline: 0, a, a + b, b

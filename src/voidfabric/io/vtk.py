@@ -101,7 +101,7 @@ def vtk_geometry(snapshot: Snapshot, description=None) -> dict[str, np.ndarray]:
         point_data["e_d"] = d.e_d[particle_id]
         point_data["theta_d"] = d.theta_d[particle_id]
         point_data["e_L"] = d.e_L[particle_id]
-        point_data["cell_area"] = d.cell_area[particle_id]
+        point_data["cell_area"] = d.cell_areas[particle_id]
         th = np.nan_to_num(d.theta_d, nan=0.0)
         vec = np.column_stack([d.e_d * np.cos(th), d.e_d * np.sin(th), np.zeros(n)])
         point_data["director"] = vec[particle_id]
@@ -240,7 +240,7 @@ def write_cells_vtk(description, path: PathLike, ids: np.ndarray | None = None) 
     n = t.n
     ids = np.arange(n, dtype=np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
     data = {"e_d": description.e_d, "theta_d": description.theta_d, "e_L": description.e_L,
-            "cell_area": description.cell_area, "id": ids}
+            "cell_area": description.cell_areas, "id": ids}
     _write(path, _polydata(t.vertices, "Polys", np.arange(len(t.vertices)), t.offsets[1:],
                            data, f"voidfabric power cells, N={n}, SI units"))
 
