@@ -20,7 +20,7 @@ def _packing(seed: int, shear: float = 0.0, contacts: int | None = None) -> Snap
     a = 1e-3
     cell = np.array([[6 * a, shear * 6 * a], [0.0, 6 * a]])
     grid = (np.stack(np.meshgrid(np.arange(6), np.arange(6)), -1).reshape(-1, 2) + 0.5) / 6
-    pos = (grid + rng.uniform(-0.05, 0.05, grid.shape)) @ cell.T
+    pos = (grid + rng.uniform(-0.05, 0.05, grid.shape) / 6) @ cell.T  # jitter 0.05 a
     radii = rng.uniform(0.25 * a, 0.4 * a, len(pos))
     pairs = None if contacts is None else np.c_[np.arange(contacts), np.arange(contacts) + 1]
     return Snapshot(cell, pos, radii, contacts=pairs, metadata={"step": 100 * seed})
