@@ -43,12 +43,11 @@ def run_one(out: Path, factor: float, seed: int, args) -> Path:
         if state != "finished":
             _run([*cli, "resume", str(folder), "--no-progress"])
     else:
-        cfg = out / f"f{factor:g}.toml"
-        cfg.write_text(f"[numerics]\ndt_safety = {factor!r}\n")
+        cfg = out / f"f{factor:g}{'_quick' if args.quick else ''}.toml"
+        preset = 'preset = "quick"\n' if args.quick else ""
+        cfg.write_text(f"{preset}[numerics]\ndt_safety = {factor!r}\n")
         cmd = [*cli, "run", "--config", str(cfg), "--seed", str(seed), "--out", str(folder),
                "--no-progress"]
-        if args.quick:
-            cmd.append("--quick")
         if args.sample:
             cmd += ["--sample", args.sample]
         if args.csr is not None:
