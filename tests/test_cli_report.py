@@ -51,8 +51,8 @@ def test_report_partial_runs_say_what_is_missing(runs, which, capsys):
     s = json.loads((runs[which] / "report" / "summary.json").read_text())
     if which == "dry":
         assert "not liquefied" in txt and s["initial_liquefaction_cycle"] is None
-    else:
-        assert "still running" in txt
+    else:  # status.json says "running" but no writer holds the folder's lock
+        assert "status interrupted" in txt and "stopped early" in txt
 
 
 def test_compare(runs, tmp_path, capsys):

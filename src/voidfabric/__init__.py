@@ -16,16 +16,25 @@ from __future__ import annotations
 from typing import Any
 
 from ._version import __version__
-from .errors import ConfigError, DataError, RunStoreError, VoidfabricError
+from .errors import (
+    ConfigError,
+    DataError,
+    RunLockedError,
+    RunStoreError,
+    VoidfabricError,
+    WriteError,
+)
 from .snapshot import Snapshot
 
 __all__ = [
     "__version__",
     "ConfigError",
     "DataError",
+    "RunLockedError",
     "RunStoreError",
     "Snapshot",
     "VoidfabricError",
+    "WriteError",
     "describe",
     "describe_trajectory",
     "iter_snapshots",

@@ -29,3 +29,7 @@ class WriteError(VoidfabricError, OSError):
     """A file or folder could not be written (permission, read-only file system, disk full).
 
     Also an OSError, so code that handles failed writes as OSError keeps working."""
+
+
+class RunLockedError(VoidfabricError):
+    """A run folder is being written by another process (its lock is held)."""

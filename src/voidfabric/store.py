@@ -1,59 +1,120 @@
-"""The run store: one folder per run, crash-safe, readable with h5py or pandas.
+"""The run store: one folder per run, crash-safe, one writer, readers that never disturb it.
 
 Layout of a run folder::
 
     config.json        fully resolved configuration + seed, package / numpy / numba versions
-    status.json        {"state": "running"|"finished"|"stopped", "reason": ..., progress...}
+    status.json        {"state": "running"|"finished"|"stopped"|"interrupted", "reason": ...,
+                       progress...}
     events.json        list of events (reversals, initial liquefaction), as far as the run went
     preparation.json   e_max, e_min, preparation friction and its search history, equilibrium
-    series.h5          dataset "series": one compound row per record (SI units), appendable
+    series.h5          dataset "series": one compound row per record (SI units; attribute
+                       "units" a JSON object column -> unit)
     snapshots.h5       dataset "index" (label, step, t, gamma, reason, record, file) and one
                        external link per snapshot into snapshots/<label>.h5
-    snapshots/*.h5     one file per snapshot (cell, positions, radii, velocities, contacts...)
-    checkpoint.pkl     last checkpoint (engine state, protocol state, records so far)
+    snapshots/*.h5     one file per snapshot (voidfabric.io.hdf5 layout)
+    checkpoint.vfdata  last checkpoint (engine state, protocol state, records so far) in the
+                       versioned data format of voidfabric.io.datafile (no pickle)
+    writer.lock        the writer's lock (flock) with a JSON note: PID, host, start time
 
-Every JSON file, every snapshot file, the snapshot index and the checkpoint are written
-atomically: written to a temporary file in the same folder, flushed and fsync'ed, then renamed
-over the old one, so a kill at any moment leaves either the old or the new version. ``series.h5``
-is appended in place (open, append, flush, close per batch); a kill in the middle of an append can
-damage it, which is why every checkpoint also carries the records written so far and ``resume``
-rebuilds ``series.h5`` from the checkpoint before continuing.
+**Atomic files.** Every file is replaced atomically: written to a temporary file in the same
+folder, fsync'ed, renamed over the old one (after a check that the disk has room), so a kill or
+a full disk at any moment leaves either the old or the new version, never a mix.
+
+**One writer.** :meth:`RunWriter.create` / :meth:`RunWriter.reopen` take an exclusive
+``flock`` on ``writer.lock`` and keep it until :meth:`RunWriter.close`; a second writer gets
+:class:`voidfabric.errors.RunLockedError` naming the holder. The kernel drops the lock of a
+process that dies, however it dies, so a dead writer's lock is taken over by the next one, and
+readers (:func:`load_run`) report a run whose status says "running" but whose lock nobody holds
+as "interrupted" (``status["stale"] = True``).
+
+**Readers never disturb the writer.** ``series.h5`` is never modified in place: the writer keeps
+the records in memory and replaces the whole file with a new version (at most every 20 times
+the cost of a write, and always before an event, snapshot, checkpoint or status change refers to
+new records). A reader (h5py, pandas through h5py, HDFView, :func:`load_run`) therefore opens a
+complete file that no one writes into: it takes no lock the writer needs and always sees a
+prefix of the records the writer has produced, consistent with events.json and the snapshot
+index (which :func:`load_run` reads first). This is SQLite's rollback model, not HDF5 SWMR: SWMR
+leaves a killed run's file flagged as open for writing (unreadable without h5clear) and refuses
+readers that do not ask for SWMR.
 
 :func:`load_run` reads a folder and raises :class:`voidfabric.errors.RunStoreError` naming the
 damaged file when anything is missing, unreadable or inconsistent; it never returns a silent
-partial result.
+partial result, and never runs code from the folder (JSON, HDF5 values and the data format only).
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
-import pickle
-import tempfile
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import RunStoreError
+from .errors import DataError, RunLockedError, RunStoreError
+from .io.datafile import (
+    atomic_write_bytes,
+    atomic_write_json,
+    read_data,
+    write_data,
+    write_error,
+)
+from .io.hdf5 import read_snapshot_h5, write_h5_atomic, write_snapshot_h5
 from .snapshot import Snapshot
 
 __all__ = [
+    "STATES",
     "Run",
+    "RunLock",
     "RunWriter",
     "SnapshotRef",
     "atomic_write_bytes",
     "atomic_write_json",
     "load_run",
+    "lock_holder",
     "read_snapshot_h5",
     "write_snapshot_h5",
 ]
 
 STORE_FORMAT = 1
+
+#: a series schema as the store takes it, one entry per column: (name, numpy type, meaning),
+#: (name, numpy type, unit, meaning), or an object with ``name``, ``dtype``, ``unit`` and ``doc``
+#: attributes; the run's schema is ``voidfabric.protocols.writers.SERIES_SCHEMA``
+Columns = Sequence[Any]
+
+
+def _columns(columns: Columns) -> list[tuple[str, str, str, str]]:
+    """A schema as (name, numpy type, unit, meaning) tuples ("-": dimensionless, "": a label)."""
+    out = []
+    for c in columns:
+        if hasattr(c, "name") and hasattr(c, "dtype"):
+            out.append((str(c.name), str(c.dtype), str(getattr(c, "unit", "")),
+                        str(getattr(c, "doc", ""))))
+        elif len(c) == 4:
+            out.append(tuple(str(v) for v in c))
+        else:
+            name, typ, doc = c
+            out.append((str(name), str(typ), "", str(doc)))
+    return out
+
+
+def _dtype(columns: Columns) -> np.dtype:
+    return np.dtype([(name, typ) for name, typ, _u, _d in _columns(columns)])
+
+
+#: status states; "interrupted" also for a "running" run whose writer is gone
+STATES = ("running", "finished", "stopped", "interrupted", "failed")
+
+#: the checkpoint file of a run folder and its schema version (voidfabric.io.datafile)
+CHECKPOINT_FILE = "checkpoint.vfdata"
+CHECKPOINT_VERSION = 1
+_CHECKPOINT_RESERVED = ("series", "events", "snap_index", "columns")
 
 _INDEX_DTYPE = np.dtype([
     ("label", "S32"), ("step", "i8"), ("t", "f8"), ("gamma", "f8"), ("reason", "S24"),
@@ -61,141 +122,19 @@ _INDEX_DTYPE = np.dtype([
 ])
 
 
-# --------------------------------------------------------------------------------------------
-# atomic files
-# --------------------------------------------------------------------------------------------
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_FILE_MODE = 0o666 & ~_umask()
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
-@contextlib.contextmanager
-def _atomic_path(path: str | Path) -> Iterator[str]:
-    """Yield a temporary path beside ``path``; on success fsync it and rename it to ``path``.
-
-    Whatever the body writes to the temporary file replaces ``path`` in one step (the folder is
-    fsynced too); on any exception the temporary file is removed and ``path`` is untouched.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, _FILE_MODE)
-    try:
-        yield tmp
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    _fsync_dir(path.parent)
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
-    with _atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        fh.write(data)
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, bytes):
-        return obj.decode()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON-able: {type(obj).__name__}")
-
-
-def atomic_write_json(path: str | Path, obj: Any) -> None:
-    """Write ``obj`` as indented JSON, atomically."""
-    text = json.dumps(obj, indent=2, default=_json_default, allow_nan=True)
-    atomic_write_bytes(path, (text + "\n").encode())
-
-
 def _read_json(path: Path) -> Any:
     try:
-        return json.loads(path.read_text())
+        return json.loads(path.read_bytes())
     except FileNotFoundError:
         raise RunStoreError(f"{path}: missing from the run folder") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise RunStoreError(f"{path}: corrupt or truncated ({exc})") from None
+        raise RunStoreError(f"{path}: corrupt or truncated ({exc})".replace("\n", " ")
+                            ) from None
 
 
 # --------------------------------------------------------------------------------------------
-# snapshots in HDF5
+# snapshots (the file format lives in voidfabric.io.hdf5)
 # --------------------------------------------------------------------------------------------
-_SNAP_ARRAYS = ("cell", "positions", "radii", "velocities", "angular_velocities", "contacts",
-                "contact_shifts", "contact_forces")
-
-
-def write_snapshot_h5(path: str | Path, snap: Snapshot, attrs: dict[str, Any] | None = None
-                      ) -> None:
-    """Write one snapshot to its own HDF5 file, atomically (arrays SI; metadata as JSON)."""
-    import h5py
-
-    with _atomic_path(path) as tmp:
-        with h5py.File(tmp, "w") as f:
-            for name in _SNAP_ARRAYS:
-                v = getattr(snap, name)
-                if v is not None:
-                    big = v.ndim and v.shape[0] > 256
-                    f.create_dataset(name, data=v, compression="gzip" if big else None,
-                                     compression_opts=4 if big else None, shuffle=bool(big))
-            if snap.thickness is not None:
-                f.attrs["thickness"] = snap.thickness
-            f.attrs["metadata"] = json.dumps(snap.metadata, default=_json_default)
-            f.attrs["source"] = snap.source
-            for k, v in (attrs or {}).items():
-                f.attrs[k] = v
-
-
-def read_snapshot_h5(path: str | Path, group: str = "/") -> Snapshot:
-    """Read a snapshot written by :func:`write_snapshot_h5` (RunStoreError if damaged)."""
-    import h5py
-
-    path = Path(path)
-    try:
-        with h5py.File(path, "r") as f:
-            g = f[group]
-            kw = {name: g[name][()] for name in _SNAP_ARRAYS if name in g}
-            thickness = g.attrs.get("thickness")
-            meta = json.loads(g.attrs.get("metadata", "{}"))
-    except FileNotFoundError:
-        raise RunStoreError(f"{path}: snapshot file missing") from None
-    except (OSError, KeyError, ValueError) as exc:
-        raise RunStoreError(f"{path}: corrupt or truncated snapshot ({exc})") from None
-    for req in ("cell", "positions", "radii"):
-        if req not in kw:
-            raise RunStoreError(f"{path}: snapshot has no '{req}' dataset")
-    return Snapshot(thickness=None if thickness is None else float(thickness), metadata=meta,
-                    source=str(path), wrap=False, **kw)
-
-
 @dataclass
 class SnapshotRef:
     """A saved snapshot of a run: where and why it was taken; ``load()`` reads it."""
@@ -210,7 +149,143 @@ class SnapshotRef:
 
     def load(self) -> Snapshot:
         """Read the snapshot (positions, radii, cell, velocities, contacts, forces)."""
-        return read_snapshot_h5(self.path)
+        try:
+            return read_snapshot_h5(self.path)
+        except RunStoreError:
+            raise
+        except DataError as exc:
+            raise RunStoreError(str(exc)) from None
+
+
+# --------------------------------------------------------------------------------------------
+# the writer's lock
+# --------------------------------------------------------------------------------------------
+#: the lock file of a run folder (flock'ed by the writer; holds a JSON note of the holder)
+LOCK_FILE = "writer.lock"
+
+
+def _lock_note_text(note: dict[str, Any] | None) -> str:
+    if not note:
+        return "another process (no note of it)"
+    since = note.get("since")
+    when = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(since)) \
+        if isinstance(since, (int, float)) else "an unknown time"
+    return f"PID {note.get('pid', '?')} on {note.get('host', '?')} since {when}"
+
+
+def _read_lock_note(fd: int) -> dict[str, Any] | None:
+    try:
+        data = os.pread(fd, 4096, 0)
+        note = json.loads(data) if data.strip() else None
+    except (OSError, ValueError):
+        return None
+    return note if isinstance(note, dict) else None
+
+
+class RunLock:
+    """The exclusive lock of one run folder's writer: ``flock`` on ``RUN/writer.lock``.
+
+    The lock file stays open (and locked) for the writer's whole life and holds a JSON note of
+    the holder (PID, host, start time, command). The kernel releases a ``flock`` when its
+    holder dies in any way (SIGKILL included), so a lock left by a dead process is simply taken
+    over, and the new holder rewrites the note. :func:`lock_holder` tells readers whether a
+    live writer holds a folder's lock.
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_FILE
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        """Whether this object holds the lock."""
+        return self._fd is not None
+
+    def acquire(self, *, wait: float = 1.0) -> None:
+        """Take the lock, or raise RunLockedError naming its holder.
+
+        ``wait`` (s): how long to keep trying while the lock is busy (a reader's probe of
+        :func:`lock_holder` holds it, shared, for microseconds).
+        """
+        import fcntl
+        import socket
+        import sys
+
+        if self._fd is not None:
+            return
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise write_error(self.path, exc) from None
+        deadline = time.monotonic() + wait
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    note = _read_lock_note(fd)
+                    os.close(fd)
+                    raise RunLockedError(
+                        f"{self.folder}: already being written by {_lock_note_text(note)} "
+                        f"(lock {LOCK_FILE}); wait for it to end or stop it first"
+                    ) from None
+                time.sleep(0.01)
+            except OSError as exc:
+                os.close(fd)
+                raise write_error(self.path, exc) from None
+        note = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
+                "command": " ".join(sys.argv)[:300]}
+        try:
+            data = json.dumps(note).encode()
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, data, 0)
+            os.fsync(fd)
+        except OSError as exc:  # the lock is ours; only the note could not be written
+            os.close(fd)
+            raise write_error(self.path, exc) from None
+        self._fd = fd
+        self.note = note
+
+    def release(self) -> None:
+        """Empty the note and release the lock (idempotent)."""
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        try:
+            os.ftruncate(fd, 0)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)  # closing the only descriptor releases the flock
+
+    def __del__(self) -> None:  # pragma: no cover - a writer dropped without close()
+        self.release()
+
+
+def lock_holder(folder: str | Path) -> dict[str, Any] | None:
+    """The note of the live writer of ``folder`` (pid, host, since), or None when no process
+    holds its lock (a finished run, or a writer that died). Takes no lock a writer could meet
+    for longer than a non-blocking probe."""
+    import fcntl
+
+    path = Path(folder) / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return _read_lock_note(fd) or {}
+        except OSError:
+            return None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
 
 
 # --------------------------------------------------------------------------------------------
@@ -235,22 +310,14 @@ def versions() -> dict[str, str]:
     return out
 
 
-#: a series schema as the store takes it: (name, numpy type, meaning with unit) per column; the
-#: run's schema is ``voidfabric.protocols.writers.SERIES_COLUMNS``
-Columns = Sequence[tuple[str, str, str]]
-
-
-def _dtype(columns: Columns) -> np.dtype:
-    return np.dtype([(name, typ) for name, typ, _ in columns])
-
-
 def rows_to_array(rows: Sequence[dict[str, Any]], columns: Columns) -> np.ndarray:
     """Records (dicts keyed by column) to a structured array of the ``columns``' types.
 
     Missing numeric values become NaN (floats) or -1 (integers); strings are ASCII-encoded.
     """
-    arr = np.zeros(len(rows), dtype=_dtype(columns))
-    for name, typ, _ in columns:
+    cols = _columns(columns)
+    arr = np.zeros(len(rows), dtype=_dtype(cols))
+    for name, typ, _unit, _doc in cols:
         if typ.startswith("f"):
             arr[name] = [float(r.get(name, np.nan)) for r in rows]
         elif typ.startswith("S"):
@@ -262,50 +329,110 @@ def rows_to_array(rows: Sequence[dict[str, Any]], columns: Columns) -> np.ndarra
 
 
 class RunWriter:
-    """Writes a run folder (see the module docstring). One writer per folder at a time."""
+    """Writes a run folder (see the module docstring). One writer per folder at a time.
+
+    :meth:`create` and :meth:`reopen` take the folder's exclusive lock (:class:`RunLock`);
+    a second writer gets RunLockedError. :meth:`close` releases it; use the writer as a
+    context manager or close it in ``finally``.
+    """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.snap_dir = self.path / "snapshots"
         self._snap_index: list[tuple] = []
         self.events: list[dict[str, Any]] = []
-        self.n_records = 0
         self.status: dict[str, Any] = {}
-        self.columns: list[tuple[str, str, str]] = []
+        self.lock = RunLock(self.path)
+        self.columns: list[tuple[str, str, str, str]] = []  # (name, type, unit, meaning)
+        self._series = np.zeros(0, dtype=[("t", "f8")])  # records on disk (series.h5)
+        self._pending: list[np.ndarray] = []  # appended, not yet in series.h5
+        self._n_pending = 0
+        self._write_cost = 0.0  # seconds the last series.h5 write took
+        self._written_at = -math.inf  # time.monotonic() at its end
+
+    @property
+    def n_records(self) -> int:
+        """Records appended so far (on disk or about to be)."""
+        return len(self._series) + self._n_pending
 
     def close(self) -> None:
-        """Release the folder (nothing held open between writes)."""
+        """Write the records still in memory and release the folder's lock (idempotent).
+
+        The lock is released even when that last write fails (the error is raised after).
+        """
+        if not self.lock.held:
+            return
+        try:
+            self.sync()
+        finally:
+            self.lock.release()
+
+    @property
+    def closed(self) -> bool:
+        """Whether the writer no longer holds the folder's lock."""
+        return not self.lock.held
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def _check_open(self) -> None:
+        if not self.lock.held:
+            raise RunStoreError(f"{self.path}: this writer was closed; reopen the folder")
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
     # ---- creation / reopening -----------------------------------------------------------
     @classmethod
     def create(cls, path: str | Path, config: dict[str, Any], columns: Columns) -> RunWriter:
-        """Make a new run folder (it must not exist or be empty) and write config.json;
-        ``columns``: the series schema (name, type, meaning)."""
+        """Make a new run folder (it must not exist or be empty), lock it, write config.json;
+        ``columns``: the series schema (see :data:`Columns`)."""
         p = Path(path)
         if p.exists() and (not p.is_dir() or any(p.iterdir())):
+            if (p / LOCK_FILE).exists() and lock_holder(p) is not None:
+                RunLock(p).acquire(wait=0.0)  # raises RunLockedError naming the holder
             raise RunStoreError(f"{p}: already exists and is not empty; refusing to overwrite")
-        p.mkdir(parents=True, exist_ok=True)
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise write_error(p, exc) from None
         w = cls(p)
-        w.columns = [tuple(c) for c in columns]
-        w.snap_dir.mkdir(exist_ok=True)
-        cfg = dict(config)
-        cfg["versions"] = versions()
-        cfg["store_format"] = STORE_FORMAT
-        atomic_write_json(p / "config.json", cfg)
-        w._write_series(np.zeros(0, dtype=_dtype(w.columns)))
-        w._write_index()
-        atomic_write_json(p / "events.json", [])
-        w.set_status("running", "started")
+        w.columns = _columns(columns)
+        w.lock.acquire()
+        try:
+            if any(f.name != LOCK_FILE for f in p.iterdir()):  # another create got there first
+                raise RunStoreError(f"{p}: already exists and is not empty; refusing to "
+                                    f"overwrite")
+            try:
+                w.snap_dir.mkdir(exist_ok=True)
+            except OSError as exc:
+                raise write_error(w.snap_dir, exc) from None
+            cfg = dict(config)
+            cfg["versions"] = versions()
+            cfg["store_format"] = STORE_FORMAT
+            atomic_write_json(p / "config.json", cfg)
+            w._write_series(np.zeros(0, dtype=_dtype(w.columns)))
+            w._write_index()
+            atomic_write_json(p / "events.json", [])
+            w.set_status("running", "started")
+        except BaseException:
+            w.close()
+            raise
         return w
 
     @classmethod
     def reopen(cls, path: str | Path) -> RunWriter:
-        """Reopen an existing folder for resuming (use :meth:`restore` next)."""
+        """Lock an existing folder for resuming (use :meth:`restore` next)."""
         p = Path(path)
         if not (p / "config.json").is_file():
             raise RunStoreError(f"{p / 'config.json'}: missing; {p} is not a run folder")
         w = cls(p)
-        w.snap_dir.mkdir(exist_ok=True)
+        w.lock.acquire()
+        try:
+            w.snap_dir.mkdir(exist_ok=True)
+        except OSError as exc:
+            w.close()
+            raise write_error(w.snap_dir, exc) from None
         with contextlib.suppress(RunStoreError):  # a damaged series is rebuilt by restore()
             w.columns = _read_columns(p / "series.h5")
         return w
@@ -319,49 +446,65 @@ class RunWriter:
 
     # ---- series ------------------------------------------------------------------------------
     def _write_series(self, arr: np.ndarray) -> None:
-        """Rewrite series.h5 atomically with exactly ``arr``."""
-        import h5py
+        """Replace series.h5 atomically with exactly ``arr`` (readers keep the old version)."""
+        t0 = time.monotonic()
 
-        path = self.path / "series.h5"
-        with _atomic_path(path) as tmp:
-            with h5py.File(tmp, "w") as f:
-                ds = f.create_dataset("series", data=arr, maxshape=(None,), chunks=(256,))
-                ds.attrs["units"] = "SI"
-                for name, _typ, doc in self.columns:
-                    ds.attrs[f"doc_{name}"] = doc
-        self.n_records = len(arr)
+        def fill(f: Any) -> None:
+            ds = f.create_dataset("series", data=arr)
+            ds.attrs["units"] = json.dumps({name: unit for name, _t, unit, _d in self.columns})
+            ds.attrs["unit_system"] = "SI"
+            for name, _typ, _unit, doc in self.columns:
+                ds.attrs[f"doc_{name}"] = doc
+
+        write_h5_atomic(self.path / "series.h5", fill)
+        self._series = arr
+        self._pending, self._n_pending = [], 0
+        self._written_at = time.monotonic()
+        self._write_cost = self._written_at - t0
 
     def append_records(self, rows: Sequence[dict[str, Any]] | np.ndarray) -> None:
-        """Append records to series.h5 (open, resize, write, flush, close)."""
-        import h5py
+        """Append records; series.h5 is replaced by a version holding them (now or soon).
 
+        A write is deferred while the last one ended less than 20 times its own duration ago
+        (so rewriting the file costs at most ~5 % of the run's time); :meth:`sync` forces it,
+        and events, snapshots, checkpoints, status changes and :meth:`close` call it.
+        """
         arr = rows if isinstance(rows, np.ndarray) else rows_to_array(rows, self.columns)
         if len(arr) == 0:
             return
-        with h5py.File(self.path / "series.h5", "a") as f:
-            ds = f["series"]
-            n = ds.shape[0]
-            ds.resize((n + len(arr),))
-            ds[n:] = arr
-            f.flush()
-        self.n_records += len(arr)
+        dtype = _dtype(self.columns)
+        if arr.dtype != dtype:
+            arr = arr.astype(dtype)
+        self._pending.append(arr)
+        self._n_pending += len(arr)
+        if time.monotonic() - self._written_at >= 20.0 * self._write_cost:
+            self.sync()
+
+    def sync(self) -> None:
+        """Write the records still in memory to series.h5 (atomically); no-op when none."""
+        if self._n_pending:
+            self._check_open()
+            self._write_series(np.concatenate([self._series, *self._pending]))
 
     def read_series_array(self) -> np.ndarray:
-        """The whole series as a structured array."""
-        return _read_series(self.path / "series.h5")
+        """The whole series (records appended so far) as a structured array."""
+        if self._n_pending:
+            return np.concatenate([self._series, *self._pending])
+        return self._series.copy()
 
     # ---- snapshots ---------------------------------------------------------------------------
     def _write_index(self) -> None:
         import h5py
 
-        path = self.path / "snapshots.h5"
-        with _atomic_path(path) as tmp:
-            idx = np.array(self._snap_index, dtype=_INDEX_DTYPE)
-            with h5py.File(tmp, "w") as f:
-                f.create_dataset("index", data=idx, maxshape=(None,))
-                g = f.create_group("snapshots")
-                for row in self._snap_index:
-                    g[row[0].decode()] = h5py.ExternalLink(row[6].decode(), "/")
+        idx = np.array(self._snap_index, dtype=_INDEX_DTYPE)
+
+        def fill(f: Any) -> None:
+            f.create_dataset("index", data=idx)
+            g = f.create_group("snapshots")
+            for row in self._snap_index:
+                g[row[0].decode()] = h5py.ExternalLink(row[6].decode(), "/")
+
+        write_h5_atomic(self.path / "snapshots.h5", fill)
 
     @property
     def n_snapshots(self) -> int:
@@ -371,6 +514,8 @@ class RunWriter:
     def add_snapshot(self, snap: Snapshot, *, step: int, t: float, gamma: float, reason: str,
                      record: int) -> str:
         """Save a snapshot (own file, then the index); return its label."""
+        self._check_open()
+        self.sync()
         k = len(self._snap_index)
         label = f"snap_{k:05d}"
         rel = f"snapshots/{label}.h5"
@@ -385,47 +530,86 @@ class RunWriter:
     # ---- events / status / preparation -------------------------------------------------------
     def add_event(self, event: dict[str, Any]) -> None:
         """Append an event and rewrite events.json atomically."""
+        self._check_open()
+        self.sync()
         self.events.append(dict(event))
         atomic_write_json(self.path / "events.json", self.events)
 
     def set_status(self, state: str, reason: str, **extra: Any) -> None:
-        """Rewrite status.json (state in running / finished / stopped)."""
+        """Rewrite status.json (state in running / finished / stopped / interrupted)."""
+        if state not in STATES:
+            raise ValueError(f"set_status: state {state!r} is not one of {STATES}")
+        self._check_open()
+        self.sync()
+        import socket
+
         self.status = {"state": state, "reason": reason, "updated": time.time(),
-                       "pid": os.getpid(), **extra}
+                       "pid": os.getpid(), "host": socket.gethostname(), **extra}
         atomic_write_json(self.path / "status.json", self.status)
 
     def write_preparation(self, info: dict[str, Any]) -> None:
         """Write preparation.json (e_max, e_min, friction search, equilibrium)."""
+        self._check_open()
         atomic_write_json(self.path / "preparation.json", info)
 
     # ---- checkpoints -------------------------------------------------------------------------
     def write_checkpoint(self, payload: dict[str, Any]) -> None:
-        """Save a checkpoint atomically; it also carries the records, events and snapshot index."""
+        """Save a checkpoint atomically; it also carries the records, events and snapshot index.
+
+        ``payload`` must be plain data (see :mod:`voidfabric.io.datafile`); the file is
+        ``checkpoint.vfdata`` (kind "checkpoint", version :data:`CHECKPOINT_VERSION`).
+        """
+        self._check_open()
         data = dict(payload)
-        data["format"] = STORE_FORMAT
-        data["series"] = self.read_series_array()
-        if len(data["series"]) != self.n_records:
-            raise RunStoreError(
-                f"{self.path / 'series.h5'}: holds {len(data['series'])} records, expected "
-                f"{self.n_records}"
-            )
+        for reserved in _CHECKPOINT_RESERVED:
+            if reserved in data:
+                raise ValueError(f"write_checkpoint: {reserved!r} is the store's own key")
+        self.sync()
+        data["series"] = self._series
+        data["columns"] = [list(c) for c in self.columns]
         data["events"] = list(self.events)
-        data["snap_index"] = list(self._snap_index)
-        atomic_write_bytes(self.path / "checkpoint.pkl",
-                           pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL))
+        data["snap_index"] = np.array(self._snap_index, dtype=_INDEX_DTYPE)
+        write_data(self.path / CHECKPOINT_FILE, data, kind="checkpoint",
+                   version=CHECKPOINT_VERSION)
 
     def read_checkpoint(self) -> dict[str, Any] | None:
-        """The last checkpoint, or None when there is none (RunStoreError when damaged)."""
-        path = self.path / "checkpoint.pkl"
+        """The last checkpoint, or None when there is none (RunStoreError when damaged).
+
+        Only the data format is read; a pickle checkpoint of an older voidfabric
+        (``checkpoint.pkl``) is refused without being opened, since unpickling can run code.
+        """
+        path = self.path / CHECKPOINT_FILE
         if not path.exists():
+            legacy = self.path / "checkpoint.pkl"
+            if legacy.exists():
+                raise RunStoreError(
+                    f"{legacy}: a pickle checkpoint of an older voidfabric; it is not opened "
+                    f"(unpickling can run code): start the run again"
+                )
             return None
         try:
-            with open(path, "rb") as fh:
-                data = pickle.load(fh)
-        except Exception as exc:  # noqa: BLE001 - any unpickling failure means damage
-            raise RunStoreError(f"{path}: corrupt or truncated checkpoint ({exc})") from None
-        if not isinstance(data, dict) or data.get("format") != STORE_FORMAT:
-            raise RunStoreError(f"{path}: not a voidfabric checkpoint of format {STORE_FORMAT}")
+            data = read_data(path, kind="checkpoint", versions=CHECKPOINT_VERSION)
+        except DataError as exc:
+            raise RunStoreError(str(exc)) from None
+        try:
+            series = np.asarray(data["series"])
+            if not series.dtype.names or series.dtype.hasobject or series.ndim != 1:
+                raise ValueError("the series is not a table of records")
+            columns = data.get("columns")
+            if columns is not None:
+                cols = _columns([tuple(c) for c in columns])
+                if _dtype(cols) != series.dtype:
+                    raise ValueError("the series does not match its columns")
+                data["columns"] = cols
+            index = np.asarray(data["snap_index"])
+            if index.dtype != _INDEX_DTYPE:
+                raise ValueError("snapshot index columns differ")
+            data["snap_index"] = [tuple(row) for row in index.tolist()]
+            if not isinstance(data["events"], list):
+                raise ValueError("events is not a list")
+        except (KeyError, ValueError, TypeError) as exc:
+            raise RunStoreError(f"{path}: not a usable checkpoint ({exc})") from None
+        data["series"] = series
         return data
 
     def restore(self, checkpoint: dict[str, Any] | None) -> None:
@@ -434,71 +618,108 @@ class RunWriter:
         With ``checkpoint=None`` the folder is reset to an empty run (config.json kept).
         """
         if checkpoint is None:
+            if not self.columns:
+                raise RunStoreError(f"{self.path / 'series.h5'}: unreadable and no checkpoint "
+                                    f"holds the series' columns; start the run again")
             series = np.zeros(0, dtype=_dtype(self.columns))
             events: list[dict[str, Any]] = []
             index: list[tuple] = []
         else:
             series = checkpoint["series"]
-            if not self.columns:
-                self.columns = [(n, series.dtype[n].str.lstrip("<>|="), "")
+            if checkpoint.get("columns"):
+                self.columns = _columns(checkpoint["columns"])
+            elif not self.columns:
+                self.columns = [(n, series.dtype[n].str.lstrip("<>|="), "", "")
                                 for n in series.dtype.names]
             events = list(checkpoint["events"])
             index = list(checkpoint["snap_index"])
-        self._write_series(series)
+        self._check_open()
+        # shrink in the order that keeps readers consistent (they read events and the index
+        # before the series): events and index first, then the snapshot files, the series last
         self.events = events
         atomic_write_json(self.path / "events.json", self.events)
-        keep = {row[6].decode() for row in index}
         self._snap_index = index
+        self._write_index()
+        keep = {row[6].decode() for row in index}
         for f in self.snap_dir.glob("*.h5"):
             if f"snapshots/{f.name}" not in keep:
                 f.unlink()
-        for f in self.snap_dir.glob(".*.tmp"):
+        for f in [*self.snap_dir.glob(".*.tmp"), *self.path.glob(".*.tmp")]:
             f.unlink()
-        for f in self.path.glob(".*.tmp"):
-            f.unlink()
-        self._write_index()
+        self._pending, self._n_pending = [], 0
+        self._write_series(series)
 
 
 # --------------------------------------------------------------------------------------------
 # reading
 # --------------------------------------------------------------------------------------------
-def _read_series(path: Path) -> np.ndarray:
+def _h5_open(path: Path) -> Any:
+    """Open an HDF5 file of the store read-only, without HDF5's file lock (the writer never
+    modifies a file in place, so there is nothing to lock against; this also works on file
+    systems without locks)."""
     import h5py
 
+    return h5py.File(path, "r", locking=False)
+
+
+def _read_series(path: Path) -> tuple[np.ndarray, dict[str, str]]:
+    """The series array of ``path`` and its units (column -> unit)."""
     if not path.exists():
         raise RunStoreError(f"{path}: missing from the run folder")
     try:
-        with h5py.File(path, "r") as f:
+        with _h5_open(path) as f:
             if "series" not in f:
                 raise RunStoreError(f"{path}: has no 'series' dataset")
-            arr = f["series"][()]
+            ds = f["series"]
+            arr = ds[()]
+            units_attr = ds.attrs.get("units")
     except RunStoreError:
         raise
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, TypeError) as exc:
         raise RunStoreError(f"{path}: corrupt or truncated ({exc})") from None
-    missing = [n for n in ("t", "step", "gamma", "tau", "sigma_yy") if n not in (arr.dtype.names
-                                                                                   or ())]
+    if not isinstance(arr, np.ndarray) or not arr.dtype.names or arr.ndim != 1:
+        raise RunStoreError(f"{path}: 'series' is not a table of records")
+    # h5py tags string fields with metadata, which the data format cannot keep: drop it
+    arr = arr.view(np.dtype({"names": list(arr.dtype.names),
+                             "formats": [arr.dtype[n].str for n in arr.dtype.names],
+                             "offsets": [arr.dtype.fields[n][1] for n in arr.dtype.names],
+                             "itemsize": arr.dtype.itemsize}))
+    missing = [n for n in ("t", "step", "gamma", "tau", "sigma_yy") if n not in arr.dtype.names]
     if missing:
         raise RunStoreError(f"{path}: series lacks columns {missing}")
-    return arr
+    units = {n: "" for n in arr.dtype.names}
+    try:
+        stored = json.loads(units_attr) if isinstance(units_attr, (str, bytes)) else None
+    except ValueError:
+        stored = None
+    if isinstance(stored, dict):
+        units.update({k: v for k, v in stored.items() if isinstance(v, str) and k in units})
+    return arr, units
 
 
-def _read_columns(path: Path) -> list[tuple[str, str, str]]:
-    """The schema of an existing series.h5: (name, type, meaning) per column."""
-    import h5py
+def _read_columns(path: Path) -> list[tuple[str, str, str, str]]:
+    """The schema of an existing series.h5: (name, type, unit, meaning) per column."""
+    arr, units = _read_series(path)
+    try:
+        with _h5_open(path) as f:
+            attrs = dict(f["series"].attrs)
+    except (OSError, KeyError, ValueError) as exc:
+        raise RunStoreError(f"{path}: corrupt or truncated ({exc})") from None
 
-    arr = _read_series(path)
-    with h5py.File(path, "r") as f:
-        attrs = dict(f["series"].attrs)
-    return [(n, arr.dtype[n].str.lstrip("<>|="), str(attrs.get(f"doc_{n}", "")))
-            for n in arr.dtype.names]
+    def text(v: Any) -> str:
+        return v.decode() if isinstance(v, bytes) else str(v)
+
+    return [(n, arr.dtype[n].str.lstrip("<>|="), units.get(n, ""),
+             text(attrs.get(f"doc_{n}", ""))) for n in arr.dtype.names]
 
 
-def series_frame(arr: np.ndarray) -> Any:
-    """A structured series array as a pandas DataFrame (strings decoded, liquefied as bool)."""
+def series_frame(arr: np.ndarray, units: dict[str, str] | None = None) -> Any:
+    """A structured series array as a pandas DataFrame (strings decoded, liquefied as bool);
+    ``df.attrs["units"]`` maps each column to its unit (SI)."""
     import pandas as pd
 
     df = pd.DataFrame({name: arr[name] for name in arr.dtype.names})
+    df.attrs["units"] = dict(units) if units is not None else {n: "" for n in arr.dtype.names}
     for name in arr.dtype.names:
         if arr.dtype[name].kind == "S":
             df[name] = df[name].str.decode("ascii")
@@ -518,6 +739,13 @@ class Run:
     events: list[dict[str, Any]]
     status: dict[str, Any]
     preparation: dict[str, Any] = field(default_factory=dict)
+    #: the note of the writer holding the folder's lock when it was loaded (None: no writer)
+    writer: dict[str, Any] | None = None
+
+    @property
+    def live(self) -> bool:
+        """Whether a writer was working on the folder when it was loaded."""
+        return self.writer is not None
 
     @property
     def reversals(self) -> list[dict[str, Any]]:
@@ -548,14 +776,12 @@ class Run:
 
 
 def _read_index(path: Path, folder: Path) -> list[SnapshotRef]:
-    import h5py
-
     if not path.exists():
         raise RunStoreError(f"{path}: missing from the run folder")
     try:
-        with h5py.File(path, "r") as f:
+        with _h5_open(path) as f:
             idx = f["index"][()]
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, TypeError) as exc:
         raise RunStoreError(f"{path}: corrupt or truncated ({exc})") from None
     refs = []
     for row in idx:
@@ -570,10 +796,8 @@ def _read_index(path: Path, folder: Path) -> list[SnapshotRef]:
 
 
 def _check_snapshot_file(ref: SnapshotRef) -> None:
-    import h5py
-
     try:
-        with h5py.File(ref.path, "r") as f:
+        with _h5_open(ref.path) as f:
             for req in ("cell", "positions", "radii"):
                 if req not in f:
                     raise RunStoreError(f"{ref.path}: snapshot has no '{req}' dataset")
@@ -583,8 +807,27 @@ def _check_snapshot_file(ref: SnapshotRef) -> None:
         raise RunStoreError(f"{ref.path}: corrupt or truncated snapshot ({exc})") from None
 
 
+def _checked_status(p: Path, status: Any) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """status.json as readers should see it, and the live writer's note (None: none)."""
+    if not isinstance(status, dict) or status.get("state") not in STATES:
+        raise RunStoreError(f"{p / 'status.json'}: no valid 'state'")
+    writer = lock_holder(p)
+    if status["state"] == "running" and writer is None:
+        who = f"PID {status.get('pid', '?')} on {status.get('host', '?')}"
+        status = {**status, "state": "interrupted", "stale": True, "recorded_state": "running",
+                  "reason": f"its writer ({who}) is gone (last status: "
+                            f"{status.get('reason', '')}); 'voidfabric resume' continues it"}
+    return status, writer
+
+
 def load_run(path: str | Path, *, check_snapshots: bool = True) -> Run:
     """Open a run folder: config, series (DataFrame), snapshots, events, status.
+
+    Read-only and lock-free: a live run can be read while it writes, and the result is a
+    consistent prefix of it. A run whose status.json says "running" while no process holds its
+    lock is reported as ``status["state"] == "interrupted"`` with ``status["stale"] = True``;
+    ``run.live`` says whether a writer held the lock. ``run.series.attrs["units"]`` gives the
+    unit of each column.
 
     Raises RunStoreError naming the file when the folder is missing, damaged or inconsistent
     (``check_snapshots`` opens every snapshot file's header to verify it).
@@ -595,20 +838,23 @@ def load_run(path: str | Path, *, check_snapshots: bool = True) -> Run:
     config = _read_json(p / "config.json")
     if not isinstance(config, dict):
         raise RunStoreError(f"{p / 'config.json'}: not a JSON object")
-    status = _read_json(p / "status.json")
-    if not isinstance(status, dict) or status.get("state") not in ("running", "finished",
-                                                                     "stopped", "interrupted",
-                                                                     "failed"):
-        raise RunStoreError(f"{p / 'status.json'}: no valid 'state'")
+    status, writer = _checked_status(p, _read_json(p / "status.json"))
+    # events and the snapshot index before the series: the writer writes the series first, so
+    # this order sees a series at least as long as everything that refers to it
     events = _read_json(p / "events.json")
-    if not isinstance(events, list):
-        raise RunStoreError(f"{p / 'events.json'}: not a JSON list")
-    arr = _read_series(p / "series.h5")
+    if not isinstance(events, list) or not all(isinstance(e, dict) for e in events):
+        raise RunStoreError(f"{p / 'events.json'}: not a JSON list of objects")
     snapshots = _read_index(p / "snapshots.h5", p)
+    arr, units = _read_series(p / "series.h5")
     if check_snapshots:
         for ref in snapshots:
             _check_snapshot_file(ref)
     n = len(arr)
+    back = np.flatnonzero(np.diff(arr["step"]) < 0)
+    if len(back):  # two writers interleaved, or records appended after a lost rollback
+        k = int(back[0]) + 1
+        raise RunStoreError(f"{p / 'series.h5'}: records out of order: row {k} (step "
+                            f"{int(arr['step'][k])}) comes after step {int(arr['step'][k - 1])}")
     for ev in events:
         rec = ev.get("record", -1)
         if isinstance(rec, int) and rec >= n:
@@ -622,11 +868,13 @@ def load_run(path: str | Path, *, check_snapshots: bool = True) -> Run:
                 f"{p / 'series.h5'}: truncated: holds {n} records but snapshot {ref.label} "
                 f"refers to record {ref.record}"
             )
-    prep = {}
+    prep: Any = {}
     if (p / "preparation.json").exists():
         prep = _read_json(p / "preparation.json")
-    return Run(path=p, config=config, series=series_frame(arr), snapshots=snapshots,
-               events=events, status=status, preparation=prep)
+        if not isinstance(prep, dict):
+            raise RunStoreError(f"{p / 'preparation.json'}: not a JSON object")
+    return Run(path=p, config=config, series=series_frame(arr, units), snapshots=snapshots,
+               events=events, status=status, preparation=prep, writer=writer)
 
 
 def iter_snapshots(run: Run) -> Iterable[tuple[SnapshotRef, Snapshot]]:

@@ -76,7 +76,7 @@ def _same_run(a, b):
 def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
     out = tmp_path / "killed"
     proc = _start(tiny_toml, out)
-    running = _wait_for(out / "checkpoint.pkl", proc)
+    running = _wait_for(out / "checkpoint.vfdata", proc)
     if running:
         time.sleep(random.uniform(0.0, 1.5))
         proc.send_signal(signal.SIGKILL)
@@ -88,7 +88,7 @@ def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
 
 def _interrupt_and_resume(reference, toml, out, signum):
     proc = _start(toml, out)
-    assert _wait_for(out / "checkpoint.pkl", proc), proc.communicate()
+    assert _wait_for(out / "checkpoint.vfdata", proc), proc.communicate()
     time.sleep(random.uniform(0.0, 0.5))
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=300)

@@ -303,11 +303,11 @@ def write_synthetic_run(path: str | Path, run: SyntheticRun | None = None, **kwa
                         ) -> Path:
     """Write a synthetic run (``run``, else ``synthetic_run(**kwargs)``) as a run-store folder
     (``voidfabric.store`` layout: config, series, events, snapshots, status). The path."""
-    from ..protocols.writers import SERIES_COLUMNS
+    from ..protocols.writers import SERIES_SCHEMA
     from ..store import RunWriter
 
     run = run if run is not None else synthetic_run(**kwargs)
-    w = RunWriter.create(path, run.config, SERIES_COLUMNS)
+    w = RunWriter.create(path, run.config, SERIES_SCHEMA)
     w.append_records(run.series.to_dict("records"))
     for e in run.events:
         w.add_event(e)
@@ -315,4 +315,5 @@ def write_synthetic_run(path: str | Path, run: SyntheticRun | None = None, **kwa
         w.add_snapshot(ref.load(), step=ref.step, t=ref.t, gamma=ref.gamma, reason=ref.reason,
                        record=ref.record)
     w.set_status(run.status.get("state", "finished"), run.status.get("reason", "synthetic"))
+    w.close()
     return Path(path)

@@ -8,6 +8,7 @@ status 2; click's own usage errors also exit with 2.
 
 from __future__ import annotations
 
+import errno
 import importlib
 import importlib.util
 import sys
@@ -87,7 +88,19 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as exc:
         click.echo(f"voidfabric: error: {exc.filename}: no such file", err=True)
         return 2
+    except OSError as exc:  # a file that cannot be written or read (permission, full disk)
+        if exc.filename is None and exc.errno not in _IO_ERRNOS:
+            raise
+        from ..io.datafile import os_error_reason
+
+        where = exc.filename if exc.filename is not None else "a file"
+        click.echo(f"voidfabric: error: {where}: {os_error_reason(exc)}", err=True)
+        return 2
     return code if isinstance(code, int) else 0
+
+
+# errno values that mean "the environment refused the I/O", not a bug
+_IO_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.EIO)
 
 
 if __name__ == "__main__":  # pragma: no cover

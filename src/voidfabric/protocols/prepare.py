@@ -56,7 +56,6 @@ import hashlib
 import json
 import math
 import os
-import pickle
 import time
 import warnings
 from collections.abc import Callable
@@ -66,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import cache as _cache
 from ..cell import void_ratio
 from ..config import RunConfig
 from ..dem import Material, Simulation, StressServo
@@ -102,11 +102,7 @@ class PreparationWarning(UserWarning):
 # --------------------------------------------------------------------------------------------
 def cache_dir() -> Path:
     """The cache folder ($VOIDFABRIC_CACHE, else the user's cache dir / voidfabric)."""
-    env = os.environ.get("VOIDFABRIC_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "voidfabric"
+    return _cache.cache_dir()
 
 
 def _engine_fingerprint() -> str:
@@ -128,25 +124,14 @@ def _key_hash(kind: str, key: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(full, sort_keys=True).encode()).hexdigest()[:20]
 
 
-def _cache_read(kind: str, h: str) -> Any | None:
-    path = cache_dir() / kind / f"{h}.pkl"
-    if not path.exists():
-        return None
-    try:
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
-    except Exception:  # noqa: BLE001 - a damaged cache entry is recomputed
-        return None
+def _cache_read(kind: str, h: str) -> dict[str, Any] | None:
+    """A cache entry (plain data, :mod:`voidfabric.cache`), or None (missing or damaged)."""
+    return _cache.read_entry(kind, h)
 
 
-def _cache_write(kind: str, h: str, obj: Any, info: dict[str, Any]) -> Path:
-    from ..store import atomic_write_bytes, atomic_write_json
-
-    d = cache_dir() / kind
-    d.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(d / f"{h}.pkl", pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
-    atomic_write_json(d / f"{h}.json", info)
-    return d / f"{h}.pkl"
+def _cache_write(kind: str, h: str, obj: dict[str, Any], info: dict[str, Any]) -> Path | None:
+    """Store ``obj`` (plain data); None when the cache could not be written (a CacheWarning)."""
+    return _cache.write_entry(kind, h, obj, info)
 
 
 # --------------------------------------------------------------------------------------------
@@ -513,7 +498,7 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
         if hit is not None:
             out = dict(hit)
             out["cached"] = True
-            out["cache_file"] = str(cache_dir() / "limits" / f"{h}.pkl")
+            out["cache_file"] = str(_cache.entry_path("limits", h))
             return out
     s = cfg.sample
     journal = _Journal("limits", h, _checkpoint_every(cfg, checkpoint_every),
@@ -681,7 +666,7 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
         hit = _cache_read("prepared", h)
         if isinstance(hit, dict) and "state" in hit and "info" in hit:
             info = dict(hit["info"], cached=True,
-                        cache_file=str(cache_dir() / "prepared" / f"{h}.pkl"),
+                        cache_file=str(_cache.entry_path("prepared", h)),
                         limits_cached=limits["cached"])
             for msg in info.get("warnings") or []:
                 warnings.warn(f"{msg} (cached sample)", PreparationWarning, stacklevel=2)

@@ -42,7 +42,7 @@ from ..store import Run, RunWriter, load_run
 from .cyclic import RunFailed, ShearController, ShearState
 from .prepare import prepare_sample
 from .writers import (
-    SERIES_COLUMNS,
+    SERIES_SCHEMA,
     CheckpointWriter,
     EventWriter,
     Frame,
@@ -294,7 +294,7 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
         schedule = resolve_schedule(cfg.records, cfg.checkpoint_every)
         resolved = cfg.resolved()
         resolved["records"]["schedule"] = schedule
-        store = RunWriter.create(path, resolved, SERIES_COLUMNS)
+        store = RunWriter.create(path, resolved, SERIES_SCHEMA)  # with the units
     try:
         if resume:
             cfgd = store.read_config()

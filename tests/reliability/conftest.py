@@ -1,0 +1,45 @@
+"""Fixtures of the fault-injection suite: a private cache with the tiny sample prepared once,
+its TOML file, and the tiny run done once without any disturbance (the reference every faulty
+run must equal bit for bit)."""
+
+from __future__ import annotations
+
+import os
+
+import faultlib
+import pytest
+
+
+@pytest.fixture(scope="session")
+def reliability_cache(tmp_path_factory):
+    old = os.environ.get("VOIDFABRIC_CACHE")
+    path = os.environ.get("VOIDFABRIC_TEST_CACHE") or tmp_path_factory.mktemp("vfcache")
+    os.environ["VOIDFABRIC_CACHE"] = str(path)  # children (the CLI runs) share it
+    yield path
+    if old is None:
+        os.environ.pop("VOIDFABRIC_CACHE", None)
+    else:
+        os.environ["VOIDFABRIC_CACHE"] = old
+
+
+@pytest.fixture(scope="session")
+def tiny_cfg():
+    return faultlib.tiny_config()
+
+
+@pytest.fixture(scope="session")
+def tiny_toml(tiny_cfg, tmp_path_factory):
+    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    p.write_text(tiny_cfg.to_toml())
+    return p
+
+
+@pytest.fixture(scope="session")
+def reference(tiny_cfg, reliability_cache, tmp_path_factory):
+    """The tiny case, run once in this process, undisturbed."""
+    from voidfabric.protocols.runner import run_test
+
+    run = run_test(tiny_cfg, tmp_path_factory.mktemp("ref") / "run")
+    assert run.status["state"] == "finished"
+    assert len(run.series) > 20 and run.reversals
+    return run

@@ -1,0 +1,143 @@
+"""Helpers of the fault-injection suite: a tiny, fast run configuration, subprocess runs and
+resumes through the real command line, waiting on a run's state, and a bit-for-bit comparison
+of two runs.
+
+The tiny case (40 disks, 2 loading cycles, a checkpoint every 0.2 s of wall time) takes a few
+CPU seconds once its sample is prepared; the session's private cache (``conftest.py``) prepares
+it once.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: overrides of the quick preset: a tiny, loosely converged preparation and a short test
+TINY: dict[str, Any] = {
+    "name": "reliability",
+    "sample.n_particles": 40,
+    "sample.target_dr": 0.8,
+    "sample.seed": 3,
+    "sample.prep_strain_rate": 300.0,
+    "sample.unbalanced_tolerance": 1e-2,
+    "sample.e_tolerance": 0.005,
+    "sample.max_search_iterations": 8,
+    "test.csr": 0.4,
+    "test.post_cycles": 0,
+    "test.max_cycles": 2,
+    "numerics.chunk_steps": 500,
+    "checkpoint_every": 0.2,
+}
+
+
+def tiny_config() -> Any:
+    from voidfabric.config import RunConfig
+
+    return RunConfig.from_preset(quick=True, **TINY)
+
+
+def cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
+    """``python -m voidfabric.cli ARGS`` as a child process (stdout/stderr piped)."""
+    return subprocess.Popen([sys.executable, "-m", "voidfabric.cli", *args],
+                            env=dict(os.environ, **(env or {})), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def start_run(toml: Path, out: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
+    return cli("run", "--config", str(toml), "--out", str(out), "--no-progress", env=env)
+
+
+def start_resume(out: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
+    return cli("resume", str(out), "--no-progress", env=env)
+
+
+def status_of(out: Path) -> dict[str, Any]:
+    """status.json as written (not as load_run reports it); {} while it does not exist."""
+    try:
+        return json.loads((out / "status.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def wait_until(cond: Callable[[], bool], proc: subprocess.Popen | None = None,
+               timeout: float = 600.0, poll: float = 0.01) -> bool:
+    """Wait until ``cond()``; False when ``proc`` ended first. AssertionError on timeout."""
+    t0 = time.monotonic()
+    while not cond():
+        if proc is not None and proc.poll() is not None:
+            return bool(cond())
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError("timed out waiting for the run")
+        time.sleep(poll)
+    return True
+
+
+def kill_now(proc: subprocess.Popen) -> bool:
+    """SIGKILL ``proc`` if it is still running; True when the kill hit a live process."""
+    if proc.poll() is not None:
+        return False
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    return proc.returncode == -signal.SIGKILL
+
+
+def finish(proc: subprocess.Popen, timeout: float = 900.0) -> tuple[int, str, str]:
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
+
+
+def same_series(a: Any, b: Any) -> None:
+    """Assert two series DataFrames are equal bit for bit (floats compared as integers)."""
+    assert list(a.columns) == list(b.columns)
+    assert len(a) == len(b), (len(a), len(b))
+    for col in a.columns:
+        x, y = a[col].to_numpy(), b[col].to_numpy()
+        if x.dtype.kind == "f":
+            assert np.array_equal(x.view(np.int64), y.view(np.int64)), col
+        else:
+            assert np.array_equal(x, y), col
+
+
+def is_prefix(part: Any, full: Any) -> bool:
+    """Whether the series ``part`` is the first rows of ``full``, bit for bit."""
+    if len(part) > len(full) or list(part.columns) != list(full.columns):
+        return False
+    for col in part.columns:
+        x, y = part[col].to_numpy(), full[col].to_numpy()[: len(part)]
+        if x.dtype.kind == "f":
+            if not np.array_equal(x.view(np.int64), y.view(np.int64)):
+                return False
+        elif not np.array_equal(x, y):
+            return False
+    return True
+
+
+def same_run(a: Any, b: Any) -> None:
+    """Two finished runs are the same: series, events, snapshot index and last snapshot."""
+    same_series(a.series, b.series)
+    assert a.events == b.events
+    assert [(r.label, r.step, r.reason, r.record) for r in a.snapshots] == \
+        [(r.label, r.step, r.reason, r.record) for r in b.snapshots]
+    fa, fb = a.snapshots[-1].load(), b.snapshots[-1].load()
+    for name in ("cell", "positions", "velocities", "angular_velocities", "contacts",
+                 "contact_forces"):
+        assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
+
+
+def resume_to_end(out: Path, env: dict[str, str] | None = None, tries: int = 5) -> None:
+    """Resume ``out`` through the command line until it is finished."""
+    for _ in range(tries):
+        if status_of(out).get("state") == "finished":
+            return
+        rc, _o, err = finish(start_resume(out, env))
+        assert rc == 0, err
+    assert status_of(out).get("state") == "finished"

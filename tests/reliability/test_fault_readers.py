@@ -1,0 +1,85 @@
+"""A live run beside a reader polling in a tight loop and rival writers (issue 9.1, 9.2).
+
+Before the fix, a ``load_run`` loop held series.h5's HDF5 lock and the run died in
+``append_records`` (BlockingIOError), and a resume beside a live run ran too, interleaving
+appends. Now: the reader only ever sees a prefix of the records, bit for bit; every rival
+writer is refused with one line naming the live writer; the run finishes equal to an
+undisturbed one.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import faultlib
+import pytest
+
+from voidfabric.errors import RunLockedError, RunStoreError
+from voidfabric.protocols.writers import SERIES_SCHEMA
+from voidfabric.store import RunWriter, load_run, lock_holder
+
+
+def test_polling_reader_and_rival_writers_do_not_disturb_a_live_run(reference, tiny_toml,
+                                                                     tmp_path):
+    out = tmp_path / "live"
+    proc = faultlib.start_run(tiny_toml, out)
+    seen: list[int] = []
+    live_reads: list[int] = []
+    problems: list[str] = []
+    stop = threading.Event()
+
+    def poll() -> None:
+        while not stop.is_set():
+            complete = (out / "status.json").exists()  # written last by RunWriter.create
+            try:
+                run = load_run(out, check_snapshots=False)
+            except RunStoreError as exc:
+                if complete:
+                    problems.append(str(exc))
+                continue
+            if not faultlib.is_prefix(run.series, reference.series):
+                problems.append(f"not a prefix after {len(run.series)} records")
+            seen.append(len(run.series))
+            state = run.status["state"]
+            if run.live:
+                live_reads.append(len(run.series))
+                if state not in ("running", "finished"):  # finished: just before close()
+                    problems.append(f"live run reported as {state}")
+            elif state == "running":
+                problems.append("a run without a live writer reported as running")
+
+    reader = threading.Thread(target=poll, daemon=True)
+    reader.start()
+    try:
+        # wait until the run is shearing, with its lock held
+        assert faultlib.wait_until(lambda: lock_holder(out) is not None and faultlib.status_of(
+            out).get("reason") in ("checkpoint", "resumed"), proc)
+        holder = lock_holder(out)
+        assert holder["pid"] == proc.pid
+        rivals = [faultlib.start_resume(out), faultlib.start_resume(out)]
+        with pytest.raises(RunLockedError, match=f"PID {proc.pid} on .* since ") as e:
+            RunWriter.reopen(out)
+        assert "\n" not in str(e.value)
+        with pytest.raises(RunLockedError):
+            RunWriter.create(out, {}, SERIES_SCHEMA)
+        for rival in rivals:
+            rc, _o, err = faultlib.finish(rival)
+            lines = [line for line in err.splitlines() if "error" in line]
+            if rc == 0:  # started after the run had finished: it says so and does nothing
+                assert proc.poll() is not None, err
+                continue
+            assert rc == 2, err
+            assert len(lines) == 1 and f"PID {proc.pid}" in lines[0], err
+        rc, _o, err = faultlib.finish(proc)
+        assert rc == 0, err
+    finally:
+        stop.set()
+        reader.join(timeout=60)
+        if proc.poll() is None:
+            proc.kill()
+    assert not problems, problems[:3]
+    assert live_reads, "the reader never saw the run while it was being written"
+    assert seen == sorted(seen)  # records only ever grow
+    final = load_run(out)
+    assert final.status["state"] == "finished" and not final.live
+    faultlib.same_run(reference, final)
