@@ -5,9 +5,13 @@ run must equal bit for bit)."""
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
-import faultlib
 import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # faultlib, in any pytest import mode
+import faultlib  # noqa: E402
 
 
 @pytest.fixture(scope="session")
