@@ -42,6 +42,7 @@ def test_round_trip_is_exact(tmp_path):
     back = read_data(p, kind="test", versions=[1, 3])
     np.testing.assert_array_equal(back["x"], original["x"])
     assert back["x"].tobytes() == original["x"].tobytes()
+    back["x"][0, 0] = 1.0  # arrays come back writable
     assert back["ints"].dtype == np.int32
     assert back["records"].dtype == original["records"].dtype
     assert back["records"].tobytes() == original["records"].tobytes()

@@ -68,6 +68,26 @@ def status_of(out: Path) -> dict[str, Any]:
         return {}
 
 
+def shearing(out: Path, proc: subprocess.Popen) -> Callable[[], bool]:
+    """A condition: ``proc`` is the writer of ``out`` and is past the preparation (its first
+    checkpoint is written, or it has resumed from one)."""
+    def cond() -> bool:
+        st = status_of(out)
+        return (st.get("pid") == proc.pid and st.get("state") == "running"
+                and (st.get("reason") == "resumed" or (out / "checkpoint.vfdata").exists()))
+    return cond
+
+
+def preparing(out: Path, proc: subprocess.Popen) -> Callable[[], bool]:
+    """A condition: ``proc`` is the writer of ``out`` and inside the preparation (no checkpoint
+    yet: the first one is written once the sample is prepared)."""
+    def cond() -> bool:
+        st = status_of(out)
+        return (st.get("pid") == proc.pid and st.get("reason") == "preparation"
+                and not (out / "checkpoint.vfdata").exists())
+    return cond
+
+
 def wait_until(cond: Callable[[], bool], proc: subprocess.Popen | None = None,
                timeout: float = 600.0, poll: float = 0.01) -> bool:
     """Wait until ``cond()``; False when ``proc`` ended first. AssertionError on timeout."""

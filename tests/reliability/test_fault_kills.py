@@ -21,17 +21,13 @@ from voidfabric.store import load_run, lock_holder
 pytestmark = pytest.mark.slow
 
 
-def _shearing(out):
-    return lambda: faultlib.status_of(out).get("reason") in ("checkpoint", "resumed")
-
-
 def test_sigkill_at_random_moments_in_shear(reference, tiny_toml, tmp_path):
     rng = random.Random(20261215)
     out = tmp_path / "killed"
     proc = faultlib.start_run(tiny_toml, out)
     kills = 0
     for _ in range(3):
-        if not faultlib.wait_until(_shearing(out), proc):
+        if not faultlib.wait_until(faultlib.shearing(out, proc), proc):
             break  # finished before this kill
         time.sleep(rng.uniform(0.0, 1.2))
         if faultlib.status_of(out).get("state") == "finished":
@@ -56,14 +52,14 @@ def test_sigkill_in_preparation(reference, tiny_toml, tmp_path):
     proc = faultlib.start_run(tiny_toml, out, env)
     kills = 0
     for _ in range(2):
-        assert faultlib.wait_until(
-            lambda: faultlib.status_of(out).get("reason") == "preparation", proc)
+        inside = faultlib.preparing(out, proc)
+        assert faultlib.wait_until(inside, proc)
         time.sleep(rng.uniform(0.5, 3.0))
-        if faultlib.status_of(out).get("reason") != "preparation":
+        if not inside():
             break  # the preparation ended before this kill
         assert faultlib.kill_now(proc), "the kill did not hit a running preparation"
         kills += 1
-        assert faultlib.status_of(out).get("reason") == "preparation"  # killed inside it
+        assert inside(), "the kill came after the preparation"
         proc = faultlib.start_resume(out, env)
     rc, _o, err = faultlib.finish(proc)
     assert rc == 0, err
@@ -74,7 +70,7 @@ def test_sigkill_in_preparation(reference, tiny_toml, tmp_path):
 def test_concurrent_resumes_one_runs_the_others_refuse(reference, tiny_toml, tmp_path):
     out = tmp_path / "contended"
     proc = faultlib.start_run(tiny_toml, out)
-    assert faultlib.wait_until(_shearing(out), proc)
+    assert faultlib.wait_until(faultlib.shearing(out, proc), proc)
     assert faultlib.kill_now(proc)
     resumes = [faultlib.start_resume(out) for _ in range(3)]
     results = [faultlib.finish(p) for p in resumes]
@@ -110,7 +106,8 @@ def test_write_error_inside_a_run_then_resume(reference, tiny_cfg, tmp_path, mon
     assert "\n" not in str(e.value)
     monkeypatch.setattr(datafile.os, "replace", real)
     partial = load_run(out)
-    assert partial.status["state"] in ("stopped", "interrupted") and not partial.live
+    assert partial.status["state"] == "failed" and not partial.live
+    assert "cannot write" in partial.status["reason"]
     resumed = run_test(out=out, resume=True)
     faultlib.same_run(reference, resumed)
 

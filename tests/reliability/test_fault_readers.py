@@ -52,8 +52,7 @@ def test_polling_reader_and_rival_writers_do_not_disturb_a_live_run(reference, t
     reader.start()
     try:
         # wait until the run is shearing, with its lock held
-        assert faultlib.wait_until(lambda: lock_holder(out) is not None and faultlib.status_of(
-            out).get("reason") in ("checkpoint", "resumed"), proc)
+        assert faultlib.wait_until(faultlib.shearing(out, proc), proc)
         holder = lock_holder(out)
         assert holder["pid"] == proc.pid
         rivals = [faultlib.start_resume(out), faultlib.start_resume(out)]

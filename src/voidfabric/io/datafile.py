@@ -368,8 +368,8 @@ def read_data(path: str | Path, *, kind: str, versions: int | Iterable[int]) -> 
     if _digest(members) != head.get("sha256"):
         raise DataError(f"{path}: checksum mismatch: the file was changed or damaged")
     try:
-        arrays = [np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
-                  for _name, data in members[1:]]
+        arrays = [np.lib.format.read_array(io.BytesIO(data), allow_pickle=False).copy()
+                  for _name, data in members[1:]]  # copies: writable, own their memory
         tree = json.loads(members[0][1], parse_constant=_json_constant)
         payload = _decode(tree, arrays)
     except (ValueError, UnicodeDecodeError, OSError, EOFError) as exc:
