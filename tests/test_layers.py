@@ -102,7 +102,7 @@ def layer_violations() -> list[str]:
 
 #: known upward imports being removed by open work (issue 8.4: the snapshot HDF5 format moves
 #: into io); an entry that no longer occurs fails the test below, so this list only shrinks
-PENDING = {("voidfabric.io.hdf5", "voidfabric.store")}
+PENDING: set[tuple[str, str]] = set()
 
 
 def _pair(problem: str) -> tuple[str, str]:
