@@ -204,7 +204,7 @@ def test_read_only_and_denied_out_are_one_line_exit_2(mount, tmp_path, monkeypat
                  ["export-vtk", str(run), "--out", str(ro / "vtk")]):
         assert main(args) == 2, args
         err = _errors(capsys)
-        assert len(err) == 1 and str(ro) in err[0] and "read-only" in err[0], (args, err)
+        assert len(err) == 1 and str(ro) in err[0] and "read-only" in err[0].lower(), (args, err)
     # permission denied (root passes permission bits, so the refusal is injected)
     import pathlib
 
