@@ -312,6 +312,7 @@ def test_a_field_changes_exactly_the_keys_of_its_class():
         "name": "x", "checkpoint_every": 60.0, "records.per_half_cycle_pre": 10,
         "records.per_half_cycle_post": 70, "records.snapshot_every_post": 10,
         "records.liquefaction_checks_per_half_cycle": 80,
+        "records.schedule": {"series": {"kind": "every_steps", "period": 100}},
         "sample.void_ratio": 0.2, "sample.e_max": 0.3, "sample.e_min": 0.2,
     }
     together = {"sample.e_max": {"sample.e_min": 0.1}, "sample.e_min": {"sample.e_max": 0.4}}

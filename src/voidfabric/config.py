@@ -306,6 +306,10 @@ class RecordsConfig(_Section):
     liquefaction_checks_per_half_cycle: int = _field(64, "run",
                                                      "sigma'_v checks per half cycle before "
                                                      "liquefaction", ge=1)
+    schedule: dict[str, Any] | None = _field(
+        None, "run", "record schedule: writer (series, snapshots, events, checkpoint) -> "
+        "trigger table (voidfabric.protocols.triggers, checked when the run starts); the "
+        "writers not named keep the schedule derived from the fields above")
 
     @model_validator(mode="after")
     def _combinations(self) -> RecordsConfig:

@@ -273,3 +273,29 @@ def test_interrupt_checkpoints_and_raises(cfg, monkeypatch):
     assert len(store.checkpoints) == 2  # the start, and the one at the interrupt
     assert store.checkpoints[-1]["engine"]["step"] == sess.controller.sim.step_count
     assert len(store.rows) == sess.series.n_records  # everything flushed
+
+
+def test_schedule_from_the_configuration(tmp_path):
+    """records.schedule in a TOML file replaces the named writers' triggers; the full schedule
+    survives config.json (resolved -> JSON -> from_resolved); a bad entry is a ConfigError."""
+    from voidfabric.errors import ConfigError
+    from voidfabric.protocols.writers import resolve_schedule
+
+    toml = tmp_path / "c.toml"
+    toml.write_text('[records.schedule.series]\nkind = "or"\n'
+                    'of = [{kind = "on_event", events = ["start", "stop"]}, '
+                    '{kind = "every_steps", period = 500}]\n')
+    cfg = RunConfig.from_toml(toml)
+    sched = resolve_schedule(cfg.records, cfg.checkpoint_every)
+    assert sched["series"] == {"kind": "or", "of": [
+        {"kind": "on_event", "events": ["start", "stop"]},
+        {"kind": "every_steps", "period": 500, "phase": 0}]}
+    default = default_schedule(cfg.records, cfg.checkpoint_every)
+    assert sched["snapshots"] == default["snapshots"] and sched["events"] == default["events"]
+    resolved = cfg.resolved()
+    resolved["records"]["schedule"] = sched
+    again = RunConfig.from_resolved(json.loads(json.dumps(resolved)))
+    assert resolve_schedule(again.records, again.checkpoint_every) == sched
+    toml.write_text('[records.schedule.snapshots]\nkind = "sometimes"\n')
+    with pytest.raises(ConfigError, match="records.schedule.snapshots"):
+        resolve_schedule(RunConfig.from_toml(toml).records, 300.0)

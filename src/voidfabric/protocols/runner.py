@@ -49,7 +49,6 @@ from .writers import (
     SeriesWriter,
     SnapshotWriter,
     Writer,
-    default_schedule,
     resolve_schedule,
     schedule_triggers,
 )
@@ -171,14 +170,6 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
             reporter.close()
 
 
-def _schedule_of(cfgd: dict[str, Any]) -> dict[str, Any] | None:
-    """The record schedule stored in a resolved configuration (removed from ``cfgd``)."""
-    records = cfgd.get("records")
-    if isinstance(records, dict):
-        return records.pop("schedule", None)
-    return None
-
-
 class _Session:
     """One run: the store, the controller, the writers, the wall clock."""
 
@@ -298,13 +289,11 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
     try:
         if resume:
             cfgd = store.read_config()
-            schedule_ = _schedule_of(cfgd)
             try:
                 cfg = RunConfig.from_resolved(cfgd)
             except ConfigError as exc:
                 raise RunStoreError(f"{Path(out) / 'config.json'}: {exc}") from None
-            schedule = schedule_ if schedule_ is not None else default_schedule(
-                cfg.records, cfg.checkpoint_every)
+            schedule = resolve_schedule(cfg.records, cfg.checkpoint_every)
             checkpoint = store.read_checkpoint()
             store.restore(checkpoint)
         sess = _Session(store, cfg, schedule, report)

@@ -392,10 +392,9 @@ def resolve_schedule(records: Any, checkpoint_every: float) -> dict[str, dict[st
     """The run's full schedule: :func:`default_schedule`, with the writers that
     ``records.schedule`` (a table writer -> trigger data, optional) names replaced; checked."""
     schedule = default_schedule(records, checkpoint_every)
-    given = getattr(records, "schedule", None) or {}
-    schedule.update(given)
-    schedule_triggers(schedule)  # ConfigError naming records.schedule.<writer> when bad
-    return schedule
+    schedule.update(records.schedule or {})
+    # checked (ConfigError naming records.schedule.<writer>) and written in full form
+    return {name: t.to_data() for name, t in schedule_triggers(schedule).items()}
 
 
 def schedule_triggers(schedule: dict[str, Any]) -> dict[str, Trigger]:
