@@ -46,8 +46,8 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 from numba import njit  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
-from voidfabric.fabric.lattice import cell_widths, reduce_basis  # noqa: E402
 
+from voidfabric.cell import cell_widths, reduce_basis  # noqa: E402
 from voidfabric.fabric import describe_tessellation, tessellate  # noqa: E402
 from voidfabric.fabric.tessellation import lifted_ghosts  # noqa: E402
 
