@@ -72,6 +72,7 @@ __all__ = [
     "Run",
     "RunLock",
     "RunWriter",
+    "SnapshotInfo",
     "SnapshotRef",
     "atomic_write_bytes",
     "atomic_write_json",
@@ -136,8 +137,8 @@ def _read_json(path: Path) -> Any:
 # snapshots (the file format lives in voidfabric.io.hdf5)
 # --------------------------------------------------------------------------------------------
 @dataclass
-class SnapshotRef:
-    """A saved snapshot of a run: where and why it was taken; ``load()`` reads it."""
+class SnapshotInfo:
+    """Where and why a snapshot was taken (step, time t in s, strain, record row)."""
 
     label: str
     step: int
@@ -145,6 +146,12 @@ class SnapshotRef:
     gamma: float
     reason: str
     record: int
+
+
+@dataclass
+class SnapshotRef(SnapshotInfo):
+    """A saved snapshot of a run: where and why it was taken; ``load()`` reads it."""
+
     path: Path
 
     def load(self) -> Snapshot:

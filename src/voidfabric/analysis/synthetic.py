@@ -24,6 +24,7 @@ import pandas as pd
 
 from ..cell import wrap
 from ..snapshot import Snapshot
+from ..store import SnapshotInfo
 
 __all__ = [
     "SyntheticRun",
@@ -187,15 +188,9 @@ def synthetic_run(
 
 
 @dataclass
-class SyntheticSnapshotRef:
+class SyntheticSnapshotRef(SnapshotInfo):
     """A snapshot reference like the run store's SnapshotRef; ``load()`` builds it."""
 
-    label: str
-    step: int
-    t: float
-    gamma: float
-    reason: str
-    record: int
     z: float
     seed: int
     side: int = 12

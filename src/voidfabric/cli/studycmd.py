@@ -4,19 +4,11 @@ from __future__ import annotations
 
 import click
 
+from .sweepcmd import case_options, case_overrides, echo_outcome, result_printer
+
 
 @click.command("study")
-@click.option("--cases", "cases", multiple=True, metavar="SPEC",
-              help="Cases: 'Dr62:0.25', 'Dr46' (its three CSRs) or 'all'; comma-separated or "
-                   "repeated. Default: the nine cases of Table 1.")
-@click.option("--seeds", type=click.IntRange(1, 100), default=1, show_default=True,
-              help="Independently generated samples per case (seeds 1..N).")
-@click.option("--workers", type=click.IntRange(1, 512), default=None,
-              help="Local worker processes; default min(cases, cores). Each run's engine "
-                   "gets max(1, cores // workers) threads.")
-@click.option("--scheduler", metavar="ADDRESS", default=None,
-              help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead of a local "
-                   "cluster; the run folders must be on a shared file system.")
+@case_options
 @click.option("--quick", is_flag=True,
               help="Small, fast cases (the --quick run settings): a demonstration.")
 @click.option("--reference", type=click.Path(dir_okay=False), default=None,
@@ -44,30 +36,12 @@ def study(cases: tuple[str, ...], seeds: int, workers: int | None, scheduler: st
         click.echo(f"study: report of {len(rep.tables['cases'])} run(s): {rep.markdown}")
         return
     selected = parse_cases(list(cases) or None, seeds=seeds)
-    overrides: dict = {}
-    if particles is not None:
-        overrides["particles"] = particles
-    if post_cycles is not None:
-        overrides["post_cycles"] = post_cycles
-    if quick:
-        overrides["quick"] = True
-
-    def line(r: dict) -> None:
-        if no_progress:
-            click.echo(f"{r['case']}: {r['state']} ({r.get('action', '?')}) {r.get('reason', '')}"
-                       f" [{r.get('wall_s', float('nan')):.0f} s]")
-
     click.echo(f"study: {len(selected)} run(s) into {out}"
                + (f" on {scheduler}" if scheduler else ""))
-    res = run_study(selected, out, workers=workers, scheduler=scheduler, overrides=overrides,
-                    reference=ref, progress=not no_progress, on_result=line)
-    counts: dict[str, int] = {}
-    for r in res.sweep.results:
-        counts[r["state"]] = counts.get(r["state"], 0) + 1
-    click.echo(f"study: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))} in "
-               f"{res.sweep.wall_s:.1f} s on {res.sweep.workers} worker(s)")
-    for r in res.sweep.failed:
-        click.echo(f"  failed: {r['case']}: {r.get('reason', '')}", err=True)
+    res = run_study(selected, out, workers=workers, scheduler=scheduler,
+                    overrides=case_overrides(particles, post_cycles, quick), reference=ref,
+                    progress=not no_progress, on_result=result_printer(no_progress))
+    echo_outcome("study", res.sweep)
     if res.report is not None:
         click.echo(f"  report: {res.report.markdown}")
     else:

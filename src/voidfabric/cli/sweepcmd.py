@@ -7,22 +7,71 @@ others still ran), 2 for a user error (bad --cases, dask missing, unreachable sc
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import click
 
-__all__ = ["sweep"]
+__all__ = ["sweep", "case_options", "case_overrides", "echo_outcome", "result_printer"]
+
+
+def case_options(command: Callable) -> Callable:
+    """The case-selection options shared by ``sweep`` and ``study``: --cases, --seeds,
+    --workers, --scheduler."""
+    options = [
+        click.option("--cases", "cases", multiple=True, metavar="SPEC",
+                     help="Cases: 'Dr62:0.25', 'Dr46' (its three CSRs) or 'all'; comma-separated "
+                          "or repeated. Default: the nine cases of Table 1."),
+        click.option("--seeds", type=click.IntRange(1, 100), default=1, show_default=True,
+                     help="Independently generated samples per case (seeds 1..N)."),
+        click.option("--workers", type=click.IntRange(1, 512), default=None,
+                     help="Local worker processes; default min(cases, cores). Each run's engine "
+                          "gets max(1, cores // workers) threads."),
+        click.option("--scheduler", metavar="ADDRESS", default=None,
+                     help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead of a "
+                          "local cluster; the run folders must be on a shared file system."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def case_overrides(particles: int | None, post_cycles: int | None, quick: bool) -> dict:
+    """The run overrides that ``sweep`` and ``study`` take from their command-line options."""
+    overrides: dict = {}
+    if particles is not None:
+        overrides["particles"] = particles
+    if post_cycles is not None:
+        overrides["post_cycles"] = post_cycles
+    if quick:
+        overrides["quick"] = True
+    return overrides
+
+
+def result_printer(no_progress: bool) -> Callable[[dict], None]:
+    """A per-case callback: one line per finished case when there is no live table."""
+
+    def line(r: dict) -> None:
+        if no_progress:
+            click.echo(f"{r['case']}: {r['state']} ({r.get('action', '?')}) {r.get('reason', '')}"
+                       f" [{r.get('wall_s', float('nan')):.0f} s]")
+
+    return line
+
+
+def echo_outcome(command: str, res: Any) -> None:
+    """Print a sweep result's state counts, wall-clock and failed cases (``res``: SweepResult)."""
+    counts: dict[str, int] = {}
+    for r in res.results:
+        counts[r["state"]] = counts.get(r["state"], 0) + 1
+    click.echo(f"{command}: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))} in "
+               f"{res.wall_s:.1f} s on {res.workers} worker(s)")
+    for r in res.failed:
+        click.echo(f"  failed: {r['case']}: {r.get('reason', '')}", err=True)
 
 
 @click.command("sweep")
-@click.option("--cases", "cases", multiple=True, metavar="SPEC",
-              help="Cases: 'Dr62:0.25', 'Dr46' (its three CSRs) or 'all'; comma-separated or "
-                   "repeated. Default: the nine cases of Table 1.")
-@click.option("--seeds", type=click.IntRange(1, 100), default=1, show_default=True,
-              help="Sample seeds per case (1, 2, ...).")
-@click.option("--workers", type=click.IntRange(1, 512), default=None,
-              help="Local worker processes (1 thread each); default min(cases, cores).")
-@click.option("--scheduler", metavar="ADDRESS", default=None,
-              help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead of a local "
-                   "cluster; the run folders must be on a shared file system.")
+@case_options
 @click.option("--out", type=click.Path(file_okay=False), default="runs/sweep",
               show_default=True, help="Folder of the case folders and the comparison.")
 @click.option("--particles", type=click.IntRange(10, 10_000_000), default=None,
@@ -39,30 +88,13 @@ def sweep(cases: tuple[str, ...], seeds: int, workers: int | None, scheduler: st
     from ..sweep import parse_cases, run_sweep
 
     selected = parse_cases(list(cases) or None, seeds=seeds)
-    overrides: dict = {}
-    if particles is not None:
-        overrides["particles"] = particles
-    if post_cycles is not None:
-        overrides["post_cycles"] = post_cycles
-    if quick:
-        overrides["quick"] = True
-
-    def line(r: dict) -> None:
-        if no_progress:
-            click.echo(f"{r['case']}: {r['state']} ({r.get('action', '?')}) {r.get('reason', '')}"
-                       f" [{r.get('wall_s', float('nan')):.0f} s]")
-
     click.echo(f"sweep: {len(selected)} case(s) into {out}"
                + (f" on {scheduler}" if scheduler else ""))
-    res = run_sweep(selected, out, workers=workers, scheduler=scheduler, overrides=overrides,
-                    progress=not no_progress, compare=not no_compare, on_result=line)
-    counts: dict[str, int] = {}
-    for r in res.results:
-        counts[r["state"]] = counts.get(r["state"], 0) + 1
-    click.echo(f"sweep: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))} in "
-               f"{res.wall_s:.1f} s on {res.workers} worker(s)")
-    for r in res.failed:
-        click.echo(f"  failed: {r['case']}: {r.get('reason', '')}", err=True)
+    res = run_sweep(selected, out, workers=workers, scheduler=scheduler,
+                    overrides=case_overrides(particles, post_cycles, quick),
+                    progress=not no_progress, compare=not no_compare,
+                    on_result=result_printer(no_progress))
+    echo_outcome("sweep", res)
     if res.comparison is not None:
         click.echo(f"  comparison: {res.comparison / 'comparison.md'}")
     elif res.comparison_error and not no_compare:

@@ -30,7 +30,7 @@ spacing in steps at a fixed dt.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -320,21 +320,24 @@ class _Composite(Trigger):
         for t, s in zip(self.triggers, state.get("of", []), strict=False):
             t.load_state(s)
 
-    def _horizons(self, tick: Tick) -> list[int]:
-        return [h for h in (t.horizon(tick) for t in self.triggers) if h is not None]
+    #: how the children's values combine (any/all) and how their horizons bound this one's
+    combine: ClassVar[Callable[[Iterable[bool]], bool]]
+    bound: ClassVar[Callable[[list[int]], int]]
+
+    def compute(self, tick: Tick) -> bool:
+        return type(self).combine([t(tick) for t in self.triggers])
+
+    def horizon(self, tick: Tick) -> int | None:
+        h = [h for h in (t.horizon(tick) for t in self.triggers) if h is not None]
+        return type(self).bound(h) if h else None
 
 
 class Or(_Composite):
     """True when any child is (all are evaluated). Horizon: the smallest child horizon."""
 
     kind = "or"
-
-    def compute(self, tick: Tick) -> bool:
-        return any([t(tick) for t in self.triggers])
-
-    def horizon(self, tick: Tick) -> int | None:
-        h = self._horizons(tick)
-        return min(h) if h else None
+    combine = any
+    bound = min
 
 
 class And(_Composite):
@@ -342,13 +345,8 @@ class And(_Composite):
     child must fire, so none can before the latest bound)."""
 
     kind = "and"
-
-    def compute(self, tick: Tick) -> bool:
-        return all([t(tick) for t in self.triggers])
-
-    def horizon(self, tick: Tick) -> int | None:
-        h = self._horizons(tick)
-        return max(h) if h else None
+    combine = all
+    bound = max
 
 
 class Not(Trigger):
