@@ -123,3 +123,20 @@ def test_resume_cli_refuses_nothing_and_finished(reference, tmp_path):
 
     assert main(["resume", str(tmp_path / "none")]) == 2
     assert main(["resume", str(reference.path), "--no-progress"]) == 0
+
+
+def test_resume_of_a_finished_run_changes_nothing(reference, tmp_path):
+    """A resume that reaches the lock after the run finished (the CLI's own 'already finished'
+    check raced with the end of the run) must not restore the last checkpoint: that would
+    take records back and run them again."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(reference.path, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()
+              and p.name != "writer.lock"}
+    run = run_test(out=out, resume=True)
+    assert run.status["state"] == "finished"
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()
+             and p.name != "writer.lock"}
+    assert after == before

@@ -68,7 +68,10 @@ def test_polling_reader_and_rival_writers_do_not_disturb_a_live_run(reference, t
                 assert proc.poll() is not None, err
                 continue
             assert rc == 2, err
-            assert len(lines) == 1 and f"PID {proc.pid}" in lines[0], err
+            # the holder it names is the run, or (once the run has ended) the other rival,
+            # which took the lock to find the run finished
+            holders = {proc.pid} | {r.pid for r in rivals if r is not rival}
+            assert len(lines) == 1 and any(f"PID {pid} " in lines[0] for pid in holders), err
         rc, _o, err = faultlib.finish(proc)
         assert rc == 0, err
     finally:

@@ -29,6 +29,7 @@ writer is closed in every case.
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import time
@@ -279,6 +280,11 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
             raise ConfigError("resume: the configuration comes from the run folder; "
                               "give no config or overrides")
         store = RunWriter.reopen(out)
+        if _recorded_state(store.path) == "finished":
+            # checked again under the lock: the run may have finished since the caller looked,
+            # and restoring its last checkpoint would take records back and run them again
+            store.close()
+            return load_run(store.path)
     else:
         cfg = _as_config(config, overrides)
         path = Path(out) if out is not None else default_out(cfg)
@@ -303,6 +309,14 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
     finally:
         store.close()
     return load_run(store.path)
+
+
+def _recorded_state(path: Path) -> str | None:
+    """The state written in a run folder's status.json (None when unreadable)."""
+    try:
+        return json.loads((path / "status.json").read_text()).get("state")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def _shear(sess: _Session, checkpoint: dict[str, Any] | None) -> None:
