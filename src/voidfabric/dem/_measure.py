@@ -8,6 +8,15 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def pair_branch(x, hr, psh, k, i, j):
+    """Branch vector (m) of pair k from particle i to the image x_j + H n_k of particle j
+    (``hr`` the engine's cell, ``psh`` the pairs' image shifts n)."""
+    lx = x[j, 0] + hr[0, 0] * psh[k, 0] + hr[0, 1] * psh[k, 1] - x[i, 0]
+    ly = x[j, 1] + hr[1, 0] * psh[k, 0] + hr[1, 1] * psh[k, 1] - x[i, 1]
+    return lx, ly
+
+
 @njit(cache=True)
 def contact_measures(x, rad, pairs, slot, spring, slots, hr, estar, gstar, slot_ptr):
     """Per-contact and per-particle quantities at the current state.
@@ -31,8 +40,7 @@ def contact_measures(x, rad, pairs, slot, spring, slots, hr, estar, gstar, slot_
     for k in range(npair):
         i = pi[k]
         j = pj[k]
-        lx = x[j, 0] + hr[0, 0] * psh[k, 0] + hr[0, 1] * psh[k, 1] - x[i, 0]
-        ly = x[j, 1] + hr[1, 0] * psh[k, 0] + hr[1, 1] * psh[k, 1] - x[i, 1]
+        lx, ly = pair_branch(x, hr, psh, k, i, j)
         rs = rad[i] + rad[j]
         d2 = lx * lx + ly * ly
         if d2 >= rs * rs:
@@ -79,8 +87,7 @@ def rattler_free(x, rad, pi, pj, psh, hr, count_in, min_contacts):
     for k in range(npair):
         i = pi[k]
         j = pj[k]
-        lx = x[j, 0] + hr[0, 0] * psh[k, 0] + hr[0, 1] * psh[k, 1] - x[i, 0]
-        ly = x[j, 1] + hr[1, 0] * psh[k, 0] + hr[1, 1] * psh[k, 1] - x[i, 1]
+        lx, ly = pair_branch(x, hr, psh, k, i, j)
         rs = rad[i] + rad[j]
         incont[k] = lx * lx + ly * ly < rs * rs
     changed = True
@@ -121,8 +128,7 @@ def stiffness_rates(x, rad, mass, inertia, pi, pj, psh, hr, estar, gstar):
     for k in range(pi.shape[0]):
         i = pi[k]
         j = pj[k]
-        lx = x[j, 0] + hr[0, 0] * psh[k, 0] + hr[0, 1] * psh[k, 1] - x[i, 0]
-        ly = x[j, 1] + hr[1, 0] * psh[k, 0] + hr[1, 1] * psh[k, 1] - x[i, 1]
+        lx, ly = pair_branch(x, hr, psh, k, i, j)
         rs = rad[i] + rad[j]
         d2 = lx * lx + ly * ly
         if d2 >= rs * rs:

@@ -43,6 +43,12 @@ def _samples(df: pd.DataFrame) -> list[tuple[str, float]]:
     return [(str(s), float(d)) for s, d in pairs.itertuples(index=False)]
 
 
+def _density_panels(samples: list[tuple[str, float]], height: float) -> tuple[Figure, Any]:
+    """A row of panels sharing y, one per density (at least one); height in inches."""
+    fig, axes = new_figure(DOUBLE, height, 1, max(len(samples), 1), sharey=True, squeeze=False)
+    return fig, axes[0]
+
+
 def _dr_label(sample: str, dr: float) -> str:
     return f"{sample} ($D_r$ = {100 * dr:.0f} %)" if math.isfinite(dr) else sample
 
@@ -132,9 +138,7 @@ def hsl_figure(jamming: pd.DataFrame, tests: dict[str, Uniqueness]) -> Figure:
     """Per density (one panel each): the jamming points of its CSRs, each CSR's HSL (dashed),
     the pooled HSL (solid black) and the uniqueness test (F, p)."""
     samples = _samples(jamming) or [(s, math.nan) for s in tests]
-    n = max(len(samples), 1)
-    fig, axes = new_figure(DOUBLE, 2.9, 1, n, sharey=True, squeeze=False)
-    axes = axes[0]
+    fig, axes = _density_panels(samples, 2.9)
     with styled():
         for ax, (sample, dr) in zip(axes, samples, strict=False):
             g = jamming[jamming["sample"] == sample]
@@ -232,9 +236,7 @@ def flow_strain_figure(flow: pd.DataFrame, fits: pd.DataFrame) -> Figure:
     together; filled markers A_d > 0, open A_d < 0; the linear fit per sign (solid +, dashed -).
     """
     samples = _samples(flow) or _samples(fits)
-    n = max(len(samples), 1)
-    fig, axes = new_figure(DOUBLE, 3.5, 1, n, sharey=True, squeeze=False)
-    axes = axes[0]
+    fig, axes = _density_panels(samples, 3.5)
     with styled():
         for ax, (sample, dr) in zip(axes, samples, strict=False):
             g = flow[flow["sample"] == sample]
