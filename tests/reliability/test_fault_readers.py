@@ -65,7 +65,8 @@ def test_polling_reader_and_rival_writers_do_not_disturb_a_live_run(reference, t
             rc, _o, err = faultlib.finish(rival)
             lines = [line for line in err.splitlines() if "error" in line]
             if rc == 0:  # started after the run had finished: it says so and does nothing
-                assert proc.poll() is not None, err
+                # (the run may still be closing its folder: finished is written before exit)
+                assert faultlib.status_of(out).get("state") == "finished", err
                 continue
             assert rc == 2, err
             # the holder it names is the run, or (once the run has ended) the other rival,
