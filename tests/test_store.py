@@ -86,6 +86,20 @@ def test_series_readable_by_h5py_and_pandas(tmp_path):
         assert "positions" in f["snapshots/snap_00000"]  # external link resolves
 
 
+def test_series_reads_with_pandas_read_hdf(tmp_path):
+    """``pandas.read_hdf(series.h5, "series")`` works out of the box (PyTables is a dependency)
+    and gives the same table as :func:`load_run`, row for row, column for column."""
+    w = _make(tmp_path, n_rows=7)
+    w.close()
+    df = pd.read_hdf(w.path / "series.h5", "series")
+    run = load_run(w.path)
+    assert list(df.columns) == list(run.series.columns)
+    assert len(df) == 7
+    for name in ("t", "step", "gamma", "tau", "sigma_xx", "cycle", "liquefied"):
+        np.testing.assert_array_equal(df[name].to_numpy(), run.series[name].to_numpy())
+    assert list(df["phase"]) == list(run.series["phase"]) == ["shear"] * 7
+
+
 def test_create_refuses_to_overwrite(tmp_path):
     _make(tmp_path)
     with pytest.raises(RunStoreError, match="not empty"):
