@@ -12,46 +12,9 @@ Pure functions of a run's records (METHOD.md sections 3-4):
 
 from __future__ import annotations
 
-from .events import (
-    LIQUEFACTION_THRESHOLD,
-    Events,
-    HalfCycle,
-    JammingPoint,
-    Liquefaction,
-    Reversal,
-    continuous_cycles,
-    cycle_numbers,
-    detect_events,
-    find_jamming,
-    find_liquefaction,
-    find_reversals,
-)
-from .fits import (
-    Classification,
-    FlowStrainFit,
-    HSLFit,
-    classify_records,
-    fit_flow_strain,
-    fit_hsl,
-)
+# the package is a facade over its two modules of pure functions: every public name of each
+from . import events, fits
+from .events import *  # noqa: F403
+from .fits import *  # noqa: F403
 
-__all__ = [
-    "LIQUEFACTION_THRESHOLD",
-    "Classification",
-    "Events",
-    "FlowStrainFit",
-    "HSLFit",
-    "HalfCycle",
-    "JammingPoint",
-    "Liquefaction",
-    "Reversal",
-    "classify_records",
-    "continuous_cycles",
-    "cycle_numbers",
-    "detect_events",
-    "find_jamming",
-    "find_liquefaction",
-    "find_reversals",
-    "fit_flow_strain",
-    "fit_hsl",
-]
+__all__ = [*events.__all__, *fits.__all__]

@@ -27,14 +27,7 @@ from .._json import to_plain
 from ..errors import RunStoreError
 from ..fabric.descriptors import GammaFit, OrientationHistogram
 from .events import Events, continuous_cycles, detect_events, shear_mask
-from .fits import (
-    Classification,
-    FlowStrainFit,
-    HSLFit,
-    classify_records,
-    fit_flow_strain,
-    fit_hsl,
-)
+from .fits import Classification, FlowStrainFit, HSLFit, classify_records, fit_flow_strain, fit_hsl
 from .frames import FabricSeries
 
 __all__ = ["UNITS", "RunAnalysis", "Stage", "analyze", "compare_table", "load_run_retrying",

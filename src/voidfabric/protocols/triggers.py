@@ -144,7 +144,29 @@ def _steps_to(strain: float, tick: Tick) -> int | None:
     return max(1, math.ceil(strain / tick.strain_per_step * (1 - 1e-9)))
 
 
-class EveryStrain(Trigger):
+class _StrainMarks(Trigger):
+    """A trigger that fires when the strain travelled passes its next mark (-).
+
+    Holds ``next_mark`` (None before the first tick); the steps to the mark are its horizon,
+    and the mark is part of its state (subclasses add their own fields to it).
+    """
+
+    next_mark: float | None = None
+
+    def horizon(self, tick: Tick) -> int | None:
+        if self.next_mark is None:
+            return None
+        return _steps_to(self.next_mark - tick.strain_path, tick)
+
+    def state(self) -> dict[str, Any]:
+        return {"next_mark": self.next_mark}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        mark = state.get("next_mark")
+        self.next_mark = None if mark is None else float(mark)
+
+
+class EveryStrain(_StrainMarks):
     """True each time the strain travelled passes the next multiple of ``delta`` (-).
 
     State: the next mark. A mark counts as passed when ``strain_path >= mark`` within a
@@ -177,23 +199,11 @@ class EveryStrain(Trigger):
             return True
         return False
 
-    def horizon(self, tick: Tick) -> int | None:
-        if self.next_mark is None:
-            return None
-        return _steps_to(self.next_mark - tick.strain_path, tick)
-
     def to_data(self) -> dict[str, Any]:
         return {"kind": self.kind, "delta": self.delta}
 
-    def state(self) -> dict[str, Any]:
-        return {"next_mark": self.next_mark}
 
-    def load_state(self, state: dict[str, Any]) -> None:
-        mark = state.get("next_mark")
-        self.next_mark = None if mark is None else float(mark)
-
-
-class PerHalfCycle(Trigger):
+class PerHalfCycle(_StrainMarks):
     """About ``n`` firings per half cycle, evenly spaced in strain.
 
     The spacing is the strain travelled in the previous half cycle divided by ``n``, set at
@@ -230,21 +240,15 @@ class PerHalfCycle(Trigger):
             return True
         return False
 
-    def horizon(self, tick: Tick) -> int | None:
-        if self.next_mark is None:
-            return None
-        return _steps_to(self.next_mark - tick.strain_path, tick)
-
     def to_data(self) -> dict[str, Any]:
         return {"kind": self.kind, "n": self.n, "initial": self.initial}
 
     def state(self) -> dict[str, Any]:
-        return {"spacing": self.spacing, "next_mark": self.next_mark}
+        return {"spacing": self.spacing, **super().state()}
 
     def load_state(self, state: dict[str, Any]) -> None:
         self.spacing = float(state.get("spacing", self.initial))
-        mark = state.get("next_mark")
-        self.next_mark = None if mark is None else float(mark)
+        super().load_state(state)
 
 
 class OnEvent(Trigger):
