@@ -14,6 +14,12 @@ Everything here works on plain arrays (SI units). Conventions used throughout:
   torque. Particle p's slots are the contiguous range ``slot_ptr[p] .. slot_ptr[p+1]``, so the
   gather of net forces reads contiguous memory in a fixed order.
 * ``u`` is the *fluctuating* velocity: the particle velocity is ``u + L x``.
+* Memory layout (what the hot loops read): one record of 8 floats per particle,
+  ``prt[p] = (x, y, u_x, u_y, omega, R, 1/m, 1/I)`` (columns ``PRT_*``), so a pair's two
+  particles cost two row addresses instead of one per array; per pair the unsigned integers
+  ``pint[k] = (i, j, si, sj)`` and the floats ``pflt[k] = (n0, n1, R*, 0)``. Indices are
+  unsigned (``np.uint32`` arrays, ``np.uint64`` loop counters): numba then emits no
+  negative-index wrap-around per array access (measured ~17 % of the pair pass).
 
 Determinism: pair work is split in fixed chunks (``pair_chunks``) and particle work in fixed
 chunks (``particle_chunks``) that depend only on the state, never on the thread count; each
@@ -23,6 +29,7 @@ chunk is computed serially and chunk partial sums are combined serially in chunk
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
@@ -40,13 +47,20 @@ DONE, NEED_REBUILD, STOPPED = 0, 1, 2
 # columns of the chunk scratch arrays
 N_PAIR_SUMS = 6  # pair chunks: Sxx Sxy Syx Syy e_fric e_visc
 N_PARTICLE_SUMS = 3  # particle chunks: e_local work_kinetic max_disp2
+# columns of the per-particle record ``prt`` and of the per-pair arrays
+PRT_X, PRT_Y, PRT_UX, PRT_UY, PRT_W, PRT_RAD, PRT_INV_M, PRT_INV_I = range(8)
+N_PRT = 8
+PINT_I, PINT_J, PINT_SI, PINT_SJ = range(4)
+PFLT_N0, PFLT_N1, PFLT_RSTAR = range(3)
+N_PFLT = 4
+U1 = np.uint64(1)
 # pair kernel: FMA contraction and reassociation, no approximate functions, so results stay
 # deterministic for a given build and exact to rounding
 FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots,
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
                 h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, e_star, g_star, mu, beta,
                 pair_sums):
     """Forces of the pairs of chunk ``c``; partial sums into ``pair_sums[c]``.
@@ -61,19 +75,19 @@ def _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring,
     evisc = 0.0
     c43e = (4.0 / 3.0) * e_star
     c8g = 8.0 * g_star
-    for k in range(pair_chunks[c], pair_chunks[c + 1]):
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        n0 = pairs[k, 2]
-        n1 = pairs[k, 3]
-        lx = x[j, 0] + h00 * n0 + h01 * n1 - x[i, 0]
-        ly = x[j, 1] + h10 * n0 + h11 * n1 - x[i, 1]
+    for k in range(np.uint64(pair_chunks[c]), np.uint64(pair_chunks[c + 1])):
+        i = pint[k, PINT_I]
+        j = pint[k, PINT_J]
+        si = pint[k, PINT_SI]
+        sj = pint[k, PINT_SJ]
+        n0 = pflt[k, PFLT_N0]
+        n1 = pflt[k, PFLT_N1]
+        lx = prt[j, PRT_X] + h00 * n0 + h01 * n1 - prt[i, PRT_X]
+        ly = prt[j, PRT_Y] + h10 * n0 + h11 * n1 - prt[i, PRT_Y]
         d2 = lx * lx + ly * ly
-        ri = rad[i]
-        rj = rad[j]
+        ri = prt[i, PRT_RAD]
+        rj = prt[j, PRT_RAD]
         rs = ri + rj
-        si = slot[k, 0]
-        sj = slot[k, 1]
         if d2 >= rs * rs:
             spring[k] = 0.0
             slots[si, 0] = 0.0
@@ -83,22 +97,21 @@ def _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring,
             slots[sj, 1] = 0.0
             slots[sj, 2] = 0.0
             continue
-        # three divider operations per contact (the throughput limit of this loop):
-        # sqrt(d2), 1/d and sqrt(R* delta); R* is precomputed per pair
+        # three divider operations per contact: sqrt(d2), 1/d and sqrt(R* delta)
         d = math.sqrt(d2)
         invd = 1.0 / d
         nx = lx * invd
         ny = ly * invd
         delta = rs - d
-        s = math.sqrt(rstar[k] * delta)  # sqrt(R* delta)
+        s = math.sqrt(pflt[k, PFLT_RSTAR] * delta)  # sqrt(R* delta)
         fn = c43e * delta * s
         kt = c8g * s
         ai = ri - 0.5 * delta
         aj = rj - 0.5 * delta
         # velocity of j's contact point relative to i's (image mean field L (x_j + H n))
-        vx = u[j, 0] - u[i, 0] + l00 * lx + l01 * ly
-        vy = u[j, 1] - u[i, 1] + l10 * lx + l11 * ly
-        vt = -vx * ny + vy * nx - (w[i] * ai + w[j] * aj)
+        vx = prt[j, PRT_UX] - prt[i, PRT_UX] + l00 * lx + l01 * ly
+        vy = prt[j, PRT_UY] - prt[i, PRT_UY] + l10 * lx + l11 * ly
+        vt = -vx * ny + vy * nx - (prt[i, PRT_W] * ai + prt[j, PRT_W] * aj)
         f_t = spring[k] - kt * vt * dt_incr
         fcap = mu * fn
         af = abs(f_t)
@@ -110,7 +123,7 @@ def _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring,
         fnt = fn
         ftt = f_t
         if beta > 0.0:
-            meff = 1.0 / (inv_m[i] + inv_m[j])
+            meff = 1.0 / (prt[i, PRT_INV_M] + prt[j, PRT_INV_M])
             vn = vx * nx + vy * ny
             fnt = max(fn - 2.0 * beta * math.sqrt(meff * 2.0 * e_star * s) * vn, 0.0)
             evisc -= (fnt - fn) * vn * dt_incr
@@ -140,21 +153,20 @@ def _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring,
 
 
 @njit(cache=True, fastmath=False)  # fastmath vectorises the short gather loops: slower
-def _integrate_chunk(c, particle_chunks, x, u, w, mass, inv_m, inv_inertia, x_ref, slots, net,
-                     slot_ptr, dt, alpha,
+def _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr, dt, alpha,
                      l00, l01, l10, l11, f00, f01, f10, f11, particle_sums):
     """Leapfrog update of the particles of chunk ``c``; partial sums into ``particle_sums[c]``.
 
     Two passes: the gather of the particle's incidence slots into ``net`` (net force and
     torque), then the update (measured faster than one fused loop).
     """
-    b0 = particle_chunks[c]
-    b1 = particle_chunks[c + 1]
+    b0 = np.uint64(particle_chunks[c])
+    b1 = np.uint64(particle_chunks[c + 1])
     for i in range(b0, b1):
         fx = 0.0
         fy = 0.0
         tq = 0.0
-        for q in range(slot_ptr[i], slot_ptr[i + 1]):
+        for q in range(slot_ptr[i], slot_ptr[i + U1]):
             fx += slots[q, 0]
             fy += slots[q, 1]
             tq += slots[q, 2]
@@ -168,9 +180,9 @@ def _integrate_chunk(c, particle_chunks, x, u, w, mass, inv_m, inv_inertia, x_re
         fx = net[i, 0]
         fy = net[i, 1]
         tq = net[i, 2]
-        ux = u[i, 0]
-        uy = u[i, 1]
-        wi = w[i]
+        ux = prt[i, PRT_UX]
+        uy = prt[i, PRT_UY]
+        wi = prt[i, PRT_W]
         dfx = 0.0
         dfy = 0.0
         dtq = 0.0
@@ -178,26 +190,26 @@ def _integrate_chunk(c, particle_chunks, x, u, w, mass, inv_m, inv_inertia, x_re
             dfx = -alpha * abs(fx) * np.sign(ux)
             dfy = -alpha * abs(fy) * np.sign(uy)
             dtq = -alpha * abs(tq) * np.sign(wi)
-        im = inv_m[i]
+        im = prt[i, PRT_INV_M]
         aux = l00 * ux + l01 * uy
         auy = l10 * ux + l11 * uy
         nux = ux + dt * ((fx + dfx) * im - aux)
         nuy = uy + dt * ((fy + dfy) * im - auy)
-        nw = wi + dt * (tq + dtq) * inv_inertia[i]
+        nw = wi + dt * (tq + dtq) * prt[i, PRT_INV_I]
         mx = 0.5 * (ux + nux)
         my = 0.5 * (uy + nuy)
         if alpha > 0.0:
             eloc -= dt * (dfx * mx + dfy * my + dtq * 0.5 * (wi + nw))
         wkin -= dt * mass[i] * (mx * aux + my * auy)
-        px = x[i, 0]
-        py = x[i, 1]
+        px = prt[i, PRT_X]
+        py = prt[i, PRT_Y]
         qx = px + dt * (nux + l00 * px + l01 * py)
         qy = py + dt * (nuy + l10 * px + l11 * py)
-        x[i, 0] = qx
-        x[i, 1] = qy
-        u[i, 0] = nux
-        u[i, 1] = nuy
-        w[i] = nw
+        prt[i, PRT_X] = qx
+        prt[i, PRT_Y] = qy
+        prt[i, PRT_UX] = nux
+        prt[i, PRT_UY] = nuy
+        prt[i, PRT_W] = nw
         ddx = qx - (f00 * x_ref[i, 0] + f01 * x_ref[i, 1])
         ddy = qy - (f10 * x_ref[i, 0] + f11 * x_ref[i, 1])
         d2 = ddx * ddx + ddy * ddy
@@ -222,16 +234,15 @@ def sigma_min_2x2(a00, a01, a10, a11):
     return math.sqrt(lo)
 
 
-@njit(cache=True, parallel=True)
-def compute_forces(x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots, hr, grad,
-                   dt_incr, par, pair_chunks, pair_sums):
+def _compute_forces(prt, pint, pflt, spring, slots, hr, grad, dt_incr, par, pair_chunks,
+                    pair_sums):
     """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
 
     ``dt_incr`` scales the tangential spring increment (0 for a pure evaluation).
     """
     n_pair_chunks = pair_chunks.shape[0] - 1
     for c in prange(n_pair_chunks):
-        _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots,
+        _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
                     grad[0, 0], grad[0, 1], grad[1, 0], grad[1, 1],
                     dt_incr, par[PAR_E_STAR], par[PAR_G_STAR], par[PAR_FRICTION],
@@ -243,11 +254,9 @@ def compute_forces(x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots, hr, g
     return s
 
 
-@njit(cache=True, parallel=True)
-def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_inertia, x_ref, net,
-              pairs, slot, spring, slots, slot_ptr,
-              h, flip, h_ref_inv, grad, par, servo, stop, acc, pair_chunks, particle_chunks,
-              pair_sums, particle_sums):
+def _run_steps(nsteps, phase, prt, mass, x_ref, net, pint, pflt, spring, slots, slot_ptr,
+               h, flip, h_ref_inv, grad, par, servo, stop, acc, pair_chunks, particle_chunks,
+               pair_sums, particle_sums):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
 
     Order of work in one step (forces are always those of the current positions):
@@ -291,8 +300,8 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_inertia, x_re
             f10 = h10 * h_ref_inv[0, 0] + h11 * h_ref_inv[1, 0]
             f11 = h10 * h_ref_inv[0, 1] + h11 * h_ref_inv[1, 1]
             for c in prange(n_particle_chunks):
-                _integrate_chunk(c, particle_chunks, x, u, w, mass, inv_m, inv_inertia, x_ref,
-                                 slots, net, slot_ptr, dt, alpha,
+                _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr,
+                                 dt, alpha,
                                  l00, l01, l10, l11, f00, f01, f10, f11, particle_sums)
             h[0, 0] = h00
             h[0, 1] = h01
@@ -325,7 +334,7 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_inertia, x_re
         hr10 = h[1, 0] * flip[0, 0] + h[1, 1] * flip[1, 0]
         hr11 = h[1, 0] * flip[0, 1] + h[1, 1] * flip[1, 1]
         for c in prange(n_pair_chunks):
-            _pair_chunk(c, pair_chunks, x, u, w, rad, rstar, inv_m, pairs, slot, spring, slots,
+            _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
                         hr00, hr01, hr10, hr11, l00, l01, l10, l11,
                         dts, e_star, g_star, mu, beta, pair_sums)
         sxx = 0.0
@@ -385,3 +394,24 @@ def run_steps(nsteps, phase, x, u, w, rad, rstar, mass, inv_m, inv_inertia, x_re
             elif tau <= stop[1]:
                 return done, STOPPED
     return done, DONE
+
+
+def _copy_function(fn, name: str):
+    """The same Python function under another name (numba caches by qualified name and line,
+    so a second compiled variant of one function needs its own name)."""
+    out = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
+                             fn.__closure__)
+    out.__qualname__ = name
+    out.__doc__ = fn.__doc__
+    return out
+
+
+# Each entry point exists twice, compiled from the same source: ``parallel=True`` (chunks in
+# ``prange``) for several threads, and serial for one thread, which skips the threading
+# layer altogether (its cost per parallel region differs between numba's layers). Same
+# chunks, same order of every sum: the same bits.
+compute_forces = njit(cache=True, parallel=True)(_compute_forces)
+compute_forces_serial = njit(cache=True)(_copy_function(_compute_forces,
+                                                        "_compute_forces_serial"))
+run_steps = njit(cache=True, parallel=True)(_run_steps)
+run_steps_serial = njit(cache=True)(_copy_function(_run_steps, "_run_steps_serial"))

@@ -159,6 +159,37 @@ def _flip_offdiag(a: np.ndarray) -> np.ndarray:
     return b
 
 
+class _Column:
+    """A per-particle quantity stored in columns of the packed particle records ``_prt``
+    (see :mod:`._kernels`): reading gives a view (item assignment writes through), assigning
+    copies the values in (allocating the records on the first assignment)."""
+
+    def __init__(self, start: int, width: int = 0) -> None:
+        self.start = start
+        self.width = width  # 0: one column (1-D view); else that many columns (2-D view)
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        prt = obj._prt
+        if self.width == 0:
+            return prt[:, self.start]
+        return prt[:, self.start:self.start + self.width]
+
+    def __set__(self, obj, value) -> None:
+        value = np.asarray(value, dtype=float)
+        prt = obj.__dict__.get("_prt")
+        if prt is None or prt.shape[0] != value.shape[0]:
+            prt = obj.__dict__["_prt"] = np.zeros((value.shape[0], K.N_PRT))
+        if self.width == 0:
+            prt[:, self.start] = value
+        else:
+            prt[:, self.start:self.start + self.width] = value
+
+
 def _imat_inverse(m: np.ndarray) -> np.ndarray:
     """Inverse of an integer unimodular 2x2 matrix (exact)."""
     det = int(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])
@@ -188,6 +219,14 @@ class Simulation:
         rare in quasi-static shear).
     flip_threshold : re-map the cell when ``|a1.a2| > flip_threshold |a_short|^2``.
     """
+
+    # per-particle state in the packed records ``_prt`` (one row per particle, internal order)
+    _x = _Column(K.PRT_X, 2)
+    _u = _Column(K.PRT_UX, 2)
+    _w = _Column(K.PRT_W)
+    _rad = _Column(K.PRT_RAD)
+    _inv_m = _Column(K.PRT_INV_M)
+    _inv_I = _Column(K.PRT_INV_I)
 
     def __init__(self, snapshot: Snapshot, material: Material | None = None, *,
                  thickness: float | None = None, dt: float | None = None,
@@ -221,6 +260,7 @@ class Simulation:
         self._auto_dt = dt is None
         # per-particle arrays (internal order; self._order[k] = original index of particle k)
         self._order = np.arange(n, dtype=np.int64)
+        self._prt = np.zeros((n, K.N_PRT))
         self._x = np.ascontiguousarray(snapshot.positions, dtype=float).copy()
         self._rad = rad.copy()
         self._mass = 4.0 / 3.0 * math.pi * rad**3 * material.density
@@ -482,19 +522,21 @@ class Simulation:
         return self._threads_now()
 
     def _run_kernel(self, nsteps, sv, stop):
-        return K.run_steps(nsteps, self._phase, self._x, self._u, self._w, self._rad,
-                           self._rstar, self._mass, self._inv_m, self._inv_I, self._x_ref,
-                           self._net, self._pairs, self._slot, self._spring, self._slots,
-                           self._slot_ptr, self._h, self._flip_float, self._h_ref_inv,
-                           self._grad, self._par, sv, stop, self._acc, self._pair_chunks,
-                           self._particle_chunks, self._pair_sums, self._particle_sums)
+        fn = K.run_steps_serial if numba.get_num_threads() == 1 else K.run_steps
+        return fn(nsteps, self._phase, self._prt, self._mass, self._x_ref, self._net,
+                  self._pint, self._pflt, self._spring, self._slots, self._slot_ptr_u,
+                  self._h, self._flip_float, self._h_ref_inv, self._grad, self._par, sv, stop,
+                  self._acc, self._pair_chunks, self._particle_chunks, self._pair_sums,
+                  self._particle_sums)
+
+    def _forces_kernel(self, hr, dt_incr):
+        fn = K.compute_forces_serial if numba.get_num_threads() == 1 else K.compute_forces
+        return fn(self._prt, self._pint, self._pflt, self._spring, self._slots, hr, self._grad,
+                  dt_incr, self._par, self._pair_chunks, self._pair_sums)
 
     def _eval_forces(self, dt_incr: float) -> np.ndarray:
         hr = np.ascontiguousarray(self._h @ self._flip_float)
-        return self._with_threads(
-            K.compute_forces, self._x, self._u, self._w, self._rad, self._rstar, self._inv_m,
-            self._pairs, self._slot, self._spring, self._slots, hr, self._grad, dt_incr,
-            self._par, self._pair_chunks, self._pair_sums)
+        return self._with_threads(self._forces_kernel, hr, dt_incr)
 
     # ------------------------------------------------------------------ neighbour list
     def _set_pairs(self, pi, pj, psh, spring) -> None:
@@ -511,6 +553,14 @@ class Simulation:
         ri = self._rad[self._pairs[:, 0]]
         rj = self._rad[self._pairs[:, 1]]
         self._rstar = ri * rj / (ri + rj)  # R* of each pair (m)
+        # the kernels' per-pair arrays (see _kernels): unsigned (i, j, si, sj), (n0, n1, R*, 0)
+        self._pint = np.empty((p, 4), dtype=np.uint32)
+        self._pint[:, K.PINT_I:K.PINT_J + 1] = self._pairs[:, :2]
+        self._pint[:, K.PINT_SI:K.PINT_SJ + 1] = self._slot
+        self._pflt = np.zeros((p, K.N_PFLT))
+        self._pflt[:, K.PFLT_N0:K.PFLT_N1 + 1] = self._pairs[:, 2:]
+        self._pflt[:, K.PFLT_RSTAR] = self._rstar
+        self._slot_ptr_u = self._slot_ptr.astype(np.uint64)
         self._pair_i = self._pairs[:, 0]
         self._pair_j = self._pairs[:, 1]
         self._pair_shift = self._pairs[:, 2:]
