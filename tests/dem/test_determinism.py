@@ -104,3 +104,27 @@ def test_snapshot_round_trip_keeps_forces():
     assert np.isclose(mb.elastic_tangential, ma.elastic_tangential, rtol=1e-8)
     # snapshot velocities are full velocities (u + L x); the new simulation has L = 0
     assert np.allclose(snap.velocities, a.velocities + snap.positions @ a.L.T)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_serial_and_parallel_kernels_mix_bit_for_bit():
+    """One thread runs the fused serial kernel (net forces summed in the pair pass, slots
+    written only when a caller can read them), two threads the parallel one (slots gathered):
+    handing the state from one to the other between blocks, with and without a stop test
+    and across rebuilds, changes no bit."""
+    ref = _sim(2)
+    mixed = _sim(1)
+    stop = ("xy", 1e12, 1)  # never reached: every step writes its slots
+    for k, (threads, stop_when) in enumerate([(1, None), (2, stop), (1, stop), (2, None),
+                                              (1, None), (1, stop)]):
+        if k > 0:
+            mixed = Simulation.from_state(mixed.get_state(), threads=threads)
+        steps = 700 + 113 * k
+        assert ref.run(steps, stop_when=stop_when) == steps
+        assert mixed.run(steps, stop_when=stop_when) == steps
+        _same(_fingerprint(ref), _fingerprint(mixed))
+    assert ref.n_rebuilds > 0
+    ma, mb = ref.measure(), mixed.measure()
+    assert np.array_equal(ma.stress, mb.stress)
+    assert ma.unbalanced_force == mb.unbalanced_force
+    assert np.array_equal(ref.net_forces(), mixed.net_forces())

@@ -76,3 +76,32 @@ def test_running_simulation_never_misses_a_contact_through_flips():
     assert sim.lost_springs == 0
     assert flips_seen >= 1
     assert sim.measure().gamma_total > 1.5
+
+
+def test_incidence_lists_each_particles_pairs_in_pair_order():
+    """Each particle's force slots list the pairs touching it in increasing pair order (a
+    self-image pair twice, as i then as j): the order in which a serial pass over the pairs
+    meets the particle, so summing during that pass equals the gather of the lists."""
+    from voidfabric.dem.neighbors import incidence
+
+    rng = np.random.default_rng(3)
+    n = 40
+    pi = np.sort(rng.integers(0, n, 300)).astype(np.int32)
+    pj = np.minimum(pi + rng.integers(0, 6, 300), n - 1).astype(np.int32)  # j >= i, some i == j
+    ptr, slot = incidence(n, pi, pj)
+    owner = np.full(ptr[-1], -1)
+    order = np.full(ptr[-1], -1.0)
+    for k in range(pi.shape[0]):
+        for side, p in ((0, pi[k]), (1, pj[k])):
+            q = slot[k, side]
+            assert ptr[p] <= q < ptr[p + 1]
+            assert owner[q] == -1  # each slot used once
+            owner[q] = p
+            order[q] = k + 0.5 * side
+    assert np.all(owner >= 0)
+    for p in range(n):
+        keys = order[ptr[p]:ptr[p + 1]]
+        assert np.all(np.diff(keys) > 0)
+        expected = sorted([k for k in range(pi.shape[0]) if pi[k] == p]
+                          + [k + 0.5 for k in range(pi.shape[0]) if pj[k] == p])
+        assert list(keys) == expected

@@ -11,8 +11,11 @@ Everything here works on plain arrays (SI units). Conventions used throughout:
 * ``pairs[k] = (i, j, n0, n1)`` (int32). The pair's results go to its two slots
   ``slot[k] = (si, sj)`` of the incidence array ``slots`` (force x, force y, torque per slot):
   ``slots[sj]`` is the force on j from i and j's torque, ``slots[si]`` the opposite force and i's
-  torque. Particle p's slots are the contiguous range ``slot_ptr[p] .. slot_ptr[p+1]``, so the
-  gather of net forces reads contiguous memory in a fixed order.
+  torque. Particle p's slots are the contiguous range ``slot_ptr[p] .. slot_ptr[p+1]``, in
+  increasing pair order, so the gather of net forces reads contiguous memory in a fixed order.
+  The serial kernels (one thread) also sum each slot's value into ``net`` as the pair is
+  computed (pairs in increasing order: the same additions in the same order, the same bits)
+  and skip the gather.
 * ``u`` is the *fluctuating* velocity: the particle velocity is ``u + L x``.
 * Memory layout (what the hot loops read): one record of 8 floats per particle,
   ``prt[p] = (x, y, u_x, u_y, omega, R, 1/m, 1/I)`` (columns ``PRT_*``), so a pair's two
@@ -60,12 +63,15 @@ FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
-                h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, e_star, g_star, mu, beta,
-                pair_sums):
+def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots, net, accumulate,
+                write_slots, h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, e_star, g_star,
+                mu, beta, pair_sums):
     """Forces of the pairs of chunk ``c``; partial sums into ``pair_sums[c]``.
 
-    Pairs out of contact get exactly zero force and a zero spring.
+    Pairs out of contact get exactly zero force and a zero spring. With ``accumulate`` (serial
+    use only: chunks must run in order) the slot values are added to ``net``
+    (:func:`_add3`), which must hold zeros before the first chunk, and written to ``slots``
+    only with ``write_slots``; without ``accumulate`` they are always written.
     """
     sxx = 0.0
     sxy = 0.0
@@ -90,6 +96,8 @@ def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
         rs = ri + rj
         if d2 >= rs * rs:
             spring[k] = 0.0
+            if accumulate and not write_slots:
+                continue
             slots[si, 0] = 0.0
             slots[si, 1] = 0.0
             slots[si, 2] = 0.0
@@ -134,12 +142,18 @@ def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
             evisc -= fd * vt * dt_incr
         fx = fnt * nx - ftt * ny
         fy = fnt * ny + ftt * nx
-        slots[si, 0] = -fx
-        slots[si, 1] = -fy
-        slots[si, 2] = -ai * ftt
-        slots[sj, 0] = fx
-        slots[sj, 1] = fy
-        slots[sj, 2] = -aj * ftt
+        ti = -ai * ftt
+        tj = -aj * ftt
+        if write_slots or not accumulate:
+            slots[si, 0] = -fx
+            slots[si, 1] = -fy
+            slots[si, 2] = ti
+            slots[sj, 0] = fx
+            slots[sj, 1] = fy
+            slots[sj, 2] = tj
+        if accumulate:
+            _add3(net, i, -fx, -fy, ti)
+            _add3(net, j, fx, fy, tj)
         sxx += fx * lx
         sxy += fx * ly
         syx += fy * lx
@@ -152,27 +166,40 @@ def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
     pair_sums[c, 5] = evisc
 
 
+@njit(cache=True, fastmath=False)
+def _add3(net, p, a, b, c):
+    """``net[p] += (a, b, c)``: strict IEEE additions (compiled without fastmath, so never
+    reassociated or fused with the products that made a, b, c): the same additions as the
+    gather of the slots in :func:`_integrate_chunk`."""
+    net[p, 0] = net[p, 0] + a
+    net[p, 1] = net[p, 1] + b
+    net[p, 2] = net[p, 2] + c
+
+
 @njit(cache=True, fastmath=False)  # fastmath vectorises the short gather loops: slower
-def _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr, dt, alpha,
-                     l00, l01, l10, l11, f00, f01, f10, f11, particle_sums):
+def _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr, gather, dt,
+                     alpha, l00, l01, l10, l11, f00, f01, f10, f11, particle_sums):
     """Leapfrog update of the particles of chunk ``c``; partial sums into ``particle_sums[c]``.
 
-    Two passes: the gather of the particle's incidence slots into ``net`` (net force and
-    torque), then the update (measured faster than one fused loop).
+    With ``gather``, first the gather of the particle's incidence slots into ``net`` (net
+    force and torque; a separate pass, measured faster than one fused loop); without, ``net``
+    already holds them (the serial kernels sum them during the pair pass). ``net`` is left
+    at zero for that sum.
     """
     b0 = np.uint64(particle_chunks[c])
     b1 = np.uint64(particle_chunks[c + 1])
-    for i in range(b0, b1):
-        fx = 0.0
-        fy = 0.0
-        tq = 0.0
-        for q in range(slot_ptr[i], slot_ptr[i + U1]):
-            fx += slots[q, 0]
-            fy += slots[q, 1]
-            tq += slots[q, 2]
-        net[i, 0] = fx
-        net[i, 1] = fy
-        net[i, 2] = tq
+    if gather:
+        for i in range(b0, b1):
+            fx = 0.0
+            fy = 0.0
+            tq = 0.0
+            for q in range(slot_ptr[i], slot_ptr[i + U1]):
+                fx += slots[q, 0]
+                fy += slots[q, 1]
+                tq += slots[q, 2]
+            net[i, 0] = fx
+            net[i, 1] = fy
+            net[i, 2] = tq
     eloc = 0.0
     wkin = 0.0
     md2 = 0.0
@@ -180,6 +207,9 @@ def _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr,
         fx = net[i, 0]
         fy = net[i, 1]
         tq = net[i, 2]
+        net[i, 0] = 0.0
+        net[i, 1] = 0.0
+        net[i, 2] = 0.0
         ux = prt[i, PRT_UX]
         uy = prt[i, PRT_UY]
         wi = prt[i, PRT_W]
@@ -234,7 +264,7 @@ def sigma_min_2x2(a00, a01, a10, a11):
     return math.sqrt(lo)
 
 
-def _compute_forces(prt, pint, pflt, spring, slots, hr, grad, dt_incr, par, pair_chunks,
+def _compute_forces(prt, pint, pflt, spring, slots, net, hr, grad, dt_incr, par, pair_chunks,
                     pair_sums):
     """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
 
@@ -242,7 +272,7 @@ def _compute_forces(prt, pint, pflt, spring, slots, hr, grad, dt_incr, par, pair
     """
     n_pair_chunks = pair_chunks.shape[0] - 1
     for c in prange(n_pair_chunks):
-        _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
+        _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots, net, False, True,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
                     grad[0, 0], grad[0, 1], grad[1, 0], grad[1, 1],
                     dt_incr, par[PAR_E_STAR], par[PAR_G_STAR], par[PAR_FRICTION],
@@ -254,10 +284,13 @@ def _compute_forces(prt, pint, pflt, spring, slots, hr, grad, dt_incr, par, pair
     return s
 
 
-def _run_steps(nsteps, phase, prt, mass, x_ref, net, pint, pflt, spring, slots, slot_ptr,
-               h, flip, h_ref_inv, grad, par, servo, stop, acc, pair_chunks, particle_chunks,
-               pair_sums, particle_sums):
+def _run_steps(nsteps, phase, fused, prt, mass, x_ref, net, pint, pflt, spring, slots,
+               slot_ptr, h, flip, h_ref_inv, grad, par, servo, stop, acc, pair_chunks,
+               particle_chunks, pair_sums, particle_sums):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
+
+    ``fused`` (serial kernel only): the pair pass also sums the net forces, so the integration
+    gathers the slots only in the first step of the call (same bits either way).
 
     Order of work in one step (forces are always those of the current positions):
 
@@ -283,6 +316,9 @@ def _run_steps(nsteps, phase, prt, mass, x_ref, net, pint, pflt, spring, slots, 
     beta = par[PAR_VISCOUS_DAMPING]
     n_pair_chunks = pair_chunks.shape[0] - 1
     n_particle_chunks = particle_chunks.shape[0] - 1
+    gather = True  # the slots hold the forces; net holds zeros
+    if phase == 1:
+        net[:, :] = 0.0
     done = 0
     while done < nsteps:
         l00 = grad[0, 0]
@@ -301,7 +337,7 @@ def _run_steps(nsteps, phase, prt, mass, x_ref, net, pint, pflt, spring, slots, 
             f11 = h10 * h_ref_inv[0, 1] + h11 * h_ref_inv[1, 1]
             for c in prange(n_particle_chunks):
                 _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr,
-                                 dt, alpha,
+                                 gather, dt, alpha,
                                  l00, l01, l10, l11, f00, f01, f10, f11, particle_sums)
             h[0, 0] = h00
             h[0, 1] = h01
@@ -333,9 +369,12 @@ def _run_steps(nsteps, phase, prt, mass, x_ref, net, pint, pflt, spring, slots, 
         hr01 = h[0, 0] * flip[0, 1] + h[0, 1] * flip[1, 1]
         hr10 = h[1, 0] * flip[0, 0] + h[1, 1] * flip[1, 0]
         hr11 = h[1, 0] * flip[0, 1] + h[1, 1] * flip[1, 1]
+        # fused: the slots are written only where a caller may read them (the last step of
+        # this call; every step when a stop test may end the call)
+        write_slots = (not fused) or done + 1 == nsteps or stop[0] > 0.0
         for c in prange(n_pair_chunks):
-            _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots,
-                        hr00, hr01, hr10, hr11, l00, l01, l10, l11,
+            _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots, net, fused,
+                        write_slots, hr00, hr01, hr10, hr11, l00, l01, l10, l11,
                         dts, e_star, g_star, mu, beta, pair_sums)
         sxx = 0.0
         sxy = 0.0
@@ -350,6 +389,7 @@ def _run_steps(nsteps, phase, prt, mass, x_ref, net, pint, pflt, spring, slots, 
             syy += pair_sums[c, 3]
             efr += pair_sums[c, 4]
             evi += pair_sums[c, 5]
+        gather = not fused
         acc[ACC_FRICTION] += efr
         acc[ACC_VISCOUS] += evi
         # work on the cell by the contact stress, trapezoid over the step (L of the step)
@@ -408,7 +448,8 @@ def _copy_function(fn, name: str):
 
 # Each entry point exists twice, compiled from the same source: ``parallel=True`` (chunks in
 # ``prange``) for several threads, and serial for one thread, which skips the threading
-# layer altogether (its cost per parallel region differs between numba's layers). Same
+# layer altogether (its cost per parallel region differs between numba's layers) and runs
+# fused (``run_steps_serial(..., fused=True, ...)``: net forces summed in the pair pass). Same
 # chunks, same order of every sum: the same bits.
 compute_forces = njit(cache=True, parallel=True)(_compute_forces)
 compute_forces_serial = njit(cache=True)(_copy_function(_compute_forces,

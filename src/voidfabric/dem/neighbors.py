@@ -228,26 +228,27 @@ def transfer_springs(n, old_i, old_j, old_sh, old_ft, new_i, new_j, new_sh, new_
 def incidence(n, pi, pj):
     """Slots of each pair in its two particles' contiguous force lists.
 
-    Particle p's list ``[ptr[p], ptr[p+1])`` holds first the pairs with p as first member, then
-    those with p as second member, each in increasing pair order (a fixed gather order).
+    Particle p's list ``[ptr[p], ptr[p+1])`` holds the pairs touching p in increasing pair
+    order (a pair with ``i == j``, a particle and its own image, contributes twice: first as i,
+    then as j). This fixed order is the order in which the net force of p is summed; it is also
+    the order in which a serial pass over the pairs meets p, so a serial engine can sum the
+    forces as it computes them and get the same bits as the gather of these lists.
     Returns ``(ptr (n+1,) int64, slot (P, 2) int32)`` with ``slot[k] = (slot in i's list,
     slot in j's list)``.
     """
     npair = pi.shape[0]
-    nfirst = np.zeros(n, dtype=np.int64)
-    nsec = np.zeros(n, dtype=np.int64)
+    cnt = np.zeros(n, dtype=np.int64)
     for k in range(npair):
-        nfirst[pi[k]] += 1
-        nsec[pj[k]] += 1
+        cnt[pi[k]] += 1
+        cnt[pj[k]] += 1
     ptr = np.zeros(n + 1, dtype=np.int64)
     for q in range(n):
-        ptr[q + 1] = ptr[q] + nfirst[q] + nsec[q]
-    fill_f = ptr[:-1].copy()
-    fill_s = ptr[:-1] + nfirst
+        ptr[q + 1] = ptr[q] + cnt[q]
+    fill = ptr[:-1].copy()
     slot = np.empty((npair, 2), dtype=np.int32)
     for k in range(npair):
-        slot[k, 0] = fill_f[pi[k]]
-        fill_f[pi[k]] += 1
-        slot[k, 1] = fill_s[pj[k]]
-        fill_s[pj[k]] += 1
+        slot[k, 0] = fill[pi[k]]
+        fill[pi[k]] += 1
+        slot[k, 1] = fill[pj[k]]
+        fill[pj[k]] += 1
     return ptr, slot

@@ -522,8 +522,9 @@ class Simulation:
         return self._threads_now()
 
     def _run_kernel(self, nsteps, sv, stop):
-        fn = K.run_steps_serial if numba.get_num_threads() == 1 else K.run_steps
-        return fn(nsteps, self._phase, self._prt, self._mass, self._x_ref, self._net,
+        serial = numba.get_num_threads() == 1
+        fn = K.run_steps_serial if serial else K.run_steps
+        return fn(nsteps, self._phase, serial, self._prt, self._mass, self._x_ref, self._net,
                   self._pint, self._pflt, self._spring, self._slots, self._slot_ptr_u,
                   self._h, self._flip_float, self._h_ref_inv, self._grad, self._par, sv, stop,
                   self._acc, self._pair_chunks, self._particle_chunks, self._pair_sums,
@@ -531,8 +532,8 @@ class Simulation:
 
     def _forces_kernel(self, hr, dt_incr):
         fn = K.compute_forces_serial if numba.get_num_threads() == 1 else K.compute_forces
-        return fn(self._prt, self._pint, self._pflt, self._spring, self._slots, hr, self._grad,
-                  dt_incr, self._par, self._pair_chunks, self._pair_sums)
+        return fn(self._prt, self._pint, self._pflt, self._spring, self._slots, self._net, hr,
+                  self._grad, dt_incr, self._par, self._pair_chunks, self._pair_sums)
 
     def _eval_forces(self, dt_incr: float) -> np.ndarray:
         hr = np.ascontiguousarray(self._h @ self._flip_float)
