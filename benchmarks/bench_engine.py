@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_engine.py [--particles N] [--packing FILE] [--steps S]
         [--warmup W] [--threads T] [--dt DT] [--rate GAMMA_DOT] [--friction MU]
         [--damping D] [--thickness T] [--json] [--scaling] [--no-lammps] [--quick]
-        [--layers]
+        [--layers] [--against SRC [--repeat R]]
 
 The packing is METHOD.md's material (E = 70 GPa, nu = 0.3, rho = 2650 kg/m^3, radii uniform in
 [0.15, 0.45] mm) servo-compressed by the engine itself to 100 kPa (frictionless preparation,
@@ -26,6 +26,11 @@ remap v, fix nve/sphere, same dt) and the speed ratio and stress difference are 
 1 and 2 threads under each threading layer numba can load here, on the machine as it is and
 with the other core kept busy (a ``yes > /dev/null`` process, ended afterwards), each in a
 fresh process; compare ratios within one such table (the machine may be shared).
+``--against SRC``: old code against new, back to back: R times (``--repeat``, default 3) this
+benchmark in a fresh process with the ``src`` folder SRC of another checkout first on the
+path, then with this checkout's code, alternately; prints each figure with the load average
+and the median of the R ratios new / old (the figures of one pair are taken within a minute,
+so they see about the same load).
 """
 
 from __future__ import annotations
@@ -195,6 +200,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="300 timed steps after 50")
     ap.add_argument("--layers", action="store_true",
                     help="1 and 2 threads under each threading layer, idle and with a busy core")
+    ap.add_argument("--against", type=Path, default=None,
+                    help="src folder of another checkout: old vs this code, back to back")
+    ap.add_argument("--repeat", type=int, default=3, help="pairs of runs with --against")
     args = ap.parse_args(argv)
     if args.quick:
         args.steps, args.warmup = 300, 50
@@ -202,6 +210,8 @@ def main(argv=None) -> int:
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     if args.layers:
         return layer_table(args, argv if argv is not None else sys.argv[1:], log)
+    if args.against is not None:
+        return against(args, argv if argv is not None else sys.argv[1:], log)
 
     if args.packing is not None:
         snap = _read(args.packing)
@@ -272,6 +282,65 @@ def main(argv=None) -> int:
         out["scaling"] = table
     if args.json:
         print(json.dumps(out, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+    return 0
+
+
+def _strip(argv: list[str], flags: dict[str, int]) -> list[str]:
+    """argv without the given flags (flag -> number of values it takes)."""
+    out = []
+    skip = 0
+    for a in argv:
+        if skip:
+            skip -= 1
+            continue
+        name = a.split("=", 1)[0]
+        if name in flags:
+            skip = 0 if "=" in a else flags[name]
+            continue
+        out.append(a)
+    return out
+
+
+def _run_json(cmd: list[str], env: dict) -> dict | str:
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        return res.stderr.strip()[-300:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def against(args, argv: list[str], log) -> int:
+    """Old code (``--against SRC``) and this checkout's, alternately in fresh processes."""
+    keep = _strip(argv, {"--against": 1, "--repeat": 1, "--json": 0, "--layers": 0})
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    old = str(args.against.resolve())
+    cmd = [sys.executable, __file__, *keep, "--json", "--no-lammps"]
+    log(f"# old = {old}, new = {here}; {args.repeat} pairs of runs: {' '.join(keep)}")
+    ratios = []
+    rows = []
+    for r in range(args.repeat):
+        pair = {}
+        for name, src in (("old", old), ("new", here)):
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+                [src] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+            res = _run_json(cmd, env)
+            if isinstance(res, str):
+                log(f"#  {name}: failed: {res}")
+                return 1
+            pair[name] = res
+            load = tuple(round(v, 2) for v in os.getloadavg())
+            log(f"#  {r + 1} {name}: {res['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s"
+                f" ({res['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU-s), threads "
+                f"{res['threads_used']}, layer {res['threading_layer']}, load average {load}")
+        ratio = pair["new"]["particle_steps_per_s"] / pair["old"]["particle_steps_per_s"]
+        ratios.append(ratio)
+        rows.append({"old": pair["old"]["particle_steps_per_s"],
+                     "new": pair["new"]["particle_steps_per_s"], "ratio": ratio})
+        log(f"#  {r + 1} new / old = {ratio:.3f}")
+    log(f"# new / old: median {float(np.median(ratios)):.3f} over {len(ratios)} pairs "
+        f"(min {min(ratios):.3f}, max {max(ratios):.3f})")
+    if args.json:
+        print(json.dumps({"against": old, "pairs": rows, "median_ratio": float(np.median(ratios)),
+                          "machine": machine_info()}))
     return 0
 
 
