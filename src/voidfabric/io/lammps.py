@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterator
-from itertools import islice
 from typing import Any
 
 import numpy as np
@@ -62,6 +61,7 @@ import numpy as np
 from ..boxes import cell_from_3x3, check_constant, from_lammps_bounds, plane_axes
 from ..errors import DataError
 from ..snapshot import Snapshot
+from . import _fastdump as _F
 from ._common import PathLike, cell_argument, check_file, located, make_snapshot, open_binary
 
 __all__ = ["DumpReader", "PrecisionWarning", "cell_from_bounds", "count_frames", "iter_lammps",
@@ -137,13 +137,26 @@ def _pandas_reader():
 _PANDAS = _pandas_reader()
 
 
+def _compiled_table(arr: np.ndarray, start: int, end: int, n: int, lay: dict
+                    ) -> np.ndarray | None:
+    """(n, ncol) float table of the n atom lines in ``arr[start:end]`` (unused columns NaN)
+    by the compiled parser (:mod:`voidfabric.io._fastdump`: the bits ``float()`` gives), or
+    None where it hands over (a malformed line, or a number it does not read)."""
+    table = np.full((n, lay["ncol"]), np.nan)
+    thi, tlo, tex = _F.POW5
+    row = _F.parse_rows(arr, start, end, n, lay["ncol"], lay["used_mask"], table,
+                        table.view(np.uint64), thi, tlo, tex, _F.P10)
+    return table if row < 0 else None
+
+
 def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
     """(n, ncol) float table of the atom lines (unused columns NaN), or None where a line is
     malformed or holds non-numbers in a used column (the slow path then reads or reports).
 
-    pandas' C parser reads only the used columns (about 1.3 us per line for 8 columns,
-    twice as fast as numpy's text parsers); the token counts of the first and last lines are
-    checked here, shorter lines elsewhere show as NaN, longer ones as a parser error.
+    pandas' C parser reads only the used columns (about 1.3 us per line for 8 columns);
+    the second route, where the compiled parser hands over (numbers of more than 19
+    significant digits, say). The token counts of the first and last lines are checked
+    here, shorter lines elsewhere show as NaN, longer ones as a parser error.
     """
     nc = lay["ncol"]
     if len(lines[0].split()) != nc or len(lines[-1].split()) != nc:
@@ -155,7 +168,7 @@ def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
 
         read_csv, opts = _PANDAS
         try:
-            got = read_csv(io.BytesIO(b"".join(lines)), usecols=used, **opts)
+            got = read_csv(io.BytesIO(b"\n".join(lines)), usecols=used, **opts)
             arr = got.to_numpy(dtype=float)
         except (ValueError, TypeError, IndexError, KeyError):
             return None
@@ -167,7 +180,7 @@ def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
     try:  # pragma: no cover - without pandas
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
-            flat = np.fromstring(b"".join(lines), dtype=float, sep=" ")
+            flat = np.fromstring(b"\n".join(lines), dtype=float, sep=" ")
     except ValueError:
         return None
     if flat.size != n * nc or not np.all(np.isfinite(flat[...])):
@@ -181,13 +194,19 @@ class DumpReader:
     ``cell`` (any layout of :func:`voidfabric.boxes.as_cell`) replaces every frame's box;
     ``plane`` picks the analysed plane of 3D coordinates; ``sort_by_id`` orders the particles
     of each frame by id. ``offset``/``line``/``frame`` start the reader inside the file (at a
-    frame boundary found by :meth:`scan`; uncompressed files only).
+    frame boundary found by :meth:`scan`; uncompressed files only). The file is read in
+    blocks of 4 MiB; the atom lines go to the compiled parser (:mod:`voidfabric.io._fastdump`,
+    the same bits as ``float()``), which hands over to the general parser (pandas, then token
+    by token, which also words the errors) on anything it does not read; ``compiled=False``
+    uses the general parser only (the reference the tests compare with).
     """
 
     def __init__(self, path: PathLike, *, cell: Any = None, plane: str | None = None,
                  sort_by_id: bool = False, offset: int = 0, line: int = 0, frame: int = 0,
-                 units: str | None = None, warn_precision: bool = True) -> None:
+                 units: str | None = None, warn_precision: bool = True,
+                 compiled: bool = True) -> None:
         check_file(path)
+        self.compiled = bool(compiled)
         self.path = path
         self.plane = plane
         self.axes = plane_axes(plane, str(path))
@@ -196,12 +215,14 @@ class DumpReader:
         self.fh = open_binary(path)
         if offset:
             self.fh.seek(offset)
+        self.src = _F.BlockLines(self.fh, base=offset)
         self.line = line
         self.frame = frame
         self.units = units
         self._warn = warn_precision
         self._columns_key: tuple | None = None
         self._layout: dict[str, Any] = {}
+        self._ids_cache: tuple | None = None  # (raw ids, order, sorted ids, list) of the last frame
 
     def close(self) -> None:
         self.fh.close()
@@ -214,21 +235,22 @@ class DumpReader:
 
     def tell(self) -> int:
         """Byte offset of the next unread line (uncompressed files)."""
-        return self.fh.tell()
+        return self.src.tell()
 
     # -- lines -------------------------------------------------------------------------
     def _broken(self, exc: Exception) -> DataError:
         return located(self.path, self.line + 1, f"cannot be read or decompressed ({exc})")
 
-    def _lines(self, n: int) -> list[bytes]:
+    def _span(self, n: int) -> tuple[int, int, int, int]:
+        """The next n lines as one byte range of ``self.src`` (see BlockLines.span)."""
         try:
-            return list(islice(self.fh, n))
+            return self.src.span(n)
         except (OSError, EOFError, ValueError) as exc:  # zlib/lzma errors are OSError
             raise self._broken(exc) from None
 
     def _next(self) -> bytes | None:
         try:
-            b = self.fh.readline()
+            b = self.src.readline()
         except (OSError, EOFError, ValueError) as exc:
             raise self._broken(exc) from None
         if not b:
@@ -370,6 +392,8 @@ class DumpReader:
             if extra is not None:
                 used.add(extra)
         lay["used"] = sorted(used)
+        lay["used_mask"] = np.zeros(len(columns), dtype=np.bool_)
+        lay["used_mask"][lay["used"]] = True
         lay["omega_sign"] = -1.0 if self.axes == (0, 2, 1) else 1.0  # x-z plane: normal -y
         self._columns_key, self._layout = key, lay
         return lay
@@ -380,11 +404,15 @@ class DumpReader:
         if h is None:
             return None
         n = h["n"]
-        for j in range(n):
-            b = self._need(f"atom line {j + 1} of {n}")
-            if b.startswith(b"ITEM:"):
-                raise located(self.path, self.line, f"frame has {j} atom lines, 'ITEM: NUMBER "
-                                                    f"OF ATOMS' says {n} (truncated frame?)")
+        _, _, k, item = self._span(n)
+        if item >= 0:
+            self.line += item + 1
+            raise located(self.path, self.line, f"frame has {item} atom lines, 'ITEM: NUMBER "
+                                                f"OF ATOMS' says {n} (truncated frame?)")
+        self.line += k
+        if k < n:
+            raise located(self.path, self.line + 1, f"file ends where atom line {k + 1} of {n} "
+                                                    "was expected (truncated file?)")
         self.frame += 1
         return h
 
@@ -396,16 +424,20 @@ class DumpReader:
         n = h["n"]
         lay = self._layout_for(h["columns"], h["atoms_line"])
         first_line = self.line + 1
-        lines = self._lines(n)
-        self.line += len(lines)
+        start, end, k, item = self._span(n)
+        self.line += k
         data = None
-        if len(lines) == n:
-            data = _fast_table(lines, lay)
-        if data is None:
-            data = self._slow_table(lines, lay, n, first_line)
+        if k == n and item < 0 and self.compiled:
+            data = _compiled_table(self.src.arr, start, end, n, lay)
+        if data is None:  # the general routes: pandas, then token by token (the messages)
+            lines = self.src.lines(start, end)
+            if k == n:
+                data = _fast_table(lines, lay)
+            if data is None:
+                data = self._slow_table(lines, lay, n, first_line)
         if self._warn:
             self._warn = False
-            self._check_precision(lines[: min(n, 100)], lay, first_line)
+            self._check_precision(self.src.lines(start, end, 100), lay, first_line)
         snap = self._snapshot(h, lay, data, first_line)
         self.frame += 1
         return snap
