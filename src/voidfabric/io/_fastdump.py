@@ -2,7 +2,7 @@
 correctly rounded decimal -> binary64 conversion, for :mod:`voidfabric.io.lammps`.
 
 The kernels accept only a plain subset of what Python's ``float()`` reads (``[+-]digits[.digits]
-[(e|E)[+-]digits]``, at most 19 significant digits, normal binary64 results); on anything else
+[(e|E)[+-]digits]`` with a normal binary64 result); on anything else
 they report failure and the caller falls back to the general (Python) parser, which also
 words the error messages. So the fast route can only ever give the bits ``float()`` gives, or
 hand over.
@@ -17,7 +17,9 @@ significand, one rounding bit) decide the rounding unless the bracket straddles 
 point: a carry from the low bits into the rounding bit (round-down case), or an exact
 midpoint where T_q is not exact (q < 0 or q > 55); those rare tokens fail over to ``float()``.
 Round half to even is applied where T_q is exact. Subnormal, infinite and zero-underflow
-results fail over too (the general parser then reads or refuses them).
+results fail over too (the general parser then reads or refuses them). Digits after the 19th
+are dropped: the value then lies strictly between w 10^q and (w + 1) 10^q (when a dropped
+digit is nonzero), and it is taken only where both ends round to the same double.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from numba import njit
 __all__ = ["P10", "POW5", "BlockLines", "find_lines", "parse_rows", "skip_lines"]
 
 Q_MIN, Q_MAX = -340, 308  # decimal exponents with a table entry; others fail over
+BLOCK = 1 << 22  # bytes read at a time by the dump reader
 
 
 def _pow5_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,15 +189,18 @@ def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex,
                     neg = c == 45
                     i += 1
                 w = np.uint64(0)
+                sticky = False  # nonzero digits dropped after the 19th
                 nd = 0  # significant digits kept in w
                 digits = 0  # mantissa digits seen
                 q = 0
                 while i < j and buf[i] >= 48 and buf[i] <= 57:
                     d = buf[i] - 48
                     digits += 1
-                    if nd > 0 or d != 0:
-                        if nd == 19:
-                            return r
+                    if nd == 19:  # beyond 19 digits: dropped (w 10^q too small by < 10^q)
+                        q += 1
+                        if d != 0:
+                            sticky = True
+                    elif nd > 0 or d != 0:
                         w = w * np.uint64(10) + np.uint64(d)
                         nd += 1
                     i += 1
@@ -203,12 +209,15 @@ def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex,
                     while i < j and buf[i] >= 48 and buf[i] <= 57:
                         d = buf[i] - 48
                         digits += 1
-                        if nd > 0 or d != 0:
-                            if nd == 19:
-                                return r
+                        if nd == 19:
+                            if d != 0:
+                                sticky = True
+                        elif nd > 0 or d != 0:
                             w = w * np.uint64(10) + np.uint64(d)
                             nd += 1
-                        q -= 1
+                            q -= 1
+                        else:
+                            q -= 1
                         i += 1
                 if digits == 0:
                     return r
@@ -241,6 +250,11 @@ def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex,
                 st, v, bits = _to_bits(w, q, neg, thi[k], tlo[k], tex[k], p10q)
                 if st == 0:
                     return r
+                if sticky:  # the value lies strictly between w 10^q and (w + 1) 10^q
+                    st2, v2, bits2 = _to_bits(w + np.uint64(1), q, neg, thi[k], tlo[k], tex[k],
+                                              p10q)
+                    if st2 != st or v2 != v or bits2 != bits:
+                        return r
                 if st == 1:
                     out[r, col] = v
                 else:

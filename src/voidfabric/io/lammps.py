@@ -153,10 +153,9 @@ def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
     """(n, ncol) float table of the atom lines (unused columns NaN), or None where a line is
     malformed or holds non-numbers in a used column (the slow path then reads or reports).
 
-    pandas' C parser reads only the used columns (about 1.3 us per line for 8 columns);
-    the second route, where the compiled parser hands over (numbers of more than 19
-    significant digits, say). The token counts of the first and last lines are checked
-    here, shorter lines elsewhere show as NaN, longer ones as a parser error.
+    pandas' C parser (about 1.3 us per line for 8 columns): the general route of
+    ``DumpReader(compiled=False)``. The token counts of the first and last lines are checked
+    here, shorter lines elsewhere show as NaN (refused here), longer ones as a parser error.
     """
     nc = lay["ncol"]
     if len(lines[0].split()) != nc or len(lines[-1].split()) != nc:
@@ -167,9 +166,11 @@ def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
         import io
 
         read_csv, opts = _PANDAS
-        try:
-            got = read_csv(io.BytesIO(b"\n".join(lines)), usecols=used, **opts)
-            arr = got.to_numpy(dtype=float)
+        try:  # all columns: a line with more fields is a parser error, one with fewer NaN
+            got = read_csv(io.BytesIO(b"\n".join(lines)), **opts)
+            if got.shape != (n, nc) or bool(got.isna().to_numpy().any()):
+                return None
+            arr = got.iloc[:, used].to_numpy(dtype=float)
         except (ValueError, TypeError, IndexError, KeyError):
             return None
         if arr.shape != (n, len(used)) or not np.all(np.isfinite(arr)):
@@ -215,7 +216,7 @@ class DumpReader:
         self.fh = open_binary(path)
         if offset:
             self.fh.seek(offset)
-        self.src = _F.BlockLines(self.fh, base=offset)
+        self.src = _F.BlockLines(self.fh, base=offset, block=_F.BLOCK)
         self.line = line
         self.frame = frame
         self.units = units
@@ -431,7 +432,7 @@ class DumpReader:
             data = _compiled_table(self.src.arr, start, end, n, lay)
         if data is None:  # the general routes: pandas, then token by token (the messages)
             lines = self.src.lines(start, end)
-            if k == n:
+            if k == n and not self.compiled:
                 data = _fast_table(lines, lay)
             if data is None:
                 data = self._slow_table(lines, lay, n, first_line)
