@@ -103,3 +103,44 @@ def test_direct_search_finds_the_same_pairs_as_brute_force():
     assert got.keys() == want.keys()
     for k, v in want.items():
         assert got[k] == pytest.approx(v, rel=1e-12)
+
+
+def test_compiled_screen_flags_every_pair_the_exact_test_refuses():
+    """The compiled pre-screen of check_overlaps must never pass a packing the exact test
+    (all neighbour pairs, vectorised) refuses: overlaps just above and below 20 %."""
+    from voidfabric.fabric import tessellate
+    from voidfabric.fabric.plausibility import _judge, _screen, check_overlaps
+
+    rng = np.random.default_rng(3)
+    outcomes = set()
+    for trial in range(40):
+        pos, r, cell = hex_packing(n_side=5, gap=1.0, seed=trial)
+        k = int(rng.integers(len(r)))
+        # grow one disk until its largest overlap is near MAX_OVERLAP_FRACTION of R, either side
+        frac = MAX_OVERLAP_FRACTION * (1 + rng.choice([-1, 1]) * 10.0 ** rng.uniform(-12, -2))
+        d = pos - pos[k]
+        d -= np.diag(cell) * np.round(d / np.diag(cell))
+        dist = np.hypot(d[:, 0], d[:, 1])
+        dist[k] = np.inf
+        r = r.copy()
+        r[k] = dist.min() - r[0] + frac * r[0]
+        t = tessellate(pos, r, cell)
+        owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
+        keep = owner < t.neighbors
+        i, j = owner[keep], t.neighbors[keep]
+        d = np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+        try:
+            _judge(i, j, d, t.radii, "x", None)
+            exact_refuses = False
+        except DataError:
+            exact_refuses = True
+        flagged = _screen(t.offsets, t.neighbors, t.shifts, t.positions, t.radii, t.cell,
+                          MAX_OVERLAP_FRACTION, 1e-9)
+        assert flagged or not exact_refuses
+        outcomes.add(exact_refuses)
+        if exact_refuses:
+            with pytest.raises(DataError):
+                check_overlaps(t, "x")
+        else:
+            check_overlaps(t, "x")
+    assert outcomes == {True, False}

@@ -23,6 +23,7 @@ tessellation fails, by a direct search over the periodic images.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ..cell import cell_widths, reduce_basis
 from ..errors import DataError
@@ -57,6 +58,9 @@ def check_before(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray, sou
         raise DataError(f"{source}: the disks cover {solid:.6g}, more than the cell area "
                         f"{area:.6g} (void ratio {(area - solid) / solid:.4g} < 0){hint}")
     if positions.shape[0] > 1:
+        xs = np.sort(positions[:, 0])
+        if not np.any(xs[1:] == xs[:-1]):  # no two equal x: no two equal centres
+            return
         order = np.lexsort((positions[:, 1], positions[:, 0]))
         xs = positions[order]
         same = np.flatnonzero(np.all(xs[1:] == xs[:-1], axis=1))
@@ -132,8 +136,37 @@ def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, sourc
     raise _refuse(a, b, float(d[k]), float(delta[k]), radii, source, ids, halved_ok)
 
 
+@njit(cache=True, error_model="numpy")
+def _screen(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
+    """True where some neighbour pair may be implausible (overlap > frac min(R), or centres
+    closer than ctol min(R)); the margins make it flag every pair the exact test refuses."""
+    n = offsets.shape[0] - 1
+    for i in range(n):
+        for e in range(offsets[i], offsets[i + 1]):
+            j = neighbors[e]
+            if j <= i:
+                continue
+            s0 = shifts[e, 0]
+            s1 = shifts[e, 1]
+            bx = pos[j, 0] + s0 * cell[0, 0] + s1 * cell[0, 1] - pos[i, 0]
+            by = pos[j, 1] + s0 * cell[1, 0] + s1 * cell[1, 1] - pos[i, 1]
+            d = np.sqrt(bx * bx + by * by)
+            rmin = min(radii[i], radii[j])
+            delta = radii[i] + radii[j] - d
+            slack = 1e-9 * (radii[i] + radii[j] + d)
+            if delta + slack > frac * rmin or d <= ctol * rmin * (1.0 + 1e-9) + slack:
+                return True
+    return False
+
+
 def check_overlaps(t, source: str, ids: np.ndarray | None = None) -> None:
-    """Refuse implausible overlaps and coincident centres among the tessellation's neighbours."""
+    """Refuse implausible overlaps and coincident centres among the tessellation's neighbours.
+
+    A compiled screen first (with a rounding margin); only where it flags a pair does the
+    exact vectorised test decide and name the pair."""
+    if not _screen(t.offsets, t.neighbors, t.shifts, t.positions, t.radii, t.cell,
+                   MAX_OVERLAP_FRACTION, COINCIDENT_RTOL):
+        return
     owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
     j = np.asarray(t.neighbors)
     keep = owner < j

@@ -207,12 +207,20 @@ def make_snapshot(path: PathLike, cell: np.ndarray, positions: np.ndarray, radii
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
     wrap = True
     if positions.size and np.all(np.isfinite(positions)) and np.all(np.isfinite(cell)):
-        try:
-            s = np.linalg.solve(cell, positions.T).T
-            eps = 1e-12  # inside up to rounding (recomputing s from wrapped x may round)
-            wrap = not bool(np.all((s >= -eps) & (s < 1.0 + eps)))
-        except np.linalg.LinAlgError:
-            wrap = True
+        eps = 1e-12  # inside up to rounding (recomputing s from wrapped x may round)
+        wrap = None
+        det = cell[0, 0] * cell[1, 1] - cell[0, 1] * cell[1, 0]
+        if det > 0:  # quick screen with the explicit inverse, off the tolerance's edges
+            inv = np.array([[cell[1, 1], -cell[0, 1]], [-cell[1, 0], cell[0, 0]]]) / det
+            s = positions @ inv.T
+            if bool(np.all((s >= -eps + 1e-14) & (s < 1.0 + eps - 1e-14))):
+                wrap = False
+        if wrap is None:
+            try:
+                s = np.linalg.solve(cell, positions.T).T
+                wrap = not bool(np.all((s >= -eps) & (s < 1.0 + eps)))
+            except np.linalg.LinAlgError:
+                wrap = True
     meta = dict(fields.pop("metadata", None) or {})
     return Snapshot(cell, positions, np.asarray(radii, dtype=float), metadata=meta,
                     source=str(path), wrap=wrap, **fields)

@@ -492,20 +492,27 @@ class DumpReader:
         line_of = first_line + np.arange(n)
         if lay["id"] is not None:
             ids = data[:, lay["id"]]
-            if not np.all(ids == np.round(ids)):
-                j = int(np.argmax(ids != np.round(ids)))
-                raise located(path, int(line_of[j]), f"atom id {ids[j]!r} is not an integer")
-            order = np.argsort(ids, kind="stable")
-            sids = ids[order]
-            dup = np.flatnonzero(sids[1:] == sids[:-1])
-            if dup.size:
-                j = int(order[dup[0] + 1])
-                raise located(path, int(line_of[j]), f"atom id {int(ids[j])} appears twice")
+            cached = self._ids_cache
+            if cached is not None and np.array_equal(cached[0], ids):
+                # the same ids in the same order as the last frame: checked there
+                _, order, sids, as_list = cached
+            else:
+                if not np.all(ids == np.round(ids)):
+                    j = int(np.argmax(ids != np.round(ids)))
+                    raise located(path, int(line_of[j]), f"atom id {ids[j]!r} is not an integer")
+                order = np.argsort(ids, kind="stable")
+                sids = ids[order]
+                dup = np.flatnonzero(sids[1:] == sids[:-1])
+                if dup.size:
+                    j = int(order[dup[0] + 1])
+                    raise located(path, int(line_of[j]), f"atom id {int(ids[j])} appears twice")
+                as_list = (sids if self.sort_by_id else ids).astype(np.int64).tolist()
+                self._ids_cache = (ids.copy(), order, sids, as_list)
             if self.sort_by_id:
                 data = data[order]
                 line_of = line_of[order]
                 ids = sids
-            meta["ids"] = ids.astype(np.int64).tolist()
+            meta["ids"] = list(as_list)
         sizes = data[:, lay["radius"]]
         radii = sizes if lay["size"] == "radius" else 0.5 * sizes
         if not np.all(radii > 0):
