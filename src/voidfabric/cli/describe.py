@@ -174,8 +174,9 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
               metavar="SERIES.csv|.h5", help="With --all-frames: the series file.")
 @click.option("--with-particles", "with_particles", is_flag=True,
               help="With --all-frames and an .h5 --out: also per-particle arrays per frame.")
-@click.option("--workers", type=int, default=1, show_default=True, metavar="N",
-              help="With --all-frames: processes describing frames.")
+@click.option("--jobs", "-j", "--workers", "workers", type=click.IntRange(min=1), default=None,
+              metavar="N", help="With --all-frames: processes describing frames (default: "
+                                "both of two CPUs for an uncompressed dump, else 1).")
 @click.option("--resume", is_flag=True,
               help="With --all-frames: continue an interrupted --out (frames already "
                    "written are skipped).")
@@ -187,8 +188,8 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
 def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
              method: str, plane: str | None, sort_by_id: bool, as_json: bool,
              per_particle: Path | None, all_frames: bool, out: Path | None,
-             with_particles: bool, workers: int, resume: bool, show_progress: bool | None,
-             repeat: int) -> None:
+             with_particles: bool, workers: int | None, resume: bool,
+             show_progress: bool | None, repeat: int) -> None:
     """Particle-void descriptors of the packing in FILE.
 
     Prints N, the void ratio, E_d, the signed A_d, Theta_d (rad and degrees) and the time
@@ -204,7 +205,7 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
                     resume, show_progress, as_json, frame, per_particle)
         return
     for flag, given in (("--out", out is not None), ("--with-particles", with_particles),
-                        ("--resume", resume), ("--workers", workers != 1)):
+                        ("--resume", resume), ("--jobs", workers is not None)):
         if given:
             raise ConfigError(f"{flag} applies with --all-frames only")
     snap, d, timings = _load(file, fmt, cell, frame, method, plane, sort_by_id)
@@ -253,7 +254,7 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
 
 def _all_frames(file: Path, fmt: str | None, cell: tuple[float, ...] | None, method: str,
                 plane: str | None, sort_by_id: bool, out: Path | None, with_particles: bool,
-                workers: int, resume: bool, show_progress: bool | None, as_json: bool,
+                workers: int | None, resume: bool, show_progress: bool | None, as_json: bool,
                 frame: int | None, per_particle: Path | None) -> None:
     import sys
 

@@ -562,14 +562,17 @@ class DumpReader:
     def scan(self) -> list[dict[str, Any]]:
         """Index the remaining frames without parsing atoms: one dict per frame with
         ``offset`` (bytes), ``line``, ``frame``, ``timestep``, ``time`` (or None), ``units``."""
-        out = []
+        return list(self.scan_iter())
+
+    def scan_iter(self) -> Iterator[dict[str, Any]]:
+        """:meth:`scan`, one frame at a time (while the file is being read)."""
         while True:
             off, line, units, frame = self.tell(), self.line, self.units, self.frame
             h = self.skip()
             if h is None:
-                return out
-            out.append({"offset": off, "line": line, "frame": frame, "units": units,
-                        "timestep": h["timestep"], "time": h.get("time"), "n": h["n"]})
+                return
+            yield {"offset": off, "line": line, "frame": frame, "units": units,
+                   "timestep": h["timestep"], "time": h.get("time"), "n": h["n"]}
 
 
 def iter_lammps(path: PathLike, cell: Any = None, *, plane: str | None = None,

@@ -25,9 +25,11 @@ column and a ``units`` attribute each; with ``per_particle=True`` also group
 ``sort_by_id``). ``resume=True`` continues an interrupted ``out``: the frames already written
 (checked against the file's timesteps) are skipped, a partly written last CSV line dropped.
 
-``workers > 1`` describes frames in that many processes (uncompressed dumps; the frames are
-indexed first, then described in order-preserving chunks); the result is the same, row for
-row, as with one worker. ``progress=True`` shows a rich progress bar on the terminal.
+``workers > 1`` describes frames in that many processes (uncompressed dumps: the file is
+indexed, atoms skipped, while chunks of ``chunk`` frames are handed out in order); the result
+is the same, row for row, as with one worker. The default ``workers=None`` uses
+``min(available CPUs, AUTO_WORKERS_MAX)`` (2) for a dump of more than ``2 chunk`` frames, one
+process otherwise. ``progress=True`` shows a rich progress bar on the terminal.
 """
 
 from __future__ import annotations
@@ -273,11 +275,23 @@ def _progress_bar(enabled: bool, total: int | None, label: str):
     return prog
 
 
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+#: the most processes ``workers=None`` starts (one reads ahead while others describe)
+AUTO_WORKERS_MAX = 2
+
+
 def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
                         format: str | None = None, cell: Any = None, plane: str | None = None,
                         sort_by_id: bool = False, method: str = "fast", check: bool = True,
-                        per_particle: bool = False, workers: int = 1, resume: bool = False,
-                        progress: bool = False, chunk: int = 16,
+                        per_particle: bool = False, workers: int | None = None,
+                        resume: bool = False, progress: bool = False, chunk: int = 16,
                         on_frame: Callable[[dict], None] | None = None) -> Any:
     """Describe every frame of ``path``; return the series as a pandas DataFrame.
 
@@ -289,7 +303,9 @@ def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
     method, check : as for :func:`voidfabric.fabric.describe`.
     per_particle : also store per-particle arrays (ids, positions, e_d, theta_d, e_L, cell
         area) per frame (``.h5`` output only).
-    workers : processes describing frames (uncompressed LAMMPS dumps; 1 = this process).
+    workers : processes describing frames (uncompressed LAMMPS dumps; 1 = this process);
+        None (default): ``min(available CPUs, AUTO_WORKERS_MAX)`` for a dump of more than
+        ``2 chunk`` frames, else 1. The rows are the same, in frame order, whatever the count.
     resume : continue an interrupted ``out`` instead of starting it again.
     progress : show a progress bar (rich).
     chunk : frames per task with several workers.
@@ -307,47 +323,37 @@ def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
 
     from . import detect_format
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers={workers!r} must be an integer >= 1")
+    auto = workers is None
+    if not auto and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"workers={workers!r} must be an integer >= 1 (or None: automatic)")
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ConfigError(f"chunk={chunk!r} must be an integer >= 1")
     check_file(path)
     fmt = detect_format(path, format)
+    can_split = fmt == "lammps" and compression_of(path) is None
+    if auto:
+        workers = min(available_cpus(), AUTO_WORKERS_MAX) if can_split else 1
     sink = _output(out, resume, per_particle)
     rows: list[dict] = []
     done = list(sink.done) if sink is not None else []
-    skip = len(done)
-    prog = None
+    bar: dict[str, Any] = {"prog": None}
+
+    def emit(row: dict, parts: dict | None) -> None:
+        _emit(row, parts, sink, rows, on_frame, bar["prog"])
+
     try:
-        parallel = workers > 1 and fmt == "lammps" and compression_of(path) is None
-        if parallel:
-            from .lammps import DumpReader
-
-            with DumpReader(path) as rd:
-                index = rd.scan()
-            if not index:
-                raise DataError(f"{path}: no frames")
-            _check_resume(path, out, done, [e["timestep"] for e in index])
-            todo = index[skip:]
-            prog = _progress_bar(progress, len(index), str(Path(path).name))
-            if prog is not None:
-                prog.update(prog.task_ids[0], completed=skip)
-            tasks = [(str(path), todo[i], min(chunk, len(todo) - i), cell, plane, sort_by_id,
-                      method, check, per_particle) for i in range(0, len(todo), chunk)]
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                for results in pool.map(_chunk_worker, tasks):
-                    for row, parts in results:
-                        _emit(row, parts, sink, rows, on_frame, prog)
-        else:
-            prog = _progress_bar(progress, None, str(Path(path).name))
+        described = False
+        if workers > 1 and can_split:
+            described = _parallel(path, workers, chunk, auto, done, out,
+                                  (cell, plane, sort_by_id, method, check, per_particle),
+                                  emit, bar, progress)
+        if not described:
+            bar["prog"] = _progress_bar(progress, None, str(Path(path).name))
             for k, snap in _serial(path, fmt, cell, plane, sort_by_id, done, out):
-                row, parts = _describe_one(snap, k, method, check, per_particle)
-                _emit(row, parts, sink, rows, on_frame, prog)
+                emit(*_describe_one(snap, k, method, check, per_particle))
     finally:
-        if prog is not None:
-            prog.stop()
+        if bar["prog"] is not None:
+            bar["prog"].stop()
         if sink is not None:
             sink.close()
     frame = pd.DataFrame(rows, columns=list(SERIES_COLUMNS))
@@ -356,6 +362,65 @@ def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
     frame.attrs["units"] = dict(SERIES_UNITS)
     frame.attrs["source"] = str(path)
     return frame
+
+
+def _parallel(path: PathLike, workers: int, chunk: int, auto: bool, done: list[int],
+              out: PathLike | None, opts: tuple, emit: Callable, bar: dict,
+              progress: bool) -> bool:
+    """Describe the frames of an uncompressed dump in ``workers`` processes: order-keeping
+    chunks of ``chunk`` frames, handed out while the file is still being indexed (atoms
+    skipped, not parsed), with a bounded look-ahead. Returns False, having described
+    nothing, where ``auto`` finds too few frames to gain from it (the caller goes serial)."""
+    import itertools
+    import multiprocessing as mp
+    from collections import deque
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .lammps import DumpReader
+
+    skip = len(done)
+    cell, plane, sort_by_id, method, check, per_particle = opts
+    with DumpReader(path) as rd:
+        entries = rd.scan_iter()
+        head = list(itertools.islice(entries, max(skip, 2 * chunk) + 1))
+        if not head:
+            raise DataError(f"{path}: no frames")
+        _check_resume(path, out, done, [e["timestep"] for e in head])
+        if auto and len(head) <= 2 * chunk:
+            return False  # a short file: one process is quicker than starting others
+        bar["prog"] = _progress_bar(progress, None, str(Path(path).name))
+        if bar["prog"] is not None:
+            bar["prog"].update(bar["prog"].task_ids[0], completed=skip)
+        ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
+        pending: deque = deque()
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+        def submit(batch: list[dict]) -> None:
+            pending.append(pool.submit(_chunk_worker, (str(path), batch[0], len(batch), cell,
+                                                       plane, sort_by_id, method, check,
+                                                       per_particle)))
+
+        def drain(limit: int) -> None:
+            while len(pending) > limit or (pending and pending[0].done()):
+                for row, parts in pending.popleft().result():
+                    emit(row, parts)
+
+        try:
+            batch: list[dict] = []
+            for e in itertools.chain(head[skip:], entries):
+                batch.append(e)
+                if len(batch) == chunk:
+                    submit(batch)
+                    batch = []
+                    drain(4 * workers)  # a bounded look-ahead
+            if batch:
+                submit(batch)
+            drain(0)
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+    return True
 
 
 def _emit(row: dict, parts: dict | None, sink, rows: list, on_frame, prog) -> None:

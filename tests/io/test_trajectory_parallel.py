@@ -1,0 +1,98 @@
+"""describe_trajectory with several processes: the same rows, in frame order, as one process;
+the automatic worker count; resume and errors with workers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from voidfabric.cli import main
+from voidfabric.errors import DataError
+from voidfabric.io import trajectory as T
+from voidfabric.io.trajectory import describe_trajectory, load_series
+
+
+def _dump(path, frames: int = 11, n: int = 30, bad_frame: int | None = None, seed: int = 4):
+    """A dump of ``frames`` frames of a jittered grid of n disks in the unit cell."""
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(np.arange(6), np.arange(5)), -1).reshape(-1, 2)[:n]
+    base = (g + 0.5) / np.array([6.0, 5.0])
+    ids = rng.permutation(np.arange(1, 3 * n, 3))[:n]
+    out = []
+    for k in range(frames):
+        pos = base + rng.normal(0, 0.01, base.shape)
+        r = 0.04 + 0.01 * rng.random(n)
+        out += ["ITEM: TIME", repr(k * 1e-3), "ITEM: TIMESTEP", str(10 * k),
+                "ITEM: NUMBER OF ATOMS", str(n), "ITEM: BOX BOUNDS pp pp pp", "0 1", "0 1",
+                "-0.5 0.5", "ITEM: ATOMS id type x y z radius"]
+        for i in range(n):
+            x = "zz" if (k == bad_frame and i == 3) else repr(float(pos[i, 0]))
+            out.append(f"{ids[i]} 1 {x} {float(pos[i, 1])!r} 0 {float(r[i])!r}")
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def test_workers_give_the_serial_rows_in_frame_order(tmp_path):
+    src = _dump(tmp_path / "t.lammpstrj")
+    ref = describe_trajectory(src, workers=1)
+    assert ref["frame"].tolist() == list(range(11))
+    for workers in (2, 3, None):
+        seen = []
+        got = describe_trajectory(src, workers=workers, chunk=2, on_frame=seen.append)
+        assert [r["frame"] for r in seen] == list(range(11))
+        assert got.equals(ref)
+
+
+def test_auto_is_serial_with_one_cpu_or_a_short_file(tmp_path, monkeypatch):
+    src = _dump(tmp_path / "t.lammpstrj", frames=5)
+    calls = []
+    real = T._parallel
+
+    def spy(*args, **kw):
+        calls.append(args[1])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(T, "_parallel", spy)
+    describe_trajectory(src, chunk=4)  # 5 frames <= 2 chunk: auto stays in this process
+    assert calls == [min(T.available_cpus(), T.AUTO_WORKERS_MAX)] or calls == []
+    monkeypatch.setattr(T, "available_cpus", lambda: 1)
+    calls.clear()
+    ref = describe_trajectory(src, chunk=1)
+    assert calls == []  # one CPU: never more than one process
+    assert ref["frame"].tolist() == list(range(5))
+
+
+def test_resume_with_workers(tmp_path):
+    src = _dump(tmp_path / "t.lammpstrj")
+    full = describe_trajectory(src, workers=1)
+    out = tmp_path / "s.csv"
+    describe_trajectory(src, out, workers=1)
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join(lines[:6]) + "\n" + lines[6][:7])  # 5 rows, then a partial one
+    seen = []
+    got = describe_trajectory(src, out, resume=True, workers=2, chunk=2, on_frame=seen.append)
+    assert [r["frame"] for r in seen] == list(range(5, 11))
+    np.testing.assert_array_equal(got["E_d"].to_numpy(), full["E_d"].to_numpy())
+    np.testing.assert_array_equal(load_series(out)["timestep"], full["timestep"])
+
+
+def test_a_bad_frame_is_named_with_workers(tmp_path):
+    src = _dump(tmp_path / "t.lammpstrj", bad_frame=7)
+    msgs = []
+    for workers in (1, 2):
+        with pytest.raises(DataError) as info:
+            describe_trajectory(src, workers=workers, chunk=2)
+        msgs.append(str(info.value))
+    assert msgs[0] == msgs[1]
+    assert "\n" not in msgs[0] and "'zz'" in msgs[0] and f"{src}:" in msgs[0]
+
+
+def test_cli_jobs_option(tmp_path, capsys):
+    src = _dump(tmp_path / "t.lammpstrj")
+    out = tmp_path / "s.csv"
+    assert main(["describe", str(src), "--all-frames", "--out", str(out), "-j", "2",
+                 "--no-progress"]) == 0
+    np.testing.assert_array_equal(load_series(out)["E_d"].to_numpy(),
+                                  describe_trajectory(src, workers=1)["E_d"].to_numpy())
+    assert main(["describe", str(src), "--all-frames", "--out", str(out), "--jobs", "0"]) == 2
+    assert main(["describe", str(src), "--jobs", "2"]) == 2  # only with --all-frames
