@@ -9,27 +9,12 @@ VOIDFABRIC_CACHE so that subprocesses share it.
 
 from __future__ import annotations
 
-import os
-
 import pytest
+import tinycase
 
 from voidfabric.config import RunConfig
 
-TINY = {
-    "name": "tiny",
-    "sample.n_particles": 40,
-    "sample.target_dr": 0.8,
-    "sample.seed": 3,
-    "sample.prep_strain_rate": 300.0,
-    "sample.unbalanced_tolerance": 1e-2,
-    "sample.e_tolerance": 0.005,
-    "sample.max_search_iterations": 8,
-    "test.csr": 0.4,
-    "test.post_cycles": 0,
-    "test.max_cycles": 4,
-    "numerics.chunk_steps": 500,
-    "checkpoint_every": 0.2,
-}
+TINY = dict(tinycase.TINY, **{"name": "tiny", "test.max_cycles": 4})
 
 
 #: a loose variant: flow liquefaction within the first cycle
@@ -39,15 +24,7 @@ LOOSE = dict(TINY, **{"name": "tiny_loose", "sample.target_dr": 0.3, "test.csr":
 
 @pytest.fixture(scope="session", autouse=True)
 def private_cache(tmp_path_factory):
-    old = os.environ.get("VOIDFABRIC_CACHE")
-    reuse = os.environ.get("VOIDFABRIC_TEST_CACHE")
-    path = reuse if reuse else tmp_path_factory.mktemp("vfcache")
-    os.environ["VOIDFABRIC_CACHE"] = str(path)
-    yield path
-    if old is None:
-        os.environ.pop("VOIDFABRIC_CACHE", None)
-    else:
-        os.environ["VOIDFABRIC_CACHE"] = old
+    yield from tinycase.private_cache(tmp_path_factory)
 
 
 @pytest.fixture(scope="session")

@@ -5,15 +5,13 @@ SIGINT, SIGTERM and SIGHUP write a checkpoint, mark the run "interrupted" and ex
 from __future__ import annotations
 
 import json
-import os
 import random
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+import tinycase
 
 from voidfabric.protocols.runner import run_test
 from voidfabric.store import RunWriter, load_run
@@ -36,11 +34,7 @@ def tiny_toml(tiny_cfg, tmp_path_factory):
 
 
 def _start(toml, out):
-    env = dict(os.environ)
-    cmd = [sys.executable, "-m", "voidfabric.cli", "run", "--config", str(toml), "--out",
-           str(out), "--no-progress"]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    return tinycase.start_cli("run", "--config", str(toml), "--out", str(out), "--no-progress")
 
 
 def _wait_for(path, proc, timeout=300.0):

@@ -4,11 +4,11 @@ run must equal bit for bit)."""
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 import pytest
+import tinycase
 
 sys.path.insert(0, str(Path(__file__).parent))  # faultlib, in any pytest import mode
 import faultlib  # noqa: E402
@@ -16,14 +16,7 @@ import faultlib  # noqa: E402
 
 @pytest.fixture(scope="session")
 def reliability_cache(tmp_path_factory):
-    old = os.environ.get("VOIDFABRIC_CACHE")
-    path = os.environ.get("VOIDFABRIC_TEST_CACHE") or tmp_path_factory.mktemp("vfcache")
-    os.environ["VOIDFABRIC_CACHE"] = str(path)  # children (the CLI runs) share it
-    yield path
-    if old is None:
-        os.environ.pop("VOIDFABRIC_CACHE", None)
-    else:
-        os.environ["VOIDFABRIC_CACHE"] = old
+    yield from tinycase.private_cache(tmp_path_factory)  # children (CLI runs) share it
 
 
 @pytest.fixture(scope="session")

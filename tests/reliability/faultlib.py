@@ -10,33 +10,18 @@ it once.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tinycase
 
-#: overrides of the quick preset: a tiny, loosely converged preparation and a short test
-TINY: dict[str, Any] = {
-    "name": "reliability",
-    "sample.n_particles": 40,
-    "sample.target_dr": 0.8,
-    "sample.seed": 3,
-    "sample.prep_strain_rate": 300.0,
-    "sample.unbalanced_tolerance": 1e-2,
-    "sample.e_tolerance": 0.005,
-    "sample.max_search_iterations": 8,
-    "test.csr": 0.4,
-    "test.post_cycles": 0,
-    "test.max_cycles": 2,
-    "numerics.chunk_steps": 500,
-    "checkpoint_every": 0.2,
-}
+#: the shared tiny case, 2 loading cycles
+TINY: dict[str, Any] = dict(tinycase.TINY, **{"name": "reliability", "test.max_cycles": 2})
 
 
 def tiny_config() -> Any:
@@ -47,9 +32,7 @@ def tiny_config() -> Any:
 
 def cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     """``python -m voidfabric.cli ARGS`` as a child process (stdout/stderr piped)."""
-    return subprocess.Popen([sys.executable, "-m", "voidfabric.cli", *args],
-                            env=dict(os.environ, **(env or {})), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return tinycase.start_cli(*args, env=env)
 
 
 def start_run(toml: Path, out: Path, env: dict[str, str] | None = None) -> subprocess.Popen:

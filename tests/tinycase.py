@@ -1,0 +1,50 @@
+"""The tiny test case shared by the protocol and fault-injection suites.
+
+``TINY`` overrides the quick preset: 40 disks, dense, CSR 0.4, a fast and loosely converged
+preparation (a few CPU seconds once prepared); each suite sets its own name and cycle count.
+``private_cache`` points ``VOIDFABRIC_CACHE`` (which child processes inherit) at a session
+folder, or at ``$VOIDFABRIC_TEST_CACHE`` to reuse prepared samples across sessions.
+``start_cli`` runs ``python -m voidfabric.cli ARGS`` as a child process.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+TINY: dict[str, Any] = {
+    "sample.n_particles": 40,
+    "sample.target_dr": 0.8,
+    "sample.seed": 3,
+    "sample.prep_strain_rate": 300.0,
+    "sample.unbalanced_tolerance": 1e-2,
+    "sample.e_tolerance": 0.005,
+    "sample.max_search_iterations": 8,
+    "test.csr": 0.4,
+    "test.post_cycles": 0,
+    "numerics.chunk_steps": 500,
+    "checkpoint_every": 0.2,
+}
+
+
+def private_cache(tmp_path_factory: Any) -> Iterator[Path]:
+    """Body of a session fixture: set VOIDFABRIC_CACHE for the session, restore it after."""
+    old = os.environ.get("VOIDFABRIC_CACHE")
+    path = Path(os.environ.get("VOIDFABRIC_TEST_CACHE") or tmp_path_factory.mktemp("vfcache"))
+    os.environ["VOIDFABRIC_CACHE"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("VOIDFABRIC_CACHE", None)
+    else:
+        os.environ["VOIDFABRIC_CACHE"] = old
+
+
+def start_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
+    """``python -m voidfabric.cli ARGS`` as a child process (stdout/stderr piped, text)."""
+    return subprocess.Popen([sys.executable, "-m", "voidfabric.cli", *args],
+                            env=dict(os.environ, **(env or {})), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
