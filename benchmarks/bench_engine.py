@@ -30,7 +30,10 @@ fresh process; compare ratios within one such table (the machine may be shared).
 benchmark in a fresh process with the ``src`` folder SRC of another checkout first on the
 path, then with this checkout's code, alternately; prints each figure with the load average
 and the median of the R ratios new / old (the figures of one pair are taken within a minute,
-so they see about the same load).
+so they see about the same load). With ``--interleave B`` instead: both codes in this one
+process (the old package imported under another name), alternating blocks of B steps R times
+(R = ``--steps / B``), so both see the same load at every moment; prints the paired median
+ratio of the block times and the best block of each.
 """
 
 from __future__ import annotations
@@ -203,6 +206,8 @@ def main(argv=None) -> int:
     ap.add_argument("--against", type=Path, default=None,
                     help="src folder of another checkout: old vs this code, back to back")
     ap.add_argument("--repeat", type=int, default=3, help="pairs of runs with --against")
+    ap.add_argument("--interleave", type=int, default=0, metavar="B",
+                    help="with --against: both codes in one process, alternating B-step blocks")
     args = ap.parse_args(argv)
     if args.quick:
         args.steps, args.warmup = 300, 50
@@ -210,6 +215,8 @@ def main(argv=None) -> int:
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     if args.layers:
         return layer_table(args, argv if argv is not None else sys.argv[1:], log)
+    if args.against is not None and args.interleave > 0:
+        return interleaved(args, log)
     if args.against is not None:
         return against(args, argv if argv is not None else sys.argv[1:], log)
 
@@ -316,6 +323,7 @@ def against(args, argv: list[str], log) -> int:
     cmd = [sys.executable, __file__, *keep, "--json", "--no-lammps"]
     log(f"# old = {old}, new = {here}; {args.repeat} pairs of runs: {' '.join(keep)}")
     ratios = []
+    cpu_ratios = []
     rows = []
     for r in range(args.repeat):
         pair = {}
@@ -332,14 +340,84 @@ def against(args, argv: list[str], log) -> int:
                 f" ({res['particle_steps_per_cpu_s'] / 1e6:.2f} M per CPU-s), threads "
                 f"{res['threads_used']}, layer {res['threading_layer']}, load average {load}")
         ratio = pair["new"]["particle_steps_per_s"] / pair["old"]["particle_steps_per_s"]
+        cpu_ratio = (pair["new"]["particle_steps_per_cpu_s"]
+                     / pair["old"]["particle_steps_per_cpu_s"])
         ratios.append(ratio)
+        cpu_ratios.append(cpu_ratio)
         rows.append({"old": pair["old"]["particle_steps_per_s"],
-                     "new": pair["new"]["particle_steps_per_s"], "ratio": ratio})
-        log(f"#  {r + 1} new / old = {ratio:.3f}")
+                     "new": pair["new"]["particle_steps_per_s"], "ratio": ratio,
+                     "cpu_ratio": cpu_ratio})
+        log(f"#  {r + 1} new / old = {ratio:.3f} (per CPU-second {cpu_ratio:.3f})")
     log(f"# new / old: median {float(np.median(ratios)):.3f} over {len(ratios)} pairs "
-        f"(min {min(ratios):.3f}, max {max(ratios):.3f})")
+        f"(min {min(ratios):.3f}, max {max(ratios):.3f}); per CPU-second: median "
+        f"{float(np.median(cpu_ratios)):.3f}")
     if args.json:
         print(json.dumps({"against": old, "pairs": rows, "median_ratio": float(np.median(ratios)),
+                          "machine": machine_info()}))
+    return 0
+
+
+def _import_as(src: Path, name: str):
+    """The ``voidfabric`` package of the folder ``src``, copied under the name ``name`` (in the
+    benchmark cache folder, so numba's cache of it is kept between runs) and imported."""
+    import importlib
+    import shutil
+
+    root = Path(tempfile.gettempdir()) / "voidfabric-bench" / "imported"
+    shutil.copytree(src / "voidfabric", root / name, dirs_exist_ok=True,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    sys.path.insert(0, str(root))
+    return importlib.import_module(f"{name}.dem"), importlib.import_module(f"{name}.snapshot")
+
+
+def interleaved(args, log) -> int:
+    """Old and new engine in this process, alternating blocks of ``args.interleave`` steps."""
+    import hashlib
+
+    tag = hashlib.sha1(str(args.against.resolve()).encode()).hexdigest()[:8]
+    old_dem, old_snap = _import_as(args.against.resolve(), f"voidfabric_old_{tag}")
+    snap = _read(args.packing) if args.packing is not None else make_packing(
+        args.particles, args.seed, None, log)
+    sims = {}
+    for name, dem, snapshot_cls in (("old", old_dem, old_snap.Snapshot),
+                                    ("new", sys.modules["voidfabric.dem"], Snapshot)):
+        bare = snapshot_cls(snap.cell, snap.positions, snap.radii, source=snap.source)
+        mat = dem.Material(friction=args.friction, local_damping=args.damping)
+        sim = dem.Simulation(bare, mat, thickness=args.thickness, dt=args.dt,
+                             threads=args.threads)
+        sim.L = [[0.0, args.rate], [0.0, 0.0]]
+        sim.run(args.warmup)
+        sims[name] = sim
+    block = args.interleave
+    rounds = max(1, args.steps // block)
+    times = {"old": [], "new": []}
+    load0 = os.getloadavg()
+    for _ in range(rounds):
+        for name, sim in sims.items():
+            t0 = time.perf_counter()
+            sim.run(block)
+            times[name].append((time.perf_counter() - t0) / block)
+    load1 = os.getloadavg()
+    t_old = np.array(times["old"])
+    t_new = np.array(times["new"])
+    ratio = t_old / t_new
+    n = snap.n
+    s_old = sims["old"].measure().stress
+    s_new = sims["new"].measure().stress
+    log(f"# interleaved: {rounds} x {block} steps each, N = {n}, threads = {args.threads}, "
+        f"layer {thread_policy.threading_layer()}, load average {tuple(round(v, 2) for v in load0)}"
+        f" -> {tuple(round(v, 2) for v in load1)}")
+    for name, t in (("old", t_old), ("new", t_new)):
+        log(f"#  {name}: best block {n / t.min() / 1e6:.2f} M particle-steps/s "
+            f"({t.min() * 1e6:.1f} us/step), median {n / np.median(t) / 1e6:.2f} M")
+    log(f"#  new / old: paired median {float(np.median(ratio)):.3f} (quartiles "
+        f"{np.percentile(ratio, 25):.3f} .. {np.percentile(ratio, 75):.3f}), best blocks "
+        f"{t_old.min() / t_new.min():.3f}; stress difference "
+        f"{100 * stress_difference(s_new, s_old):.2e} % of p")
+    if args.json:
+        print(json.dumps({"interleaved": {"block": block, "rounds": rounds,
+                                          "old_us": t_old.tolist(), "new_us": t_new.tolist(),
+                                          "paired_median_ratio": float(np.median(ratio))},
                           "machine": machine_info()}))
     return 0
 

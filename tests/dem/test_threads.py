@@ -83,4 +83,54 @@ def test_a_busy_machine_gets_one_thread_without_a_trial(monkeypatch):
     monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
     sim = Simulation(load_dense200(), Material(), dt=2e-8, threads=None)
     sim.run(200)
-    assert sim.threads_in_use == 1 and not sim._trial_rates
+    assert sim.threads_in_use == 1 and not sim._chooser.rates
+
+
+class _Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def _trial(chooser, seconds_per_step, clock, steps_left=10_000):
+    """Drive one trial with synthetic timings; returns the steps each count was timed for."""
+    timed = {}
+    while (blk := chooser.block(steps_left)) is not None:
+        threads, steps = blk
+        timed[threads] = timed.get(threads, 0) + steps
+        clock.now += 1e-3
+        chooser.record(threads, steps, steps, steps * seconds_per_step[threads])
+    return timed
+
+
+def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch):
+    monkeypatch.setattr(policy, "MIN_PARTICLES_PER_THREAD", 10)
+    monkeypatch.setattr(policy, "available_cpus", lambda: 2)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    monkeypatch.setattr(policy, "machine_busy", lambda: False)
+    monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
+    clock = _Clock()
+    ch = policy.ThreadChooser(4000, clock=clock)
+    # idle machine: two threads 1.7x faster -> both timed in full, two chosen
+    timed = _trial(ch, {1: 1e-3, 2: 1e-3 / 1.7}, clock)
+    assert timed == {1: policy.CALIBRATION_STEPS, 2: policy.CALIBRATION_STEPS}
+    assert ch.choice == 2
+    assert ch.block(10_000) is None  # no new trial before RECALIBRATE_SECONDS
+    # the other core busy: two threads 10x slower -> dropped after its first block
+    clock.now += policy.RECALIBRATE_SECONDS
+    timed = _trial(ch, {1: 1e-3, 2: 1e-2}, clock)
+    assert timed == {1: policy.CALIBRATION_STEPS, 2: policy.TRIAL_BLOCK_STEPS}
+    assert ch.choice == 1
+    # a block cut short (rebuild) is timed again, not counted
+    clock.now += policy.RECALIBRATE_SECONDS
+    threads, steps = ch.block(10_000)
+    ch.record(threads, steps - 3, steps, 1e-9)
+    assert ch.block(10_000) == (1, policy.TRIAL_BLOCK_STEPS) and not ch.rates
+    # equal speed: the fewer threads win
+    timed = _trial(ch, {1: 1e-3, 2: 1e-3}, clock)
+    assert ch.choice == 1
+    # a short call is not timed
+    clock.now += policy.RECALIBRATE_SECONDS
+    assert ch.block(policy.TRIAL_BLOCK_STEPS) is None

@@ -412,14 +412,18 @@ class Simulation:
     # ------------------------------------------------------------------ running
     def _check_threads(self) -> None:
         self.threads = thread_policy.check_threads(self.threads)
-        self._auto_threads = 1  # the automatic policy's current choice
-        self._trial_queue: list[int] = []  # thread counts still to time in the current trial
-        self._trial_rates: dict[int, float] = {}
-        self._next_calibration = 0.0  # time.monotonic() of the next trial
+        self._auto: thread_policy.ThreadChooser | None = None  # made on first use
+
+    @property
+    def _chooser(self) -> thread_policy.ThreadChooser:
+        """The automatic thread count (used when ``threads`` is None)."""
+        if self._auto is None:
+            self._auto = thread_policy.ThreadChooser(self.n)
+        return self._auto
 
     def _threads_now(self) -> int:
         """The thread count for the next kernel call (see :mod:`.threads`)."""
-        return self.threads if self.threads is not None else self._auto_threads
+        return self.threads if self.threads is not None else self._chooser.choice
 
     def _call_with_threads(self, threads: int, fn, *args):
         old = numba.get_num_threads()
@@ -469,12 +473,12 @@ class Simulation:
         done = 0
         while done < nsteps:
             block = nsteps - done
-            trial = self._trial_threads(block)
+            trial = None if self.threads is not None else self._chooser.block(block)
             if trial is not None:
                 threads, block = trial
                 t0 = time.perf_counter()
                 k, status = self._call_with_threads(threads, self._run_kernel, block, sv, stop)
-                self._record_trial(threads, k, time.perf_counter() - t0)
+                self._chooser.record(threads, k, block, time.perf_counter() - t0)
             else:
                 k, status = self._with_threads(self._run_kernel, block, sv, stop)
             done += k
@@ -486,35 +490,6 @@ class Simulation:
             if status == K.STOPPED:
                 break
         return done
-
-    # automatic thread count: timed trials of each candidate, repeated now and then
-    def _trial_threads(self, steps_left: int) -> tuple[int, int] | None:
-        """``(threads, steps)`` for the next block if it is part of a trial, else None."""
-        if self.threads is not None:
-            return None
-        if not self._trial_queue:
-            if time.monotonic() < self._next_calibration:
-                return None
-            candidates = thread_policy.candidate_threads(self.n)
-            if len(candidates) == 1 or thread_policy.machine_busy():
-                candidates = candidates[:1]
-                self._auto_threads = candidates[0]
-                self._next_calibration = time.monotonic() + thread_policy.RECALIBRATE_SECONDS
-                return None
-            self._trial_queue = list(candidates)
-            self._trial_rates = {}
-        if steps_left < 2 * thread_policy.CALIBRATION_STEPS:
-            return None  # too short to time: use the current choice
-        return self._trial_queue[0], thread_policy.CALIBRATION_STEPS
-
-    def _record_trial(self, threads: int, steps: int, seconds: float) -> None:
-        if steps < thread_policy.CALIBRATION_STEPS:  # cut short by a rebuild: time it again
-            return
-        self._trial_rates[threads] = steps / max(seconds, 1e-9)
-        self._trial_queue.pop(0)
-        if not self._trial_queue:
-            self._auto_threads = max(self._trial_rates, key=lambda t: (self._trial_rates[t], -t))
-            self._next_calibration = time.monotonic() + thread_policy.RECALIBRATE_SECONDS
 
     @property
     def threads_in_use(self) -> int:

@@ -18,21 +18,27 @@ only decides speed:
   thread for small packings (:data:`MIN_PARTICLES_PER_THREAD`) and while the load average
   already fills the CPUs; otherwise a short timed trial of each candidate count, repeated every
   :data:`RECALIBRATE_SECONDS` of wall time, picks the fastest (two threads win on an idle
-  machine and lose when the other core is busy).
+  machine and lose when the other core is busy). The trial (:class:`ThreadChooser`) times
+  blocks of :data:`TRIAL_BLOCK_STEPS` and gives up on a candidate as soon as it has taken
+  longer than the best one so far needed for the whole trial: a count that has lost costs
+  little (two threads sharing a busy core can be ten times slower than one).
 """
 
 from __future__ import annotations
 
 import numbers
 import os
+import time
+from collections.abc import Callable
 
 import numba
 
 from ..errors import ConfigError
 
 __all__ = ["WORKERS_ENV", "MIN_PARTICLES_PER_THREAD", "RECALIBRATE_SECONDS", "CALIBRATION_STEPS",
-           "available_cpus", "machine_busy", "workers_sharing", "max_threads", "candidate_threads",
-           "prefer_omp_layer", "threading_layer"]
+           "TRIAL_BLOCK_STEPS", "available_cpus", "machine_busy", "workers_sharing",
+           "max_threads", "candidate_threads", "prefer_omp_layer", "threading_layer",
+           "ThreadChooser"]
 
 #: environment variable: number of engine processes sharing this process's CPUs (a sweep's
 #: workers); each process then uses at most ``cpus // workers`` threads
@@ -43,6 +49,8 @@ MIN_PARTICLES_PER_THREAD = 1000
 RECALIBRATE_SECONDS = 20.0
 #: steps timed per candidate thread count in a trial
 CALIBRATION_STEPS = 40
+#: steps per timed block of a trial (a candidate that has lost stops after its block)
+TRIAL_BLOCK_STEPS = 10
 
 _LAYER_ORDER = ["omp", "tbb", "workqueue"]
 
@@ -122,3 +130,67 @@ def check_threads(threads: int | None) -> int | None:
         raise ConfigError(f"Simulation: threads = {threads!r} must lie in 1.."
                           f"{numba.config.NUMBA_NUM_THREADS}")
     return threads
+
+
+class ThreadChooser:
+    """The automatic thread count of one simulation (``threads=None``).
+
+    :meth:`block` says whether the next block of steps is part of a trial (and how many
+    threads and steps it gets); the caller times it and reports with :meth:`record`.
+    :attr:`choice` is the count to use outside trials. A trial times each candidate of
+    :func:`candidate_threads` (fewest threads first) for :data:`CALIBRATION_STEPS` steps in
+    blocks of :data:`TRIAL_BLOCK_STEPS`; a candidate whose time already exceeds what the best
+    earlier one needed for all the steps is dropped at once. The fastest wins (ties: fewer
+    threads); the next trial starts :data:`RECALIBRATE_SECONDS` later. ``clock``: seconds,
+    monotonic (a parameter for tests).
+    """
+
+    def __init__(self, n_particles: int, clock: Callable[[], float] = time.monotonic) -> None:
+        self.n_particles = int(n_particles)
+        self.choice = 1
+        self.rates: dict[int, float] = {}  # steps per second of the last trial's candidates
+        self._clock = clock
+        self._queue: list[int] = []
+        self._next_trial = 0.0
+        self._steps = 0
+        self._seconds = 0.0
+
+    def block(self, steps_left: int) -> tuple[int, int] | None:
+        """``(threads, steps)`` if the next block is a trial block, else None (use
+        :attr:`choice`)."""
+        if not self._queue:
+            if self._clock() < self._next_trial:
+                return None
+            candidates = candidate_threads(self.n_particles)
+            if len(candidates) == 1 or machine_busy():
+                self.choice = candidates[0]
+                self._next_trial = self._clock() + RECALIBRATE_SECONDS
+                return None
+            self._queue = list(candidates)
+            self.rates = {}
+            self._steps = 0
+            self._seconds = 0.0
+        steps = min(TRIAL_BLOCK_STEPS, CALIBRATION_STEPS - self._steps)
+        if steps_left < 2 * steps:
+            return None  # too short to time: use the current choice
+        return self._queue[0], steps
+
+    def record(self, threads: int, steps: int, requested: int, seconds: float) -> None:
+        """Report a trial block: ``steps`` done of ``requested`` in ``seconds`` (wall)."""
+        if not self._queue or threads != self._queue[0]:
+            return
+        if steps < requested:  # cut short by a neighbour-list rebuild: time it again
+            return
+        self._steps += steps
+        self._seconds += seconds
+        best = max(self.rates.values()) if self.rates else None
+        lost = best is not None and self._seconds * best > CALIBRATION_STEPS
+        if self._steps < CALIBRATION_STEPS and not lost:
+            return
+        self.rates[threads] = self._steps / max(self._seconds, 1e-12)
+        self._queue.pop(0)
+        self._steps = 0
+        self._seconds = 0.0
+        if not self._queue:
+            self.choice = max(self.rates, key=lambda t: (self.rates[t], -t))
+            self._next_trial = self._clock() + RECALIBRATE_SECONDS
