@@ -426,12 +426,17 @@ class Simulation:
         return self.threads if self.threads is not None else self._chooser.choice
 
     def _call_with_threads(self, threads: int, fn, *args):
+        """``fn(serial, *args)``: one thread runs the serial kernels without touching numba's
+        threading layer (no thread pool is started); more run the parallel kernels with
+        numba's thread count set for the call."""
+        if threads == 1:
+            return fn(True, *args)
         old = numba.get_num_threads()
         if threads == old:
-            return fn(*args)
+            return fn(False, *args)
         numba.set_num_threads(threads)
         try:
-            return fn(*args)
+            return fn(False, *args)
         finally:
             numba.set_num_threads(old)
 
@@ -496,8 +501,7 @@ class Simulation:
         """Threads the kernels use now (the automatic choice when ``threads=None``)."""
         return self._threads_now()
 
-    def _run_kernel(self, nsteps, sv, stop):
-        serial = numba.get_num_threads() == 1
+    def _run_kernel(self, serial, nsteps, sv, stop):
         fn = K.run_steps_serial if serial else K.run_steps
         return fn(nsteps, self._phase, serial, self._prt, self._mass, self._x_ref, self._net,
                   self._pint, self._pflt, self._spring, self._slots, self._slot_ptr_u,
@@ -505,8 +509,8 @@ class Simulation:
                   self._acc, self._pair_chunks, self._particle_chunks, self._pair_sums,
                   self._particle_sums)
 
-    def _forces_kernel(self, hr, dt_incr):
-        fn = K.compute_forces_serial if numba.get_num_threads() == 1 else K.compute_forces
+    def _forces_kernel(self, serial, hr, dt_incr):
+        fn = K.compute_forces_serial if serial else K.compute_forces
         return fn(self._prt, self._pint, self._pflt, self._spring, self._slots, self._net, hr,
                   self._grad, dt_incr, self._par, self._pair_chunks, self._pair_sums)
 
