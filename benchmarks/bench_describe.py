@@ -2,15 +2,18 @@
 
     python benchmarks/bench_describe.py [--json] [--sizes 1000 4000 16000 64000] [--repeats 7]
     python benchmarks/bench_describe.py --trajectory [--frames 1000] [--particles 4000]
-                                        [--workers 1 2]
+                                        [--workers default 1 2] [--stage-frames 200]
 
 ``--trajectory``: a LAMMPS dump (``dump custom`` layout with ``units``/``time`` sections and
 ``%.17g`` numbers, ``id type x y z radius vx vy``, rows shuffled as LAMMPS's atom sorting
 leaves them) of ``--frames`` frames of a dense ``--particles``-disk packing (20 distinct
-frames of small displacements, cycled) is written to a temporary folder; then, end to end,
-``voidfabric.describe_trajectory`` (read + describe + series row) with each ``--workers``
-count, and the parsing alone (``iter_snapshots``). Prints ms per frame, frames/s and the
-machine (with its load average: on a shared machine the figures are upper bounds).
+frames of small displacements, cycled) is written to a temporary folder; then a per-stage
+breakdown (ms/frame, wall and CPU, one process: parse, plausibility before, tessellation,
+plausibility after, descriptors, row) over the first ``--stage-frames`` frames, the parsing
+alone (``iter_snapshots``), and, end to end, ``voidfabric.describe_trajectory`` (read +
+describe + series row) with each ``--workers`` setting ("default" = the default settings).
+Prints ms per frame, frames/s and the machine (with its load average before and after each
+run: on a shared machine the figures are upper bounds).
 
 For each N: a dense polydisperse packing (radii uniform 0.15-0.45 mm, packing fraction 0.80,
 square periodic cell) is made cheaply: disks on a jittered hexagonal lattice sized for that
@@ -252,20 +255,71 @@ def write_dump(path: str, frames: int, n: int, seed: int = 0) -> None:
             fh.write(texts[k % len(texts)])
 
 
-def bench_trajectory(frames: int, n: int, workers: list[int], seed: int) -> dict:
-    """End-to-end timings of describe_trajectory on a generated dump (s, ms per frame)."""
+def _stage_pass(dump: str, frames: int) -> dict:
+    """Per-stage times (ms per frame, wall and thread CPU) of the first ``frames`` frames, in
+    this process, stage by stage as ``describe_trajectory`` runs them: parse (read +
+    Snapshot), plausibility before (radii, coincident centres), tessellation, plausibility
+    after (overlaps among neighbours), descriptors, series row."""
+    from voidfabric.fabric import describe_tessellation
+    from voidfabric.fabric import plausibility as P
+    from voidfabric.fabric.tessellation import _tessellate_snapshot
+    from voidfabric.io.lammps import DumpReader
+    from voidfabric.io.trajectory import frame_row
+
+    names = ("parse", "check_before", "tessellation", "check_overlaps", "descriptors", "row")
+    wall = dict.fromkeys(names, 0.0)
+    cpu = dict.fromkeys(names, 0.0)
+    k = 0
+    with DumpReader(dump) as rd:
+        while k < frames:
+            marks = [(time.perf_counter(), time.thread_time())]
+            snap = rd.read()
+            if snap is None:
+                break
+            marks.append((time.perf_counter(), time.thread_time()))
+            ids = np.asarray(snap.metadata["ids"])
+            P.check_before(snap.positions, snap.radii, snap.cell, snap.source, ids)
+            marks.append((time.perf_counter(), time.thread_time()))
+            t = _tessellate_snapshot(snap, "fast")
+            marks.append((time.perf_counter(), time.thread_time()))
+            P.check_overlaps(t, snap.source, ids)
+            marks.append((time.perf_counter(), time.thread_time()))
+            d = describe_tessellation(t)
+            marks.append((time.perf_counter(), time.thread_time()))
+            frame_row(snap, d, k)
+            marks.append((time.perf_counter(), time.thread_time()))
+            for q, name in enumerate(names):
+                wall[name] += marks[q + 1][0] - marks[q][0]
+                cpu[name] += marks[q + 1][1] - marks[q][1]
+            k += 1
+    return {"frames": k, "ms_per_frame": {n: 1e3 * wall[n] / k for n in names},
+            "cpu_ms_per_frame": {n: 1e3 * cpu[n] / k for n in names}}
+
+
+def bench_trajectory(frames: int, n: int, workers: list[int | None], seed: int,
+                     stage_frames: int) -> dict:
+    """End-to-end timings of describe_trajectory on a generated dump (s, ms per frame), and
+    a per-stage breakdown on its first ``stage_frames`` frames."""
     import tempfile
 
     import voidfabric as vf
+    from voidfabric.io.trajectory import available_cpus
 
-    out: dict = {"frames": frames, "particles": n}
+    out: dict = {"frames": frames, "particles": n, "available_cpus": available_cpus()}
     with tempfile.TemporaryDirectory(prefix="vf-bench-") as tmp:
         dump = os.path.join(tmp, "traj.lammpstrj")
         t0 = time.perf_counter()
         write_dump(dump, frames, n, seed)
         out["write_s"] = time.perf_counter() - t0
         out["dump_mb"] = os.path.getsize(dump) / 1e6
-        vf.describe_trajectory(dump, format="lammps")  # warm-up: numba caches, page cache
+        small = os.path.join(tmp, "warm.lammpstrj")  # warm-up: compiled kernels loaded
+        write_dump(small, 3, n, seed)
+        vf.describe_trajectory(small, workers=1)
+        with open(dump, "rb") as fh:  # page cache: every run reads from memory
+            while fh.read(1 << 24):
+                pass
+        out["load_before"] = round(os.getloadavg()[0], 2)
+        out["stages"] = _stage_pass(dump, min(stage_frames, frames))
         t0 = time.perf_counter()
         c0 = time.process_time()
         k = sum(1 for _ in vf.iter_snapshots(dump))
@@ -279,8 +333,13 @@ def bench_trajectory(frames: int, n: int, workers: list[int], seed: int) -> dict
             assert len(series) == frames
             out[f"workers_{w}"] = {"wall_s": wall, "ms_per_frame": 1e3 * wall / frames,
                                    "frames_per_s": frames / wall,
-                                   "main_cpu_s": time.process_time() - c0}
+                                   "main_cpu_s": time.process_time() - c0,
+                                   "load_after": round(os.getloadavg()[0], 2)}
     return out
+
+
+def _workers_arg(text: str) -> int | None:
+    return None if text == "default" else int(text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -289,7 +348,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="time describe_trajectory on a generated multi-frame dump")
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--particles", type=int, default=4000)
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--workers", type=_workers_arg, nargs="+", default=[None, 1],
+                    help="describe_trajectory worker counts to time ('default': workers=None, "
+                         "the default settings)")
+    ap.add_argument("--stage-frames", type=int, default=200,
+                    help="frames of the per-stage breakdown (one process)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 4000, 16000, 64000])
     ap.add_argument("--repeats", type=int, default=7)
@@ -299,20 +362,31 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     numba.set_num_threads(1)
     if args.trajectory:
-        res = bench_trajectory(args.frames, args.particles, args.workers, args.seed)
+        res = bench_trajectory(args.frames, args.particles, args.workers, args.seed,
+                               args.stage_frames)
         info = machine()
         if args.json:
             print(json.dumps({"machine": info, "trajectory": res}, indent=1))
             return 0
         print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
         print(f"trajectory: {res['frames']} frames x {res['particles']} disks, dump "
-              f"{res['dump_mb']:.0f} MB (%.17g), written in {res['write_s']:.1f} s")
+              f"{res['dump_mb']:.0f} MB (%.17g), written in {res['write_s']:.1f} s; "
+              f"{res['available_cpus']} CPU(s) available; load average before "
+              f"{res['load_before']}")
+        st = res["stages"]
+        print(f"  stages, one process, first {st['frames']} frames (ms/frame, wall / cpu):")
+        for name, ms in st["ms_per_frame"].items():
+            print(f"    {name:<15} {ms:7.2f} / {st['cpu_ms_per_frame'][name]:6.2f}")
+        print(f"    {'total':<15} {sum(st['ms_per_frame'].values()):7.2f} / "
+              f"{sum(st['cpu_ms_per_frame'].values()):6.2f}")
         print(f"  parsing alone (iter_snapshots): {res['parse_ms_per_frame']:.2f} ms/frame "
               f"(cpu {res['parse_cpu_ms_per_frame']:.2f})")
         for w in args.workers:
             r = res[f"workers_{w}"]
-            print(f"  describe_trajectory, workers={w}: {r['wall_s']:.2f} s, "
-                  f"{r['ms_per_frame']:.2f} ms/frame, {r['frames_per_s']:.1f} frames/s")
+            label = "default (workers=None)" if w is None else f"workers={w}"
+            print(f"  describe_trajectory, {label}: {r['wall_s']:.2f} s, "
+                  f"{r['ms_per_frame']:.2f} ms/frame, {r['frames_per_s']:.1f} frames/s "
+                  f"(load average after {r['load_after']})")
         return 0
     rows = []
     for n in args.sizes:

@@ -32,8 +32,8 @@ def _kernel(tokens: list[str]) -> tuple[np.ndarray, np.ndarray]:
     out = np.empty((1, 1))
     for k, t in enumerate(tokens):
         buf = np.frombuffer(t.encode(), dtype=np.uint8)
-        row = F.parse_rows(buf, 0, buf.size, 1, 1, used, out, out.view(np.uint64), thi, tlo,
-                           tex, F.P10)
+        row, _ = F.parse_rows(buf, 0, buf.size, 1, 1, used, out, out.view(np.uint64), thi, tlo,
+                              tex, F.P10, True)
         over[k] = row >= 0
         vals[k] = out[0, 0]
     return vals, over

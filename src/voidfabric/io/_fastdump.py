@@ -159,30 +159,42 @@ def _is_space(c):
 
 
 @njit(cache=True)
-def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex, p10):
-    """Parse ``nrows`` lines of ``buf[start:end]`` (uint8), ``ncol`` whitespace-separated
+def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex, p10, at_eof):
+    """Parse ``nrows`` lines from ``buf[start:end]`` (uint8), ``ncol`` whitespace-separated
     tokens each, into ``out`` (nrows, ncol) float64 for the columns with ``used[c]``
-    (``out_bits`` is ``out.view(np.uint64)``, the same memory). Returns -1 on success, else
-    the 0-based row where the fast route gives up (a line starting with ``ITEM:``, a wrong
-    token count, a token it does not read: see the module docstring)."""
+    (``out_bits`` is ``out.view(np.uint64)``, the same memory), in one pass over the bytes.
+
+    Returns (code, pos): code -1 on success, pos then just past the last line; -2 where
+    ``buf`` ends before the nrows lines do and ``at_eof`` is False (read more, call again);
+    else the 0-based row where the fast route gives up (a line starting with ``ITEM:``, a
+    wrong token count, a token it does not read, the end of the file: see the module
+    docstring). With ``at_eof`` the end of ``buf`` ends the last line."""
     i = start
     for r in range(nrows):
+        if i >= end:
+            return (r if at_eof else -2), i
         if (i + 5 <= end and buf[i] == 73 and buf[i + 1] == 84 and buf[i + 2] == 69
                 and buf[i + 3] == 77 and buf[i + 4] == 58):  # "ITEM:"
-            return r
+            return r, i
         col = 0
         while True:
             while i < end and buf[i] != 10 and _is_space(buf[i]):
                 i += 1
-            if i >= end or buf[i] == 10:
+            if i >= end:
+                if not at_eof:
+                    return -2, i
                 break
-            j = i
-            while j < end and not _is_space(buf[j]):
-                j += 1
+            if buf[i] == 10:
+                break
             if col >= ncol:
-                return r
-            if used[col]:
-                # the token buf[i:j]: [+-]digits[.digits][(e|E)[+-]digits]
+                return r, i
+            if not used[col]:
+                while i < end and not _is_space(buf[i]):
+                    i += 1
+                if i >= end and not at_eof:
+                    return -2, i
+            else:
+                j = end  # the token: [+-]digits[.digits][(e|E)[+-]digits], then a space
                 neg = False
                 c = buf[i]
                 if c == 45 or c == 43:  # - +
@@ -220,7 +232,7 @@ def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex,
                             q -= 1
                         i += 1
                 if digits == 0:
-                    return r
+                    return (-2 if i >= end and not at_eof else r), i
                 if i < j and (buf[i] == 101 or buf[i] == 69):  # e E
                     i += 1
                     eneg = False
@@ -235,13 +247,15 @@ def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex,
                         ed += 1
                         i += 1
                     if ed == 0:
-                        return r
+                        return (-2 if i >= end and not at_eof else r), i
                     if eneg:
                         q -= ev
                     else:
                         q += ev
-                if i != j:
-                    return r
+                if i < end and not _is_space(buf[i]):
+                    return r, i
+                if i >= end and not at_eof:
+                    return -2, i
                 k = q - Q_MIN
                 if k < 0 or q > Q_MAX:
                     k = 0
@@ -249,22 +263,22 @@ def parse_rows(buf, start, end, nrows, ncol, used, out, out_bits, thi, tlo, tex,
                 p10q = p10[aq] if aq <= 22 else 1.0
                 st, v, bits = _to_bits(w, q, neg, thi[k], tlo[k], tex[k], p10q)
                 if st == 0:
-                    return r
+                    return r, i
                 if sticky:  # the value lies strictly between w 10^q and (w + 1) 10^q
                     st2, v2, bits2 = _to_bits(w + np.uint64(1), q, neg, thi[k], tlo[k], tex[k],
                                               p10q)
                     if st2 != st or v2 != v or bits2 != bits:
-                        return r
+                        return r, i
                 if st == 1:
                     out[r, col] = v
                 else:
                     out_bits[r, col] = bits
             col += 1
-            i = j
         if col != ncol:
-            return r
-        i += 1  # past the newline (or the end)
-    return -1
+            return r, i
+        if i < end:
+            i += 1  # past the newline
+    return -1, i
 
 
 @njit(cache=True)
@@ -369,6 +383,25 @@ class BlockLines:
         start = self.pos
         self.pos = end
         return start, end, k, item
+
+    def table(self, n: int, ncol: int, used: np.ndarray) -> tuple[np.ndarray | None, int]:
+        """Parse the next n lines with :func:`parse_rows` (reading more blocks as needed):
+        (table, n) with the lines consumed, or (None, 0) with nothing consumed where the
+        compiled route hands over."""
+        table = np.full((n, ncol), np.nan)
+        bits = table.view(np.uint64)
+        thi, tlo, tex = POW5
+        while True:
+            code, end = parse_rows(self.arr, self.pos, len(self.buf), n, ncol, used, table,
+                                   bits, thi, tlo, tex, P10, self.eof)
+            if code != -2:
+                break
+            if not self._fill():  # the end of the stream: the last line may lack its newline
+                continue
+        if code != -1:
+            return None, 0
+        self.pos = end
+        return table, n
 
     def lines(self, start: int, end: int, limit: int | None = None) -> list[bytes]:
         """The lines of ``buf[start:end]`` without their newlines (the first ``limit``)."""

@@ -144,9 +144,9 @@ def _compiled_table(arr: np.ndarray, start: int, end: int, n: int, lay: dict
     None where it hands over (a malformed line, or a number it does not read)."""
     table = np.full((n, lay["ncol"]), np.nan)
     thi, tlo, tex = _F.POW5
-    row = _F.parse_rows(arr, start, end, n, lay["ncol"], lay["used_mask"], table,
-                        table.view(np.uint64), thi, tlo, tex, _F.P10)
-    return table if row < 0 else None
+    row, _ = _F.parse_rows(arr, start, end, n, lay["ncol"], lay["used_mask"], table,
+                           table.view(np.uint64), thi, tlo, tex, _F.P10, True)
+    return table if row == -1 else None
 
 
 def _fast_table(lines: list[bytes], lay: dict) -> np.ndarray | None:
@@ -425,20 +425,28 @@ class DumpReader:
         n = h["n"]
         lay = self._layout_for(h["columns"], h["atoms_line"])
         first_line = self.line + 1
-        start, end, k, item = self._span(n)
-        self.line += k
         data = None
-        if k == n and item < 0 and self.compiled:
-            data = _compiled_table(self.src.arr, start, end, n, lay)
-        if data is None:  # the general routes: pandas, then token by token (the messages)
-            lines = self.src.lines(start, end)
-            if k == n and not self.compiled:
-                data = _fast_table(lines, lay)
-            if data is None:
-                data = self._slow_table(lines, lay, n, first_line)
-        if self._warn:
-            self._warn = False
-            self._check_precision(self.src.lines(start, end, 100), lay, first_line)
+        if self.compiled and not self._warn:  # one pass over the bytes, numbers included
+            try:
+                data, _ = self.src.table(n, lay["ncol"], lay["used_mask"])
+            except (OSError, EOFError, ValueError) as exc:
+                raise self._broken(exc) from None
+            if data is not None:
+                self.line += n
+        if data is None:
+            start, end, k, item = self._span(n)
+            self.line += k
+            if k == n and item < 0 and self.compiled:
+                data = _compiled_table(self.src.arr, start, end, n, lay)
+            if data is None:  # the general routes: pandas, then token by token (the messages)
+                lines = self.src.lines(start, end)
+                if k == n and not self.compiled:
+                    data = _fast_table(lines, lay)
+                if data is None:
+                    data = self._slow_table(lines, lay, n, first_line)
+            if self._warn:
+                self._warn = False
+                self._check_precision(self.src.lines(start, end, 100), lay, first_line)
         snap = self._snapshot(h, lay, data, first_line)
         self.frame += 1
         return snap
