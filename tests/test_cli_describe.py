@@ -303,8 +303,8 @@ def test_all_frames_series_matches_one_describe_per_frame(tmp_path, capsys):
     import h5py
 
     with h5py.File(h5) as f:
-        assert f["series/E_d"].attrs["units"] == "1"
-        assert f["series/time_s"].attrs["units"] == "s"
+        units = json.loads(f["series"].attrs["units"])
+        assert units["E_d"] == "1" and units["time_s"] == "s"
         np.testing.assert_array_equal(f["frames/00000002/ids"][()], snaps[2].metadata["ids"])
         np.testing.assert_array_equal(f["frames/00000002/e_d"][()], describe(snaps[2]).e_d)
 

@@ -18,8 +18,9 @@ DataFrame with one row per frame, columns (units in the names where there are an
 =================  ===========================================================
 
 With ``out`` the rows are also written as they come, to ``.csv`` (one header line, then one
-line per frame, flushed) or ``.h5``/``.hdf5`` (h5py: group ``series`` with one dataset per
-column and a ``units`` attribute each; with ``per_particle=True`` also group
+line per frame, flushed) or ``.h5``/``.hdf5`` (h5py: one table ``series``, a resizable compound
+dataset that ``pandas.read_hdf(path, "series")`` reads, attribute ``units`` a JSON object
+column -> unit; with ``per_particle=True`` also group
 ``frames/NNNNNNNN`` per frame with ``ids``, ``x_m``, ``y_m``, ``radius_m``, ``e_d``,
 ``theta_d_rad``, ``e_L``, ``cell_area_m2``, particles in the file's order unless
 ``sort_by_id``). ``resume=True`` continues an interrupted ``out``: the frames already written
@@ -130,8 +131,17 @@ def _csv_resume(path: Path) -> list[int]:
     return [int(ln.split(",")[k]) for ln in lines[1:] if ln]
 
 
+_H5_DTYPE = np.dtype([(c, "i8" if c in ("frame", "timestep", "n") else "f8")
+                      for c in SERIES_COLUMNS])
+
+
 class _H5Out:
+    """The series as one resizable compound dataset ``series`` (a table PyTables and
+    ``pandas.read_hdf(path, "series")`` read), attribute ``units`` a JSON object."""
+
     def __init__(self, path: Path, resume: bool, per_particle: bool) -> None:
+        import json
+
         import h5py
 
         self.path = path
@@ -141,36 +151,38 @@ class _H5Out:
             self.f = h5py.File(path, "a" if exists else "w")
         except OSError as exc:
             raise DataError(f"{path}: cannot write the series ({exc})") from None
-        g = self.f.require_group("series")
-        for c in SERIES_COLUMNS:
-            if c not in g:
-                dt = "i8" if c in ("frame", "timestep", "n") else "f8"
-                ds = g.create_dataset(c, shape=(0,), maxshape=(None,), dtype=dt, chunks=(1024,))
-                ds.attrs["units"] = SERIES_UNITS[c]
-        self.g = g
-        # frames written completely: the shortest column (a kill between columns)
-        m = min(g[c].shape[0] for c in SERIES_COLUMNS)
-        for c in SERIES_COLUMNS:
-            g[c].resize((m,))
-        self.done = [int(v) for v in g["timestep"][:m]]
+        if "series" in self.f and (not isinstance(self.f["series"], h5py.Dataset)
+                                   or self.f["series"].dtype != _H5_DTYPE):
+            self.f.close()
+            raise DataError(f"{path}: its 'series' is not a series written by "
+                            "describe_trajectory; cannot resume")
+        if "series" not in self.f:
+            ds = self.f.create_dataset("series", shape=(0,), maxshape=(None,), dtype=_H5_DTYPE,
+                                       chunks=(256,))
+            ds.attrs["units"] = json.dumps(SERIES_UNITS)
+            ds.attrs["unit_system"] = "SI"
+        self.ds = self.f["series"]
+        m = self.ds.shape[0]
+        self.done = [int(v) for v in self.ds["timestep"][:m]] if m else []
         if per_particle:
             fr = self.f.require_group("frames")
             for name in list(fr):
-                if int(name) >= m:
+                if int(name) >= m:  # written before a kill, its row not yet
                     del fr[name]
-        self.f.attrs["layout"] = "voidfabric trajectory series v1"
+        self.f.attrs["layout"] = "voidfabric trajectory series v2"
 
     def add(self, row: dict, particles: dict | None) -> None:
-        k = self.g["frame"].shape[0]
+        k = self.ds.shape[0]
         if self.per_particle and particles is not None:
             grp = self.f.require_group("frames").create_group(f"{k:08d}")
             for name, arr in particles.items():
                 grp.create_dataset(name, data=arr).attrs["units"] = PARTICLE_FIELDS[name]
             grp.attrs["timestep"] = row["timestep"]
+        rec = np.zeros(1, dtype=_H5_DTYPE)
         for c in SERIES_COLUMNS:
-            ds = self.g[c]
-            ds.resize((k + 1,))
-            ds[k] = row[c]
+            rec[c] = row[c]
+        self.ds.resize((k + 1,))
+        self.ds[k] = rec[0]
         self.f.flush()
 
     def close(self) -> None:
@@ -456,9 +468,9 @@ def load_series(path: PathLike) -> Any:
         import h5py
 
         with h5py.File(p, "r") as f:
-            if "series" not in f:
-                raise DataError(f"{path}: has no 'series' group (not a trajectory series)")
-            g = f["series"]
-            frame = pd.DataFrame({c: g[c][()] for c in SERIES_COLUMNS if c in g})
+            if "series" not in f or not isinstance(f["series"], h5py.Dataset):
+                raise DataError(f"{path}: has no 'series' table (not a trajectory series)")
+            arr = f["series"][()]
+            frame = pd.DataFrame({c: arr[c] for c in SERIES_COLUMNS if c in arr.dtype.names})
     frame.attrs["units"] = dict(SERIES_UNITS)
     return frame
