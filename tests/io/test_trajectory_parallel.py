@@ -96,3 +96,21 @@ def test_cli_jobs_option(tmp_path, capsys):
                                   describe_trajectory(src, workers=1)["E_d"].to_numpy())
     assert main(["describe", str(src), "--all-frames", "--out", str(out), "--jobs", "0"]) == 2
     assert main(["describe", str(src), "--jobs", "2"]) == 2  # only with --all-frames
+
+
+def test_rows_equal_one_describe_per_frame_when_sizes_change(tmp_path):
+    """Scratch reused from frame to frame (parse table, tessellation arrays) leaks nothing:
+    frames of 30, 12 and 30 disks give the rows of one describe() each."""
+    from voidfabric.fabric import describe
+    from voidfabric.io import iter_snapshots
+
+    parts = [_dump(tmp_path / f"p{k}.lammpstrj", frames=2, n=n, seed=k).read_text()
+             for k, n in enumerate((30, 12, 30))]
+    src = tmp_path / "mixed.lammpstrj"
+    src.write_text("".join(parts))
+    got = describe_trajectory(src, workers=1)
+    snaps = list(iter_snapshots(src))
+    assert [s.n for s in snaps] == [30, 30, 12, 12, 30, 30]
+    for k, s in enumerate(snaps):
+        d = describe(s)
+        assert (got["E_d"][k], got["A_d"][k], got["e_L_mean"][k]) == (d.E_d, d.A_d, d.e_L_mean)

@@ -384,6 +384,20 @@ def bin_kernel(s, nbx, nby, pbin, bin_start, items):
 
 
 @njit(cache=True, error_model="numpy")
+def gather_kernel(srt, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s):
+    """The particles' arrays in the order ``srt`` (copies: x_s[k] = x[srt[k]])."""
+    for k in range(srt.shape[0]):
+        i = srt[k]
+        pos_s[k, 0] = pos[i, 0]
+        pos_s[k, 1] = pos[i, 1]
+        r_s[k] = r[i]
+        k_s[k, 0] = kshift[i, 0]
+        k_s[k, 1] = kshift[i, 1]
+        b_s[k, 0] = pbin[i, 0]
+        b_s[k, 1] = pbin[i, 1]
+
+
+@njit(cache=True, error_model="numpy")
 def unsort_kernel(srt, off, xy, nb, sh, areas, x, r_off, r_xy, r_xa, r_nb, r_sh, r_areas):
     """Permute polygons computed in the order ``srt`` (slot k holds particle srt[k], its
     neighbours numbered by slot) back to input order, renumbering the neighbours; r_xa gets

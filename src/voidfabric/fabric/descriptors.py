@@ -306,10 +306,17 @@ def describe(positions, radii=None, cell=None, method: str = "fast", *,
         coincident centres, radii larger than the cell: the message names the pair), or a
         particle centre outside its own power cell (named in the message).
     """
+    snap = as_snapshot(positions, radii, cell, source="describe", plane=plane)
+    return _describe_snapshot(snap, method, check)
+
+
+def _describe_snapshot(snap, method: str, check: bool, reuse: dict | None = None
+                       ) -> Description:
+    """:func:`describe` of a validated Snapshot; ``reuse`` as for the tessellation (the
+    result's tessellation then lives only until the next call with the same dict)."""
     from ..errors import DataError
     from . import plausibility as P
 
-    snap = as_snapshot(positions, radii, cell, source="describe", plane=plane)
     src = snap.source
     ids = snap.metadata.get("ids") if isinstance(snap.metadata, dict) else None
     ids = None if ids is None else np.asarray(ids)
@@ -317,7 +324,7 @@ def describe(positions, radii=None, cell=None, method: str = "fast", *,
         P.check_before(snap.positions, snap.radii, snap.cell, src, ids)
     t0 = time.perf_counter()
     try:
-        t = _tessellate_snapshot(snap, method)
+        t = _tessellate_snapshot(snap, method, reuse)
     except DataError:
         if check:  # a clearer cause (overlap, diameters given as radii) where there is one
             P.diagnose(snap.positions, snap.radii, snap.cell, src, ids)

@@ -128,12 +128,16 @@ def tessellate(positions, radii=None, cell=None, method: str = "fast") -> Tessel
     return _tessellate_snapshot(snap, method)
 
 
-def _tessellate_snapshot(snap: Snapshot, method: str) -> Tessellation:
+def _tessellate_snapshot(snap: Snapshot, method: str, reuse: dict | None = None
+                         ) -> Tessellation:
+    """``reuse`` (fast route): a dict whose arrays the result is written into and kept in
+    for the next call (frame after frame, no fresh pages); the result is then valid only
+    until that next call."""
     x = np.ascontiguousarray(snap.positions, dtype=float)
     r = np.ascontiguousarray(snap.radii, dtype=float)
     h = np.array(snap.cell, dtype=float)
     if method == "fast":
-        local, verts, nb, sh, off, areas = _fast(x, r, h, snap.source)
+        local, verts, nb, sh, off, areas = _fast(x, r, h, snap.source, reuse)
     elif method == "qhull":
         local, nb, sh, off = _qhull(x, r, h, snap.source)
         owner = np.repeat(np.arange(x.shape[0]), np.diff(off))
@@ -182,7 +186,26 @@ def _workspace(cap: int):
     return ws
 
 
-def _fast(x, r, h, source):
+def _buffers(reuse: dict | None, total: int, n: int):
+    """Result arrays for ``total`` vertices and ``n`` particles: fresh, or views of the
+    arrays kept in ``reuse`` (grown when too small)."""
+    shapes = {"xy": ((total, 2), float), "abs": ((total, 2), float),
+              "nb": ((total,), np.int64), "sh": ((total, 2), np.int64),
+              "off": ((n + 1,), np.int64), "areas": ((n,), float)}
+    out = []
+    for key, (shape, dt) in shapes.items():
+        if reuse is None:
+            out.append(np.empty(shape, dtype=dt))
+            continue
+        buf = reuse.get(key)
+        if buf is None or buf.shape[0] < shape[0]:
+            buf = np.empty((int(shape[0] * 1.25) + 16,) + shape[1:], dtype=dt)
+            reuse[key] = buf
+        out.append(buf[:shape[0]])
+    return out
+
+
+def _fast(x, r, h, source, reuse: dict | None = None):
     n = x.shape[0]
     hr, u, s, pos, kshift = _reduced_frame(x, h)
     wa, wb = cell_widths(hr)
@@ -214,10 +237,11 @@ def _fast(x, r, h, source):
     # process the particles in bin order (neighbours then sit close in memory); the output is
     # permuted back to input order at the end
     srt = items
-    pos_s = np.ascontiguousarray(pos[srt])
-    r_s = np.ascontiguousarray(r[srt])
-    k_s = np.ascontiguousarray(kshift[srt])
-    b_s = np.ascontiguousarray(pbin[srt])
+    pos_s = np.empty_like(pos)
+    r_s = np.empty_like(r)
+    k_s = np.empty_like(kshift)
+    b_s = np.empty_like(pbin)
+    K.gather_kernel(srt, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s)
     ident = np.arange(n, dtype=np.int64)
     for _ in range(20):
         out_xy, out_nb, out_sh = _workspace(cap)
@@ -246,12 +270,7 @@ def _fast(x, r, h, source):
         if total > cap:
             cap = int(total)
             continue
-        res_xy = np.empty((total, 2))
-        res_abs = np.empty((total, 2))
-        res_nb = np.empty(total, dtype=np.int64)
-        res_sh = np.empty((total, 2), dtype=np.int64)
-        res_off = np.empty(n + 1, dtype=np.int64)
-        res_areas = np.empty(n)
+        res_xy, res_abs, res_nb, res_sh, res_off, res_areas = _buffers(reuse, total, n)
         K.unsort_kernel(srt, off, out_xy, out_nb, out_sh, areas, x,
                         res_off, res_xy, res_abs, res_nb, res_sh, res_areas)
         return res_xy, res_abs, res_nb, res_sh, res_off, res_areas

@@ -334,6 +334,7 @@ class BlockLines:
         self.pos = 0
         self.base = int(base)
         self.eof = False
+        self._table: np.ndarray | None = None
 
     def tell(self) -> int:
         return self.base + self.pos
@@ -387,8 +388,12 @@ class BlockLines:
     def table(self, n: int, ncol: int, used: np.ndarray) -> tuple[np.ndarray | None, int]:
         """Parse the next n lines with :func:`parse_rows` (reading more blocks as needed):
         (table, n) with the lines consumed, or (None, 0) with nothing consumed where the
-        compiled route hands over."""
-        table = np.full((n, ncol), np.nan)
+        compiled route hands over. The table is kept and refilled by the next call: the
+        caller copies what it keeps (no fresh pages frame after frame)."""
+        table = self._table
+        if table is None or table.shape != (n, ncol):
+            table = self._table = np.empty((n, ncol))
+        table.fill(np.nan)
         bits = table.view(np.uint64)
         thi, tlo, tex = POW5
         while True:

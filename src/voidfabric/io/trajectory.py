@@ -206,12 +206,14 @@ def _output(out: PathLike | None, resume: bool, per_particle: bool):
 
 
 # ----------------------------------------------------------------------------- frames
-def _describe_one(snap: Snapshot, frame: int, method: str, check: bool, per_particle: bool
-                  ) -> tuple[dict, dict | None]:
-    from ..fabric import describe
+def _describe_one(snap: Snapshot, frame: int, method: str, check: bool, per_particle: bool,
+                  reuse: dict | None = None) -> tuple[dict, dict | None]:
+    """Row (and per-particle arrays) of one frame; ``reuse``: scratch kept from frame to
+    frame (the tessellation's arrays: nothing of it is kept in the row or the arrays)."""
+    from ..fabric.descriptors import _describe_snapshot
 
     try:
-        d = describe(snap, method=method, check=check)
+        d = _describe_snapshot(snap, method, check, reuse)
     except DataError as exc:
         ts = snap.metadata.get("timestep")
         raise DataError(f"frame {frame}" + (f" (timestep {ts})" if ts is not None else "")
@@ -224,6 +226,7 @@ def _chunk_worker(args: tuple) -> list[tuple[dict, dict | None]]:
     from .lammps import DumpReader
 
     out = []
+    reuse: dict = {}
     with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id,
                     offset=entry["offset"], line=entry["line"], frame=entry["frame"],
                     units=entry["units"], warn_precision=False) as rd:
@@ -231,7 +234,8 @@ def _chunk_worker(args: tuple) -> list[tuple[dict, dict | None]]:
             snap = rd.read()
             if snap is None:  # pragma: no cover - the index said it is there
                 break
-            out.append(_describe_one(snap, entry["frame"] + k, method, check, per_particle))
+            out.append(_describe_one(snap, entry["frame"] + k, method, check, per_particle,
+                                     reuse))
     return out
 
 
@@ -361,8 +365,9 @@ def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
                                   emit, bar, progress)
         if not described:
             bar["prog"] = _progress_bar(progress, None, str(Path(path).name))
+            reuse: dict = {}
             for k, snap in _serial(path, fmt, cell, plane, sort_by_id, done, out):
-                emit(*_describe_one(snap, k, method, check, per_particle))
+                emit(*_describe_one(snap, k, method, check, per_particle, reuse))
     finally:
         if bar["prog"] is not None:
             bar["prog"].stop()
