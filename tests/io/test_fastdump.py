@@ -257,3 +257,21 @@ def test_skip_and_scan_agree_with_reading(tmp_path):
     for e in index:
         with DumpReader(p, offset=e["offset"], line=e["line"], frame=e["frame"]) as rd:
             _assert_same([rd.read()], [full[e["frame"]]])
+
+
+def test_velocities_false_leaves_only_the_velocity_columns_out(tmp_path):
+    rng = np.random.default_rng(8)
+    rows = _rows(rng, 20, range(20))
+    p = _dump(tmp_path, "v.lammpstrj", [_frame(0, rows, "id type x y z radius vx vy"),
+                                         _frame(1, rows, "id type x y z radius vx vy")])
+    full = _read_all(p)
+    lean = _read_all(p, velocities=False)
+    for s, t in zip(full, lean, strict=True):
+        assert t.velocities is None and s.velocities is not None
+        assert np.array_equal(s.positions, t.positions) and np.array_equal(s.radii, t.radii)
+        assert s.metadata == t.metadata
+    bad = [r.rsplit(" ", 1)[0] + " fast" for r in rows]  # vy not a number: unread, unchecked
+    q = _dump(tmp_path, "w.lammpstrj", [_frame(0, bad, "id type x y z radius vx vy")])
+    assert np.array_equal(_read_all(q, velocities=False)[0].positions, full[0].positions)
+    with pytest.raises(DataError, match="'vy'"):
+        _read_all(q)

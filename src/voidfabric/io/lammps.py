@@ -200,12 +200,14 @@ class DumpReader:
     the same bits as ``float()``), which hands over to the general parser (pandas, then token
     by token, which also words the errors) on anything it does not read; ``compiled=False``
     uses the general parser only (the reference the tests compare with).
+    ``velocities=False`` leaves the velocity columns unread (and unchecked), as any other
+    column the snapshot does not use (what describing a trajectory needs).
     """
 
     def __init__(self, path: PathLike, *, cell: Any = None, plane: str | None = None,
                  sort_by_id: bool = False, offset: int = 0, line: int = 0, frame: int = 0,
                  units: str | None = None, warn_precision: bool = True,
-                 compiled: bool = True) -> None:
+                 compiled: bool = True, velocities: bool = True) -> None:
         check_file(path)
         self.compiled = bool(compiled)
         self.path = path
@@ -221,6 +223,7 @@ class DumpReader:
         self.frame = frame
         self.units = units
         self._warn = warn_precision
+        self.velocities = bool(velocities)
         self._columns_key: tuple | None = None
         self._layout: dict[str, Any] = {}
         self._ids_cache: tuple | None = None  # (raw ids, order, sorted ids, list) of the last frame
@@ -385,9 +388,10 @@ class DumpReader:
         lay["radius"] = col[size]
         lay["id"] = col.get("id")
         va, vb = "v" + "xyz"[a], "v" + "xyz"[b]
-        lay["vel"] = (col[va], col[vb]) if va in col and vb in col else None
+        lay["vel"] = ((col[va], col[vb]) if va in col and vb in col and self.velocities
+                      else None)
         om = "omega" + "xyz"[c]
-        lay["omega"] = col.get(om)
+        lay["omega"] = col.get(om) if self.velocities else None
         used = {lay["radius"], *[k for k in lay["coord"] if k is not None]}
         for extra in (lay["id"], lay["omega"], *(lay["vel"] or ())):
             if extra is not None:

@@ -229,7 +229,7 @@ def _chunk_worker(args: tuple) -> list[tuple[dict, dict | None]]:
     reuse: dict = {}
     with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id,
                     offset=entry["offset"], line=entry["line"], frame=entry["frame"],
-                    units=entry["units"], warn_precision=False) as rd:
+                    units=entry["units"], warn_precision=False, velocities=False) as rd:
         for k in range(count):
             snap = rd.read()
             if snap is None:  # pragma: no cover - the index said it is there
@@ -247,7 +247,8 @@ def _serial(path: PathLike, fmt: str | None, cell: Any, plane: str | None, sort_
     if detect_format(path, fmt) == "lammps":
         from .lammps import DumpReader
 
-        with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id) as rd:
+        with DumpReader(path, cell=cell, plane=plane, sort_by_id=sort_by_id,
+                        velocities=False) as rd:
             seen = []
             for _ in range(skip):  # skipped, not parsed: only their timesteps are checked
                 h = rd.skip()
