@@ -275,3 +275,34 @@ def test_velocities_false_leaves_only_the_velocity_columns_out(tmp_path):
     assert np.array_equal(_read_all(q, velocities=False)[0].positions, full[0].positions)
     with pytest.raises(DataError, match="'vy'"):
         _read_all(q)
+
+
+@pytest.mark.parametrize("case", ["short", "long", "item", "no newline", "good"])
+def test_skipping_frames_agrees_with_the_line_by_line_skip(tmp_path, monkeypatch, case):
+    """DumpReader.skip (count_frames, scan, frame=k) takes whole atom blocks by byte search;
+    any odd block goes line by line: the same frames, lines and errors either way."""
+    from voidfabric.io.lammps import count_frames
+
+    rng = np.random.default_rng(9)
+    cols = "id type x y z radius vx vy"
+    rows = _rows(rng, 6, range(6))
+    bad = {"short": rows[:5], "long": rows + rows[:1], "item": rows[:3] + ["ITEM: X"] + rows[4:],
+           "no newline": rows, "good": rows}[case]
+    text = _frame(0, rows, cols) + _frame(1, bad, cols) + _frame(2, rows, cols)
+    if case == "no newline":
+        text = _frame(0, rows, cols) + _frame(1, rows, cols)[:-1]
+    p = tmp_path / "s.lammpstrj"
+    p.write_text(text)
+
+    def outcome():
+        try:
+            with DumpReader(p) as rd:
+                return [(e["offset"], e["line"], e["timestep"]) for e in rd.scan()], rd.line
+        except DataError as exc:
+            return str(exc)
+
+    fast = outcome()
+    monkeypatch.setattr(F.BlockLines, "skip_block", lambda self, n: None)
+    assert outcome() == fast
+    if case == "good":
+        assert count_frames(p) == 3

@@ -367,6 +367,27 @@ class BlockLines:
                 self.pos = len(self.buf)
                 return line
 
+    def skip_block(self, n: int) -> tuple[int, int] | None:
+        """Consume the next n lines where they are a whole atom block: the lines up to the
+        next line starting with ``ITEM:`` (or the end of the stream) are exactly n, each
+        ending with a newline, none starting with ``ITEM:``. Found with C-speed byte
+        searches (what indexing a file for several workers needs); None, nothing consumed,
+        otherwise (then :meth:`span` finds and words the problem)."""
+        while True:
+            if self.buf.startswith(b"ITEM:", self.pos):
+                return None
+            nxt = self.buf.find(b"\nITEM:", self.pos)
+            if nxt >= 0 or not self._fill():
+                break
+        end = nxt + 1 if nxt >= 0 else len(self.buf)
+        if end <= self.pos or self.buf[end - 1] != 10:
+            return None
+        if self.buf.count(b"\n", self.pos, end) != n:
+            return None
+        start = self.pos
+        self.pos = end
+        return start, end
+
     def span(self, n: int) -> tuple[int, int, int, int]:
         """Consume up to n lines: (start, end, lines, first ITEM: line) with the lines in
         ``self.buf[start:end]`` / ``self.arr[start:end]`` (valid until the next call);

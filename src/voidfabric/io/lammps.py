@@ -409,6 +409,14 @@ class DumpReader:
         if h is None:
             return None
         n = h["n"]
+        try:
+            whole = self.src.skip_block(n)
+        except (OSError, EOFError, ValueError) as exc:
+            raise self._broken(exc) from None
+        if whole is not None:
+            self.line += n
+            self.frame += 1
+            return h
         _, _, k, item = self._span(n)
         if item >= 0:
             self.line += item + 1
