@@ -335,6 +335,7 @@ class BlockLines:
         self.base = int(base)
         self.eof = False
         self._table: np.ndarray | None = None
+        self._line_bytes = 128  # bytes per atom line expected (learnt from the last block)
 
     def tell(self) -> int:
         return self.base + self.pos
@@ -368,23 +369,28 @@ class BlockLines:
                 return line
 
     def skip_block(self, n: int) -> tuple[int, int] | None:
-        """Consume the next n lines where they are a whole atom block: the lines up to the
-        next line starting with ``ITEM:`` (or the end of the stream) are exactly n, each
-        ending with a newline, none starting with ``ITEM:``. Found with C-speed byte
-        searches (what indexing a file for several workers needs); None, nothing consumed,
+        """Consume the next n lines where they are all there, each ending with a newline and
+        none starting with ``I`` (so none with ``ITEM:``), found with numpy's vectorised byte
+        compares (what indexing a file for several workers needs); None, nothing consumed,
         otherwise (then :meth:`span` finds and words the problem)."""
+        per_line = self._line_bytes
         while True:
-            if self.buf.startswith(b"ITEM:", self.pos):
-                return None
-            nxt = self.buf.find(b"\nITEM:", self.pos)
-            if nxt >= 0 or not self._fill():
+            avail = len(self.buf) - self.pos
+            look = min(avail, per_line * n + 4096)
+            nl = np.flatnonzero(self.arr[self.pos:self.pos + look] == 10)
+            if nl.size >= n:
                 break
-        end = nxt + 1 if nxt >= 0 else len(self.buf)
-        if end <= self.pos or self.buf[end - 1] != 10:
-            return None
-        if self.buf.count(b"\n", self.pos, end) != n:
-            return None
+            if look < avail:
+                per_line *= 2
+                continue
+            if not self._fill():
+                return None
         start = self.pos
+        if n and (self.arr[start] == 73 or np.any(self.arr[start + 1 + nl[:n - 1]] == 73)):
+            return None
+        end = start + int(nl[n - 1]) + 1 if n else start
+        if n:
+            self._line_bytes = max(16, (end - start) // n + 8)
         self.pos = end
         return start, end
 
