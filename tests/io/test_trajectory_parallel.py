@@ -53,13 +53,23 @@ def test_auto_is_serial_with_one_cpu_or_a_short_file(tmp_path, monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(T, "_parallel", spy)
-    describe_trajectory(src, chunk=4)  # 5 frames <= 2 chunk: auto stays in this process
-    assert calls == [min(T.available_cpus(), T.AUTO_WORKERS_MAX)] or calls == []
-    monkeypatch.setattr(T, "available_cpus", lambda: 1)
+    monkeypatch.setattr(T, "available_cpus", lambda: 2)
+    monkeypatch.setattr(T.os, "getloadavg", lambda: (0.1, 0.1, 0.1))  # an idle machine
+    assert T.auto_workers() == 2
+    seen = []
+    ref = describe_trajectory(src, chunk=1, on_frame=seen.append)  # 5 frames > 2 chunks
+    assert calls == [2] and [r["frame"] for r in seen] == list(range(5))
     calls.clear()
-    ref = describe_trajectory(src, chunk=1)
-    assert calls == []  # one CPU: never more than one process
-    assert ref["frame"].tolist() == list(range(5))
+    describe_trajectory(src, chunk=4)  # 5 frames <= 2 chunks: not worth a second process
+    assert calls == [2]  # asked, and it declined (nothing described there)
+    calls.clear()
+    monkeypatch.setattr(T.os, "getloadavg", lambda: (1.6, 1.0, 1.0))  # the CPUs are busy
+    assert T.auto_workers() == 1
+    assert describe_trajectory(src, chunk=1).equals(ref) and calls == []
+    monkeypatch.setattr(T.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(T, "available_cpus", lambda: 1)
+    assert T.auto_workers() == 1  # one CPU: never more than one process
+    assert describe_trajectory(src, chunk=1).equals(ref) and calls == []
 
 
 def test_resume_with_workers(tmp_path):

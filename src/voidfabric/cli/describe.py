@@ -175,8 +175,8 @@ def _write_per_particle(path: Path, snap: Any, d: Any) -> None:
 @click.option("--with-particles", "with_particles", is_flag=True,
               help="With --all-frames and an .h5 --out: also per-particle arrays per frame.")
 @click.option("--jobs", "-j", "--workers", "workers", type=click.IntRange(min=1), default=None,
-              metavar="N", help="With --all-frames: processes describing frames (default: "
-                                "both of two CPUs for an uncompressed dump, else 1).")
+              metavar="N", help="With --all-frames: processes describing frames (default: the "
+                                "idle CPUs, at most 2, for an uncompressed dump; else 1).")
 @click.option("--resume", is_flag=True,
               help="With --all-frames: continue an interrupted --out (frames already "
                    "written are skipped).")

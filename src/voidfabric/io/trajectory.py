@@ -28,9 +28,10 @@ column -> unit; with ``per_particle=True`` also group
 
 ``workers > 1`` describes frames in that many processes (uncompressed dumps: the file is
 indexed, atoms skipped, while chunks of ``chunk`` frames are handed out in order); the result
-is the same, row for row, as with one worker. The default ``workers=None`` uses
-``min(available CPUs, AUTO_WORKERS_MAX)`` (2) for a dump of more than ``2 chunk`` frames, one
-process otherwise. ``progress=True`` shows a rich progress bar on the terminal.
+is the same, row for row, as with one worker. The default ``workers=None`` uses the CPUs
+not already busy (:func:`auto_workers`: available CPUs minus the load average, at most 2) for
+a dump of more than ``2 chunk`` frames, one process otherwise. ``progress=True`` shows a
+rich progress bar on the terminal.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from ..errors import ConfigError, DataError
 from ..snapshot import Snapshot
 from ._common import PathLike, check_file, compression_of
 
-__all__ = ["SERIES_COLUMNS", "SERIES_UNITS", "describe_trajectory", "frame_row"]
+__all__ = ["SERIES_COLUMNS", "SERIES_UNITS", "auto_workers", "describe_trajectory", "frame_row"]
 
 SERIES_COLUMNS = ("frame", "timestep", "time_s", "n", "void_ratio", "E_d", "A_d", "abs_A_d",
                   "Theta_d_rad", "e_L_mean", "Z")
@@ -300,8 +301,24 @@ def available_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-#: the most processes ``workers=None`` starts (one reads ahead while others describe)
+#: the most processes ``workers=None`` starts
 AUTO_WORKERS_MAX = 2
+
+
+def auto_workers() -> int:
+    """Processes for ``workers=None``: the CPUs not already busy, at most AUTO_WORKERS_MAX.
+
+    ``ceil(available CPUs - 1-minute load average - 0.25)``, at least 1: a second process
+    only pays where a CPU is idle. Where other programs keep the CPUs busy, the scheduler
+    (per-session groups, Linux autogroup) gives this program about the same CPU time
+    however many processes it starts, and the extra ones only add the indexing work.
+    """
+    cpus = available_cpus()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        load = 0.0
+    return int(max(1, min(cpus, AUTO_WORKERS_MAX, math.ceil(cpus - load - 0.25))))
 
 
 def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
@@ -321,8 +338,9 @@ def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
     per_particle : also store per-particle arrays (ids, positions, e_d, theta_d, e_L, cell
         area) per frame (``.h5`` output only).
     workers : processes describing frames (uncompressed LAMMPS dumps; 1 = this process);
-        None (default): ``min(available CPUs, AUTO_WORKERS_MAX)`` for a dump of more than
-        ``2 chunk`` frames, else 1. The rows are the same, in frame order, whatever the count.
+        None (default): :func:`auto_workers` (the idle CPUs, at most 2) for a dump of more
+        than ``2 chunk`` frames, else 1. The rows are the same, in frame order, whatever the
+        count.
     resume : continue an interrupted ``out`` instead of starting it again.
     progress : show a progress bar (rich).
     chunk : frames per task with several workers.
@@ -349,7 +367,7 @@ def describe_trajectory(path: PathLike, out: PathLike | None = None, *,
     fmt = detect_format(path, format)
     can_split = fmt == "lammps" and compression_of(path) is None
     if auto:
-        workers = min(available_cpus(), AUTO_WORKERS_MAX) if can_split else 1
+        workers = auto_workers() if can_split else 1
     sink = _output(out, resume, per_particle)
     rows: list[dict] = []
     done = list(sink.done) if sink is not None else []
