@@ -306,3 +306,22 @@ def test_skipping_frames_agrees_with_the_line_by_line_skip(tmp_path, monkeypatch
     assert outcome() == fast
     if case == "good":
         assert count_frames(p) == 3
+
+
+def test_box_checked_once_while_it_repeats_and_again_when_it_changes(tmp_path):
+    """Frames A, A, B (tilted), A: each frame as read from the whole file equals the same
+    frame read alone (a file of its own: nothing to remember)."""
+    rng = np.random.default_rng(12)
+    cols = "id type x y z radius"
+    box_a = "ITEM: BOX BOUNDS pp pp pp\n0 1\n0 1\n-0.5 0.5\n"
+    box_b = "ITEM: BOX BOUNDS xy xz yz pp pp pp\n0 1.3 0.3\n0 1.1 0\n-0.5 0.5 0\n"
+    frames = [_frame(k, [" ".join(r.split()[:6]) for r in _rows(rng, 12, range(12))], cols,
+                     box=box) for k, box in enumerate((box_a, box_a, box_b, box_a))]
+    whole = _read_all(_dump(tmp_path, "all.lammpstrj", frames))
+    alone = [_read_all(_dump(tmp_path, f"f{k}.lammpstrj", [f]))[0] for k, f in enumerate(frames)]
+    for s, t in zip(whole, alone, strict=True):
+        t.metadata["frame"] = s.metadata["frame"]
+        _assert_same([s], [t])
+    assert whole[2].metadata["lammps_tilts"] == [0.3, 0.0, 0.0]
+    assert not np.array_equal(whole[1].cell, whole[2].cell)
+    assert np.array_equal(whole[0].cell, whole[3].cell)

@@ -227,6 +227,9 @@ class DumpReader:
         self._columns_key: tuple | None = None
         self._layout: dict[str, Any] = {}
         self._ids_cache: tuple | None = None  # (raw ids, order, sorted ids, list) of the last frame
+        self._box_key: tuple | None = None  # the last frame's BOX BOUNDS lines and results
+        self._box_val: tuple = ()
+        self._cell_val: tuple | None = None  # (h3 object, its 2D cell)
 
     def close(self) -> None:
         self.fh.close()
@@ -328,15 +331,34 @@ class DumpReader:
         triclinic = "xy" in flags
         ncol = 4 if general else 3 if triclinic else 2
         rows = []
+        raw = [tuple(flags)]
         for axis in ("a", "b", "c") if general else "xyz":
-            v = self._need(f"the {axis} box bounds").split()
+            line = self._need(f"the {axis} box bounds")
+            raw.append(line)
+            v = line.split()
             if len(v) != ncol:
                 want = ("vx vy vz origin" if general else "lo hi tilt" if triclinic
                         else "lo hi")
                 raise located(path, self.line, f"{axis} box bounds line has {len(v)} values, "
                                                f"expected {ncol} ({want})")
             rows.append([_float(t, path, self.line, f"{axis} box bound") for t in v])
-        r = np.array(rows)
+        key = tuple(raw)
+        if key == self._box_key:  # the same box lines as the last frame: checked there
+            h3, origin, tilts = self._box_val
+        else:
+            h3, origin, tilts = self._box_from(np.array(rows), general, triclinic, k)
+            self._box_key, self._box_val = key, (h3, origin, tilts)
+        h["h3"], h["origin3"], h["tilts"], h["box_line"] = h3, origin, tilts, k
+        periodic = [f for f in flags if f not in ("xy", "xz", "yz", "abc", "origin")]
+        h["boundary"] = " ".join(periodic)
+        a, b, _ = self.axes
+        if len(periodic) == 3 and (periodic[a] != "pp" or periodic[b] != "pp"):
+            warnings.warn(f"{path}:{k}: in-plane boundaries are '{periodic[a]} {periodic[b]}', "
+                          "not periodic; the cell is treated as periodic", stacklevel=5)
+
+    def _box_from(self, r: np.ndarray, general: bool, triclinic: bool, k: int) -> tuple:
+        """(h3, origin, tilts) of the BOX BOUNDS values ``r`` read at line ``k``."""
+        path = self.path
         if general:
             h3 = r[:, :3].T.copy()  # rows are the edge vectors a, b, c
             origin = r[:, 3].copy()
@@ -350,13 +372,7 @@ class DumpReader:
             h3 = np.array([[h2[0, 0], xy, xz], [0.0, h2[1, 1], yz], [0.0, 0.0, lz]])
             origin = np.array([o2[0], o2[1], r[2, 0]])
             tilts = [float(xy), float(xz), float(yz)]
-        h["h3"], h["origin3"], h["tilts"], h["box_line"] = h3, origin, tilts, k
-        periodic = [f for f in flags if f not in ("xy", "xz", "yz", "abc", "origin")]
-        h["boundary"] = " ".join(periodic)
-        a, b, _ = self.axes
-        if len(periodic) == 3 and (periodic[a] != "pp" or periodic[b] != "pp"):
-            warnings.warn(f"{path}:{k}: in-plane boundaries are '{periodic[a]} {periodic[b]}', "
-                          "not periodic; the cell is treated as periodic", stacklevel=5)
+        return h3, origin, tilts
 
     def _layout_for(self, columns: list[str], line: int) -> dict[str, Any]:
         key = tuple(columns)
@@ -540,10 +556,14 @@ class DumpReader:
             raise located(path, int(line_of[j]), f"{lay['size']} {sizes[j]:g} must be > 0")
         if "h3" in h:
             h3, origin = h["h3"], h["origin3"]
-            hh = cell_from_3x3(h3, self.plane, f"{path}:{h['box_line']}: box")
+            if self._cell_val is not None and self._cell_val[0] is h3:  # the last frame's box
+                hh = self._cell_val[1]
+            else:
+                hh = cell_from_3x3(h3, self.plane, f"{path}:{h['box_line']}: box")
+                self._cell_val = (h3, hh)
             meta["lammps_origin"] = [float(origin[a]), float(origin[b])]
             if h["tilts"] is not None:
-                meta["lammps_tilts"] = h["tilts"]
+                meta["lammps_tilts"] = list(h["tilts"])
             meta["boundary"] = h["boundary"]
         else:
             h3, origin, hh = None, np.zeros(3), None
