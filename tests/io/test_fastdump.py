@@ -325,3 +325,31 @@ def test_box_checked_once_while_it_repeats_and_again_when_it_changes(tmp_path):
     assert whole[2].metadata["lammps_tilts"] == [0.3, 0.0, 0.0]
     assert not np.array_equal(whole[1].cell, whole[2].cell)
     assert np.array_equal(whole[0].cell, whole[3].cell)
+
+
+@pytest.mark.parametrize("block", [7, 1 << 22])
+def test_one_pass_route_at_the_end_of_the_file(tmp_path, monkeypatch, block):
+    """Frames after the first go through the one-pass compiled route: a last line without
+    its newline, and a last frame cut short, read or fail exactly as line by line."""
+    monkeypatch.setattr(F, "BLOCK", block)
+    rng = np.random.default_rng(13)
+    cols = "id type x y z radius vx vy"
+    rows = _rows(rng, 8, range(8))
+    text = _frame(0, rows, cols) + _frame(1, rows, cols) + _frame(2, rows, cols)
+    p = tmp_path / "e.lammpstrj"
+    p.write_text(text[:-1])
+    ref = _read_all(p, compiled=False)
+    slow = []
+    real = DumpReader._slow_table
+    monkeypatch.setattr(DumpReader, "_slow_table",
+                        lambda self, *a: slow.append(1) or real(self, *a))
+    _assert_same(_read_all(p), ref)
+    assert slow == []  # the compiled route read every frame, the last line without newline too
+    q = tmp_path / "cut.lammpstrj"
+    q.write_text(text[: text.rindex(rows[5])])
+    msgs = []
+    for compiled in (True, False):
+        with pytest.raises(DataError) as info:
+            _read_all(q, compiled=compiled)
+        msgs.append(str(info.value))
+    assert msgs[0] == msgs[1] and "truncated" in msgs[0]
