@@ -277,7 +277,7 @@ def _stage_pass(dump: str, frames: int) -> dict:
             if snap is None:
                 break
             marks.append((time.perf_counter(), time.thread_time()))
-            ids = np.asarray(snap.metadata["ids"])
+            ids = snap.metadata["ids"]
             P.check_before(snap.positions, snap.radii, snap.cell, snap.source, ids)
             marks.append((time.perf_counter(), time.thread_time()))
             t = _tessellate_snapshot(snap, "fast")

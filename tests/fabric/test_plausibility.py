@@ -144,3 +144,23 @@ def test_compiled_screen_flags_every_pair_the_exact_test_refuses():
         else:
             check_overlaps(t, "x")
     assert outcomes == {True, False}
+
+
+@pytest.mark.parametrize("as_array", [False, True])
+def test_messages_name_the_input_ids(as_array):
+    """A snapshot's ids (a list, as the readers give, or an array) name the refused pair."""
+    from voidfabric import Snapshot
+
+    pos, r, cell = hex_packing()
+    pos = pos.copy()
+    pos[7] = pos[3] + np.array([0.5 * r[0], 0.0])  # 7 sits half a radius from 3
+    ids = [100 + 3 * k for k in range(len(r))]
+    snap = Snapshot(cell, pos, r, metadata={"ids": np.array(ids) if as_array else ids})
+    with pytest.raises(DataError) as info:
+        describe(snap)
+    msg = str(info.value)
+    assert "particle 3 (id 109)" in msg and "particle 7 (id 121)" in msg, msg
+    pos[7] = pos[3]  # coincident centres
+    snap = Snapshot(cell, pos, r, metadata={"ids": ids})
+    with pytest.raises(DataError, match=r"\(id 109\).*\(id 121\)"):
+        describe(snap)

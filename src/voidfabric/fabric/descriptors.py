@@ -318,8 +318,8 @@ def _describe_snapshot(snap, method: str, check: bool, reuse: dict | None = None
     from . import plausibility as P
 
     src = snap.source
+    # ids only name particles in messages: indexed as given (a list or an array), not copied
     ids = snap.metadata.get("ids") if isinstance(snap.metadata, dict) else None
-    ids = None if ids is None else np.asarray(ids)
     if check:
         P.check_before(snap.positions, snap.radii, snap.cell, src, ids)
     t0 = time.perf_counter()

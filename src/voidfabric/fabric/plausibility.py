@@ -37,12 +37,12 @@ MAX_OVERLAP_FRACTION = 0.2
 COINCIDENT_RTOL = 1e-9
 
 
-def _name(ids: np.ndarray | None, i: int) -> str:
+def _name(ids: np.ndarray | list | None, i: int) -> str:
     return f"particle {i}" + (f" (id {int(ids[i])})" if ids is not None else "")
 
 
 def check_before(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray, source: str,
-                 ids: np.ndarray | None = None) -> None:
+                 ids: np.ndarray | list | None = None) -> None:
     """Checks needing no neighbours: radii against the cell, exactly coincident centres."""
     hr, _ = reduce_basis(cell)
     wmin = min(cell_widths(hr))
@@ -109,7 +109,7 @@ def overlap_pairs(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray
 
 
 def _refuse(i: int, j: int, d: float, delta: float, radii: np.ndarray, source: str,
-            ids: np.ndarray | None, halved_ok: bool) -> DataError:
+            ids: np.ndarray | list | None, halved_ok: bool) -> DataError:
     rmin = min(radii[i], radii[j])
     what = ("have coincident centres" if d <= COINCIDENT_RTOL * rmin else
             f"overlap by {delta:.4g} = {delta / rmin:.1%} of the smaller radius (more than "
@@ -120,7 +120,7 @@ def _refuse(i: int, j: int, d: float, delta: float, radii: np.ndarray, source: s
 
 
 def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, source: str,
-           ids: np.ndarray | None) -> None:
+           ids: np.ndarray | list | None) -> None:
     rmin = np.minimum(radii[i], radii[j])
     delta = radii[i] + radii[j] - d
     bad = (delta > MAX_OVERLAP_FRACTION * rmin) | (d <= COINCIDENT_RTOL * rmin)
@@ -159,7 +159,7 @@ def _screen(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
     return False
 
 
-def check_overlaps(t, source: str, ids: np.ndarray | None = None) -> None:
+def check_overlaps(t, source: str, ids: np.ndarray | list | None = None) -> None:
     """Refuse implausible overlaps and coincident centres among the tessellation's neighbours.
 
     A compiled screen first (with a rounding margin); only where it flags a pair does the
@@ -179,7 +179,7 @@ def check_overlaps(t, source: str, ids: np.ndarray | None = None) -> None:
 
 
 def diagnose(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray, source: str,
-             ids: np.ndarray | None = None) -> None:
+             ids: np.ndarray | list | None = None) -> None:
     """Search every overlapping pair directly; raise the plausibility error if one is found."""
     i, j, delta = overlap_pairs(positions, radii, cell)
     if i.size:
