@@ -247,7 +247,8 @@ def test_sigkilled_preparation_resumes_bit_identically(tiny_cfg, tiny_prepared, 
     """SIGKILL a preparing subprocess at several moments; the last one finishes bit for bit."""
     code = textwrap.dedent(f"""
         import sys
-        sys.path.insert(0, {os.path.dirname(__file__)!r})
+        sys.path[:0] = [{os.path.dirname(__file__)!r},  # conftest, and the tinycase it imports
+                        {os.path.dirname(os.path.dirname(__file__))!r}]
         import numpy as np
         from conftest import TINY
         from voidfabric.config import RunConfig
