@@ -113,15 +113,17 @@ def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch
     monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
     clock = _Clock()
     ch = policy.ThreadChooser(4000, clock=clock)
-    # idle machine: two threads 1.7x faster -> both timed in full, two chosen
+    # idle machine: two threads 1.7x faster -> both timed in full (after one untimed block
+    # each), two chosen
+    warm = policy.TRIAL_BLOCK_STEPS
     timed = _trial(ch, {1: 1e-3, 2: 1e-3 / 1.7}, clock)
-    assert timed == {1: policy.CALIBRATION_STEPS, 2: policy.CALIBRATION_STEPS}
+    assert timed == {1: policy.CALIBRATION_STEPS + warm, 2: policy.CALIBRATION_STEPS + warm}
     assert ch.choice == 2
     assert ch.block(10_000) is None  # no new trial before RECALIBRATE_SECONDS
     # the other core busy: two threads 10x slower -> dropped after its first block
     clock.now += policy.RECALIBRATE_SECONDS
     timed = _trial(ch, {1: 1e-3, 2: 1e-2}, clock)
-    assert timed == {1: policy.CALIBRATION_STEPS, 2: policy.TRIAL_BLOCK_STEPS}
+    assert timed == {1: policy.CALIBRATION_STEPS + warm, 2: policy.TRIAL_BLOCK_STEPS + warm}
     assert ch.choice == 1
     # a block cut short (rebuild) is timed again, not counted
     clock.now += policy.RECALIBRATE_SECONDS
@@ -134,3 +136,27 @@ def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch
     # a short call is not timed
     clock.now += policy.RECALIBRATE_SECONDS
     assert ch.block(policy.TRIAL_BLOCK_STEPS) is None
+
+
+def test_thread_trial_does_not_time_a_candidates_first_block(monkeypatch):
+    """The first parallel call starts the threading layer's pool (slow, once): a trial whose
+    two-thread candidate pays that in its first block must still choose two threads when they
+    are faster afterwards."""
+    monkeypatch.setattr(policy, "MIN_PARTICLES_PER_THREAD", 10)
+    monkeypatch.setattr(policy, "available_cpus", lambda: 2)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    monkeypatch.setattr(policy, "machine_busy", lambda: False)
+    monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
+    clock = _Clock()
+    ch = policy.ThreadChooser(4000, clock=clock)
+    seen = {1: 0, 2: 0}
+    while (blk := ch.block(10_000)) is not None:
+        threads, steps = blk
+        per_step = 1e-3 if threads == 1 else 1e-3 / 1.7
+        if threads == 2 and seen[2] == 0:
+            per_step = 1.0  # the pool starts: 1000x slower, once
+        seen[threads] += 1
+        clock.now += 1e-3
+        ch.record(threads, steps, steps, steps * per_step)
+    assert ch.choice == 2
+    assert ch.rates[2] > ch.rates[1]

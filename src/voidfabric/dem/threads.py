@@ -139,7 +139,9 @@ class ThreadChooser:
     threads and steps it gets); the caller times it and reports with :meth:`record`.
     :attr:`choice` is the count to use outside trials. A trial times each candidate of
     :func:`candidate_threads` (fewest threads first) for :data:`CALIBRATION_STEPS` steps in
-    blocks of :data:`TRIAL_BLOCK_STEPS`; a candidate whose time already exceeds what the best
+    blocks of :data:`TRIAL_BLOCK_STEPS`, after one untimed block (the first parallel call
+    starts the threading layer's pool: timed, it would make two threads lose every first
+    trial); a candidate whose time already exceeds what the best
     earlier one needed for all the steps is dropped at once. The fastest wins (ties: fewer
     threads); the next trial starts :data:`RECALIBRATE_SECONDS` later. ``clock``: seconds,
     monotonic (a parameter for tests).
@@ -154,6 +156,7 @@ class ThreadChooser:
         self._next_trial = 0.0
         self._steps = 0
         self._seconds = 0.0
+        self._warm = False  # the current candidate has had its untimed first block
 
     def block(self, steps_left: int) -> tuple[int, int] | None:
         """``(threads, steps)`` if the next block is a trial block, else None (use
@@ -170,6 +173,7 @@ class ThreadChooser:
             self.rates = {}
             self._steps = 0
             self._seconds = 0.0
+            self._warm = False
         steps = min(TRIAL_BLOCK_STEPS, CALIBRATION_STEPS - self._steps)
         if steps_left < 2 * steps:
             return None  # too short to time: use the current choice
@@ -181,6 +185,9 @@ class ThreadChooser:
             return
         if steps < requested:  # cut short by a neighbour-list rebuild: time it again
             return
+        if not self._warm:  # each candidate's first block is not timed: it may start the
+            self._warm = True  # threading layer's pool or switch the kernels' data in cache
+            return
         self._steps += steps
         self._seconds += seconds
         best = max(self.rates.values()) if self.rates else None
@@ -191,6 +198,7 @@ class ThreadChooser:
         self._queue.pop(0)
         self._steps = 0
         self._seconds = 0.0
+        self._warm = False
         if not self._queue:
             self.choice = max(self.rates, key=lambda t: (self.rates[t], -t))
             self._next_trial = self._clock() + RECALIBRATE_SECONDS
