@@ -4,7 +4,8 @@
 preparation (a few CPU seconds once prepared); each suite sets its own name and cycle count.
 ``private_cache`` points ``VOIDFABRIC_CACHE`` (which child processes inherit) at a session
 folder, or at ``$VOIDFABRIC_TEST_CACHE`` to reuse prepared samples across sessions.
-``start_cli`` runs ``python -m voidfabric.cli ARGS`` as a child process.
+``start_cli`` runs ``python -m voidfabric.cli ARGS`` as a child process; ``same_run`` asserts two
+runs are equal bit for bit.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 TINY: dict[str, Any] = {
     "sample.n_particles": 40,
@@ -48,3 +51,27 @@ def start_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen
     return subprocess.Popen([sys.executable, "-m", "voidfabric.cli", *args],
                             env=dict(os.environ, **(env or {})), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+
+
+def same_series(a: Any, b: Any) -> None:
+    """Assert two series DataFrames are equal bit for bit (floats compared as integers)."""
+    assert list(a.columns) == list(b.columns)
+    assert len(a) == len(b), (len(a), len(b))
+    for col in a.columns:
+        x, y = a[col].to_numpy(), b[col].to_numpy()
+        if x.dtype.kind == "f":
+            assert np.array_equal(x.view(np.int64), y.view(np.int64)), col
+        else:
+            assert np.array_equal(x, y), col
+
+
+def same_run(a: Any, b: Any) -> None:
+    """Two finished runs are the same: series, events, snapshot index and last snapshot."""
+    same_series(a.series, b.series)
+    assert a.events == b.events
+    assert [(r.label, r.step, r.reason, r.record) for r in a.snapshots] == \
+        [(r.label, r.step, r.reason, r.record) for r in b.snapshots]
+    fa, fb = a.snapshots[-1].load(), b.snapshots[-1].load()
+    for name in ("cell", "positions", "velocities", "angular_velocities", "contacts",
+                 "contact_forces"):
+        assert np.array_equal(getattr(fa, name), getattr(fb, name)), name

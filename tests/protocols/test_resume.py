@@ -9,7 +9,6 @@ import random
 import signal
 import time
 
-import numpy as np
 import pytest
 import tinycase
 
@@ -48,25 +47,6 @@ def _wait_for(path, proc, timeout=300.0):
     return True
 
 
-def _same_run(a, b):
-    sa, sb = a.series, b.series
-    assert list(sa.columns) == list(sb.columns)
-    assert len(sa) == len(sb)
-    for col in sa.columns:
-        x, y = sa[col].to_numpy(), sb[col].to_numpy()
-        if x.dtype.kind == "f":
-            assert np.array_equal(x.view(np.int64), y.view(np.int64)), col  # bit for bit
-        else:
-            assert np.array_equal(x, y), col
-    assert a.events == b.events
-    assert [(r.label, r.step, r.reason, r.record) for r in a.snapshots] == \
-        [(r.label, r.step, r.reason, r.record) for r in b.snapshots]
-    fa, fb = a.snapshots[-1].load(), b.snapshots[-1].load()
-    for name in ("cell", "positions", "velocities", "angular_velocities", "contacts",
-                 "contact_forces"):
-        assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
-
-
 def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
     out = tmp_path / "killed"
     proc = _start(tiny_toml, out)
@@ -77,7 +57,7 @@ def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
     proc.wait(timeout=120)
     resumed = run_test(out=out, resume=True)
     assert resumed.status["state"] == "finished"
-    _same_run(reference, resumed)
+    tinycase.same_run(reference, resumed)
 
 
 def _interrupt_and_resume(reference, toml, out, signum):
@@ -98,7 +78,7 @@ def _interrupt_and_resume(reference, toml, out, signum):
     assert 1 <= len(partial.series) < len(reference.series)
     resumed = run_test(out=out, resume=True)
     assert resumed.status["state"] == "finished"
-    _same_run(reference, resumed)
+    tinycase.same_run(reference, resumed)
 
 
 def test_sigterm_checkpoints_exits_143_and_resumes_bit_identical(reference, tiny_toml, tmp_path):

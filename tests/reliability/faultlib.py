@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import tinycase
+from tinycase import same_run, same_series  # noqa: F401 - part of this helper module
 
 #: the shared tiny case, 2 loading cycles
 TINY: dict[str, Any] = dict(tinycase.TINY, **{"name": "reliability", "test.max_cycles": 2})
@@ -98,18 +99,6 @@ def finish(proc: subprocess.Popen, timeout: float = 900.0) -> tuple[int, str, st
     return proc.returncode, out, err
 
 
-def same_series(a: Any, b: Any) -> None:
-    """Assert two series DataFrames are equal bit for bit (floats compared as integers)."""
-    assert list(a.columns) == list(b.columns)
-    assert len(a) == len(b), (len(a), len(b))
-    for col in a.columns:
-        x, y = a[col].to_numpy(), b[col].to_numpy()
-        if x.dtype.kind == "f":
-            assert np.array_equal(x.view(np.int64), y.view(np.int64)), col
-        else:
-            assert np.array_equal(x, y), col
-
-
 def is_prefix(part: Any, full: Any) -> bool:
     """Whether the series ``part`` is the first rows of ``full``, bit for bit."""
     if len(part) > len(full) or list(part.columns) != list(full.columns):
@@ -122,18 +111,6 @@ def is_prefix(part: Any, full: Any) -> bool:
         elif not np.array_equal(x, y):
             return False
     return True
-
-
-def same_run(a: Any, b: Any) -> None:
-    """Two finished runs are the same: series, events, snapshot index and last snapshot."""
-    same_series(a.series, b.series)
-    assert a.events == b.events
-    assert [(r.label, r.step, r.reason, r.record) for r in a.snapshots] == \
-        [(r.label, r.step, r.reason, r.record) for r in b.snapshots]
-    fa, fb = a.snapshots[-1].load(), b.snapshots[-1].load()
-    for name in ("cell", "positions", "velocities", "angular_velocities", "contacts",
-                 "contact_forces"):
-        assert np.array_equal(getattr(fa, name), getattr(fb, name)), name
 
 
 def resume_to_end(out: Path, env: dict[str, str] | None = None, tries: int = 5) -> None:
