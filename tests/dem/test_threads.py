@@ -105,7 +105,8 @@ def _trial(chooser, seconds_per_step, clock, steps_left=10_000):
     return timed
 
 
-def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch):
+def _idle_two_cpu_chooser(monkeypatch):
+    """A chooser for 4,000 particles on an idle 2-CPU machine, with a controlled clock."""
     monkeypatch.setattr(policy, "MIN_PARTICLES_PER_THREAD", 10)
     monkeypatch.setattr(policy, "available_cpus", lambda: 2)
     monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
@@ -113,6 +114,11 @@ def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch
     monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
     clock = _Clock()
     ch = policy.ThreadChooser(4000, clock=clock)
+    return ch, clock
+
+
+def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch):
+    ch, clock = _idle_two_cpu_chooser(monkeypatch)
     # idle machine: two threads 1.7x faster -> both timed in full (after one untimed block
     # each), two chosen
     warm = policy.TRIAL_BLOCK_STEPS
@@ -142,13 +148,7 @@ def test_thread_trial_does_not_time_a_candidates_first_block(monkeypatch):
     """The first parallel call starts the threading layer's pool (slow, once): a trial whose
     two-thread candidate pays that in its first block must still choose two threads when they
     are faster afterwards."""
-    monkeypatch.setattr(policy, "MIN_PARTICLES_PER_THREAD", 10)
-    monkeypatch.setattr(policy, "available_cpus", lambda: 2)
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
-    monkeypatch.setattr(policy, "machine_busy", lambda: False)
-    monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
-    clock = _Clock()
-    ch = policy.ThreadChooser(4000, clock=clock)
+    ch, clock = _idle_two_cpu_chooser(monkeypatch)
     seen = {1: 0, 2: 0}
     while (blk := ch.block(10_000)) is not None:
         threads, steps = blk
