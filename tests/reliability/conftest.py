@@ -4,6 +4,7 @@ run must equal bit for bit)."""
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -40,3 +41,24 @@ def reference(tiny_cfg, reliability_cache, tmp_path_factory):
     assert run.status["state"] == "finished"
     assert len(run.series) > 20 and run.reversals
     return run
+
+
+@pytest.fixture
+def mount(tmp_path):
+    """mount(size, ro=False) -> a fresh tmpfs folder (skips when mounting is refused)."""
+    mounted = []
+
+    def make(size: str = "2m", ro: bool = False):
+        where = tmp_path / f"mnt{len(mounted)}"
+        where.mkdir()
+        opts = f"size={size}" + (",ro" if ro else "")
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode})")
+        mounted.append(where)
+        return where
+
+    yield make
+    for where in reversed(mounted):
+        subprocess.run(["umount", "-l", str(where)], capture_output=True)

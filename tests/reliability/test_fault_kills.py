@@ -112,56 +112,37 @@ def test_write_error_inside_a_run_then_resume(reference, tiny_cfg, tmp_path, mon
     faultlib.same_run(reference, resumed)
 
 
-def test_full_tmpfs_run_then_resume(reference, tiny_toml, tmp_path):
+def test_full_tmpfs_run_then_resume(reference, tiny_toml, mount):
     import shutil
-    import subprocess
 
-    where = tmp_path / "mnt"
-    where.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(where)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip()})")
-    try:
-        filler = where / "filler"
-        filler.write_bytes(b"0" * (shutil.disk_usage(where).free - 420_000))
-        out = where / "run"
-        rc, _o, err = faultlib.finish(faultlib.start_run(tiny_toml, out))
-        lines = [line for line in err.splitlines() if "error" in line]
-        assert rc == 2, err
-        assert len(lines) == 1 and "free space" in lines[0] and str(out) in lines[0], err
-        partial = load_run(out)  # consistent, and says it did not finish
-        assert partial.status["state"] != "finished"
-        filler.unlink()
-        faultlib.resume_to_end(out)
-        faultlib.same_run(reference, load_run(out))
-    finally:
-        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+    where = mount("2m")
+    filler = where / "filler"
+    filler.write_bytes(b"0" * (shutil.disk_usage(where).free - 420_000))
+    out = where / "run"
+    rc, _o, err = faultlib.finish(faultlib.start_run(tiny_toml, out))
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert rc == 2, err
+    assert len(lines) == 1 and "free space" in lines[0] and str(out) in lines[0], err
+    partial = load_run(out)  # consistent, and says it did not finish
+    assert partial.status["state"] != "finished"
+    filler.unlink()
+    faultlib.resume_to_end(out)
+    faultlib.same_run(reference, load_run(out))
 
 
-def test_unwritable_cache_is_not_fatal(tiny_cfg, reference, tmp_path, monkeypatch):
+def test_unwritable_cache_is_not_fatal(tiny_cfg, reference, mount, monkeypatch):
     """The cache folder is read-only: e_max / e_min and the sample are computed, a warning
     says the cache is not written, and the prepared state equals the cached one bit for bit."""
-    import subprocess
-
     import numpy as np
 
     from voidfabric.cache import CacheWarning
     from voidfabric.protocols.prepare import prepare_sample
 
-    ro = tmp_path / "ro-cache"
-    ro.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(ro)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip()})")
-    try:
-        cached = prepare_sample(tiny_cfg)  # from the session cache
-        monkeypatch.setenv("VOIDFABRIC_CACHE", str(ro))
-        with pytest.warns(CacheWarning, match="read-only file system.*without caching"):
-            fresh = prepare_sample(tiny_cfg)
-        for k, v in cached.state.items():
-            if isinstance(v, np.ndarray):
-                assert v.tobytes() == fresh.state[k].tobytes(), k
-    finally:
-        subprocess.run(["umount", "-l", str(ro)], capture_output=True)
+    ro = mount("1m", ro=True)
+    cached = prepare_sample(tiny_cfg)  # from the session cache
+    monkeypatch.setenv("VOIDFABRIC_CACHE", str(ro))
+    with pytest.warns(CacheWarning, match="read-only file system.*without caching"):
+        fresh = prepare_sample(tiny_cfg)
+    for k, v in cached.state.items():
+        if isinstance(v, np.ndarray):
+            assert v.tobytes() == fresh.state[k].tobytes(), k

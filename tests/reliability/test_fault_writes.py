@@ -26,27 +26,6 @@ from voidfabric.protocols.writers import SERIES_SCHEMA
 from voidfabric.store import RunWriter, load_run
 
 
-@pytest.fixture
-def mount(tmp_path):
-    """mount(size, ro=False) -> a fresh tmpfs folder (skips when mounting is refused)."""
-    mounted = []
-
-    def make(size: str = "2m", ro: bool = False):
-        where = tmp_path / f"mnt{len(mounted)}"
-        where.mkdir()
-        opts = f"size={size}" + (",ro" if ro else "")
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
-                           capture_output=True, text=True)
-        if r.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode})")
-        mounted.append(where)
-        return where
-
-    yield make
-    for where in reversed(mounted):
-        subprocess.run(["umount", "-l", str(where)], capture_output=True)
-
-
 def _snap(n: int, seed: int = 0) -> Snapshot:
     rng = np.random.default_rng(seed)
     return Snapshot(np.eye(2), rng.uniform(0, 1, (n, 2)), np.full(n, 1e-4),
