@@ -253,12 +253,26 @@ _KEY_CASES = [
 ]
 
 
+#: the preparation schedule before docs/preparation.md (the shearing timestep factor, the
+#: secant search): with it a configuration has exactly the keys of earlier versions; the
+#: default schedule adds its two settings (sample key: prep_dt_safety; prepared: search_shape)
+_OLD_SCHEDULE = {"sample.prep_dt_safety": "auto", "sample.search_shape": "auto"}
+_NEW_SCHEDULE_KEY = {"prep_dt_safety": 0.6, "search_shape": 0.22}
+
+
+@pytest.mark.parametrize("schedule", ["old", "new"])
 @pytest.mark.parametrize("case, diff", _KEY_CASES, ids=lambda v: str(v)[:60])
-def test_cache_keys_are_those_of_earlier_versions(case, diff):
+def test_cache_keys_are_those_of_earlier_versions(case, diff, schedule):
     sample, csr, quick, overrides = case
+    if schedule == "old":
+        overrides = dict(overrides, **_OLD_SCHEDULE)
     cfg = RunConfig.from_preset(sample, csr, quick=quick, **overrides)
     prepared = dict(_DEFAULT_PREPARED_KEY, **diff)
-    expected_sample = {k: v for k, v in prepared.items() if k in _SAMPLE_KEY_NAMES}
+    sample_names = set(_SAMPLE_KEY_NAMES)
+    if schedule == "new":
+        prepared.update(_NEW_SCHEDULE_KEY)
+        sample_names.add("prep_dt_safety")
+    expected_sample = {k: v for k, v in prepared.items() if k in sample_names}
     # the cache hashes the JSON text: compare that (types too: 1.0 is not 1)
     assert json.dumps(cfg.prepared_key(), sort_keys=True) == json.dumps(prepared, sort_keys=True)
     assert json.dumps(cfg.sample_key(), sort_keys=True) == json.dumps(expected_sample,
@@ -304,7 +318,8 @@ def test_a_field_changes_exactly_the_keys_of_its_class():
         "sample.unbalanced_tolerance": 2e-3, "sample.e_tolerance": 0.003,
         "sample.emax_friction": 0.9, "sample.emin_friction": 0.05,
         "sample.prep_local_damping": 0.2, "sample.prep_strain_rate": 50.0,
-        "sample.max_search_iterations": 10, "sample.servo_gain": 20.0, "test.csr": 0.3,
+        "sample.max_search_iterations": 10, "sample.servo_gain": 20.0,
+        "sample.prep_dt_safety": 0.5, "sample.search_shape": 0.3, "test.csr": 0.3,
         "test.sigma_v0": 90e3, "test.shear_rate": 5.0, "test.inertial_number": 2e-3,
         "test.rate_factor": 2.0, "test.liquefaction_threshold": 1e3, "test.post_cycles": 3,
         "test.max_strain": 0.5, "test.max_cycles": 50, "numerics.dt": 1e-8,

@@ -160,6 +160,13 @@ class MaterialConfig(_Section):
     viscous_damping: float = _field(0.0, "sample", "contact viscous damping ratio (-)", ge=0)
 
 
+#: the preparation's own timestep factor (docs/preparation.md: its compactions are damped and
+#: quasi-static; the e_max/e_min/prepared e it gives match those at 0.3 within the seed spread)
+PREP_DT_SAFETY = 0.6
+#: prior shape c of the density search's model of e(friction) (docs/preparation.md)
+SEARCH_SHAPE = 0.22
+
+
 class SampleConfig(_Section):
     """The granular sample and its preparation (SI)."""
 
@@ -211,6 +218,16 @@ class SampleConfig(_Section):
                                    "servo strain rate (1/s) per unit relative stress error; "
                                    "auto = prep_strain_rate (full rate only at 100 % error)",
                                    gt=0)
+    prep_dt_safety: AutoFloat = _field(PREP_DT_SAFETY, "sample",
+                                       "fraction of the critical timestep used by the "
+                                       "preparation's compactions when the timestep is "
+                                       "automatic (-); auto = numerics.dt_safety (the "
+                                       "schedule before)", key_if_set=True, gt=0, le=1)
+    search_shape: AutoFloat = _field(SEARCH_SHAPE, "prepared",
+                                     "prior c of the e(friction) model that places the density "
+                                     "search's evaluations (-); auto = the secant in "
+                                     "sqrt(friction) (the search before)", key_if_set=True,
+                                     gt=0)
 
     @model_validator(mode="before")
     @classmethod
@@ -768,6 +785,13 @@ class RunConfig(BaseModel):
         if s is not None:
             return s
         return 1e-2 / (self.d50 * math.sqrt(self.material.density / self.consolidation_stress))
+
+    @property
+    def prep_dt_safety(self) -> float:
+        """Timestep factor of the preparation's compactions (-): ``sample.prep_dt_safety``,
+        or ``numerics.dt_safety`` when that is auto (a fixed ``numerics.dt`` overrides both)."""
+        f = self.sample.prep_dt_safety
+        return f if f is not None else self.numerics.dt_safety
 
     @property
     def target_text(self) -> str:

@@ -21,20 +21,33 @@ The procedure (all of it deterministic for a given configuration; SI units):
    (0.0) the densest, e_min. Both are cached per (size distribution, N, seed, material, procedure).
    A sample whose e_max - e_min is below ``MIN_RANGE_TOLERANCES`` x ``e_tolerance`` cannot
    resolve a relative density and is refused (too few particles).
+   **Timestep of the compactions** (steps 3 and 4): ``sample.prep_dt_safety`` (0.6) x the
+   critical estimate when the timestep is automatic, whatever the shear uses
+   (``numerics.dt_safety``); ``"auto"`` takes ``numerics.dt_safety``, the schedule before.
+   docs/preparation.md gives the measurements behind the factor (0.9 makes e_max and e_min
+   scatter several times more from seed to seed; 0.6 does not).
 4. **Density search** (:func:`prepare_sample`): the target void ratio is ``sample.void_ratio``
    when stated, else e_max - Dr (e_max - e_min) with the stated ``sample.e_max``/``e_min`` when
    given, else with the simulated limits of step 3. The consolidated void ratio e(mu) of the same
    cloud grows with the preparation friction mu from e_min (mu = emin_friction) to e_max
    (mu = emax_friction); a target outside that range is refused. The search works in
    s = sqrt((mu - mu_min) / (mu_max - mu_min)) (e(mu) is steep at small mu and flat at large, so
-   e is closer to linear in s) with the bracket [0, 1] known from step 3, and narrows it by the
-   Illinois variant of regula falsi (a secant through the bracket ends, with the retained end's
-   residual halved when the same end is kept twice), safeguarded to stay at least 5 % of the
-   bracket inside it (else bisection). It stops when |e - e_target| <= ``e_tolerance`` (0.002)
+   e is closer to linear in s) with the bracket [0, 1] known from step 3. Each evaluation is
+   placed by a model of the curve, y = x (1 + c) / (x + c) with x = (mu - mu_min) /
+   (mu_max - mu_min) and y = (e - e_min) / (e_max - e_min) (:func:`shape_curve`): c is
+   ``sample.search_shape`` (0.22, fitted to the study's earlier searches) before the first
+   evaluation, then the least-squares fit to the evaluations so far (:func:`fit_shape`), and
+   the point is the model's friction at the target. A point closer than 5 % of the bracket to
+   its ends (or outside it) is replaced by the search before (``search_shape = "auto"``): the
+   Illinois variant of regula falsi (a secant through the bracket ends, with the retained
+   end's residual halved when the same end is kept twice), safeguarded the same way (else
+   bisection). Every evaluation narrows the bracket. It stops when |e - e_target| <=
+   ``e_tolerance`` (0.002)
    or after ``max_search_iterations`` evaluations: then the closest is used, the record says
    ``search_converged: false`` and a :class:`PreparationWarning` is issued.
-5. **Shearing material**: friction restored to ``material.friction`` (0.5) and the damping to the
-   shearing values; the servo re-equilibrates at p0 with the same two tolerances. The state is
+5. **Shearing material**: friction restored to ``material.friction`` (0.5), the damping to the
+   shearing values and the timestep factor to ``numerics.dt_safety``; the servo re-equilibrates
+   at p0 with the same two tolerances. The state is
    cached, keyed by every parameter it depends on, and reused by later runs with the same sample.
 
 **Progress inside the stages.** Every ``checkpoint_every`` wall-clock seconds (the run's
@@ -75,7 +88,7 @@ from .cloud import make_cloud
 
 __all__ = ["PreparationError", "PreparationWarning", "Prepared", "ServoSettings", "cache_dir",
            "consolidate", "void_ratio_limits", "prepare_sample", "void_ratio_of",
-           "dense_packing"]
+           "dense_packing", "shape_curve", "shape_inverse", "fit_shape"]
 
 PROTOCOL_VERSION = 2
 #: the servo's rate cap is multiplied by this while the mean stress is below GAS_STRESS x p0
@@ -435,7 +448,7 @@ def _fresh(cfg: RunConfig, cloud: Snapshot, friction: float, local: float) -> Si
                         friction=friction, local_damping=local,
                         viscous_damping=mat.viscous_damping)
     return Simulation(cloud, material, thickness=cfg.thickness, dt=cfg.numerics.dt,
-                      dt_safety=cfg.numerics.dt_safety, threads=cfg.numerics.threads)
+                      dt_safety=cfg.prep_dt_safety, threads=cfg.numerics.threads)
 
 
 def _cloud(cfg: RunConfig) -> Snapshot:
@@ -587,6 +600,71 @@ def _next_point(sr: dict[str, Any]) -> float:
     return x
 
 
+#: the range of the shape parameter c of :func:`shape_curve` searched by :func:`fit_shape`
+SHAPE_RANGE = (1e-3, 1e3)
+
+
+def shape_curve(x: np.ndarray | float, c: float) -> np.ndarray | float:
+    """The model of the consolidated void ratio against the preparation friction.
+
+    ``x = (mu - mu_min) / (mu_max - mu_min)`` and ``y = (e - e_min) / (e_max - e_min)``, both
+    in [0, 1]: ``y = x (1 + c) / (x + c)`` (a hyperbola through (0, 0) and (1, 1), steep at
+    small friction and flat at large, as e(mu) is; c > 0, smaller = more curved). Fitted to the
+    density searches of the study's samples (300 to 4,000 disks) c lies in 0.15-0.30.
+    """
+    return x * (1.0 + c) / (x + c)
+
+
+def shape_inverse(y: float, c: float) -> float:
+    """The x of :func:`shape_curve` at ``y`` (0 <= y < 1 + c): ``x = y c / (1 + c - y)``."""
+    return y * c / (1.0 + c - y)
+
+
+def fit_shape(points: list[tuple[float, float]], prior: float) -> float:
+    """The c of :func:`shape_curve` closest to ``points`` (x, y) in least squares (y residuals).
+
+    No points: ``prior``. The minimum is found on a fixed logarithmic grid of
+    :data:`SHAPE_RANGE` and refined by golden-section search around the best grid value (a
+    deterministic result for the same points).
+    """
+    if not points:
+        return float(prior)
+    xs = np.array([p[0] for p in points], dtype=float)
+    ys = np.array([p[1] for p in points], dtype=float)
+
+    def cost(logc: float) -> float:
+        return float(np.sum((ys - shape_curve(xs, math.exp(logc))) ** 2))
+
+    lo, hi = math.log(SHAPE_RANGE[0]), math.log(SHAPE_RANGE[1])
+    grid = np.linspace(lo, hi, 241)
+    k = int(np.argmin([cost(g) for g in grid]))
+    a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    for _ in range(60):
+        c1, c2 = b - g * (b - a), a + g * (b - a)
+        if cost(c1) <= cost(c2):
+            b = c2
+        else:
+            a = c1
+    return math.exp(0.5 * (a + b))
+
+
+def _model_point(sr: dict[str, Any], e_min: float, e_max: float, e_target: float,
+                 prior: float) -> float:
+    """The next search point s (module docstring, step 4): the inverse of the shape model
+    fitted to the evaluations so far, kept 5 % of the bracket inside it (else Illinois)."""
+    span = e_max - e_min
+    pts = [(h["s"] ** 2, (h["void_ratio"] - e_min) / span) for h in sr["history"]
+           if 0.0 < h["s"] < 1.0]
+    c = fit_shape(pts, prior)
+    y_target = (e_target - e_min) / span
+    x = math.sqrt(max(shape_inverse(y_target, c), 0.0)) if y_target < 1.0 + c else math.inf
+    a, b = sr["a"], sr["b"]
+    if not (math.isfinite(x) and a + 0.05 * (b - a) <= x <= b - 0.05 * (b - a)):
+        return _next_point(sr)
+    return x
+
+
 def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: float
             ) -> tuple[float, Simulation, list[dict[str, Any]], bool]:
     """Friction search (module docstring, step 4); returns (mu, sim, history, converged)."""
@@ -614,8 +692,10 @@ def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: f
         elif i >= s.max_search_iterations - 2:
             sr["finished"] = True
             break
-        else:
+        elif s.search_shape is None:
             x = _next_point(sr)
+        else:
+            x = _model_point(sr, limits["e_min"], limits["e_max"], e_target, s.search_shape)
         mu = mu_of(x)
         stage = f"density search/{i}"
         sim, info = stages.compaction(stage, mu)
@@ -693,6 +773,8 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
             sim.set_friction(cfg.material.friction)
             sim.set_damping(local=cfg.material.local_damping,
                             viscous=cfg.material.viscous_damping)
+            if sim.auto_dt and sim.dt_safety != cfg.numerics.dt_safety:
+                sim.use_auto_dt(cfg.numerics.dt_safety)  # the shearing timestep factor
             saved = (sim, 0)
         sim, eq = stages.run(stage, *saved)
         journal.finish(stage, eq, final=sim.get_state())
@@ -703,6 +785,7 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
     done = journal.data["done"]
     info = {
         "e_max": e_max, "e_min": e_min, "e_target": e_target,
+        "prep_dt_safety": cfg.prep_dt_safety, "search_shape": cfg.sample.search_shape,
         "target_dr": cfg.sample.target_dr, "target": target,
         "emax_friction": cfg.sample.emax_friction, "emin_friction": cfg.sample.emin_friction,
         "prep_friction": mu, "e_prepared": e_prep, "search_converged": converged,
