@@ -34,19 +34,12 @@ def shear(run: Path, out: Path, factor: float) -> None:
     entry = read_data(info["cache_file"], kind="cache.prepared", versions=CACHE_VERSION)
     base = RunConfig.from_resolved(json.loads((run / "config.json").read_text()))
 
-    def prepared(cfg, **kw):  # the run's own sample, at the new factor
-        state = dict(entry["state"])
-        old = float(state["dt_safety"])
-        state["dt_safety"] = factor
-        if "dt" in state:
-            state["dt"] = float(state["dt"]) * factor / old
-        return prep.Prepared(state=state, info=dict(entry["info"], shear_dt_safety=factor,
-                                                    sample_of=str(run)))
-
-    runner.prepare_sample = prepared
+    # the run's own sample, sheared at the new factor (run_test re-estimates the timestep)
+    given = prep.Prepared(state=dict(entry["state"]),
+                          info=dict(entry["info"], sample_of=str(run)))
     cfg = base.with_overrides(**{"numerics.dt_safety": factor,
                                  "name": f"{base.name}_shear_f{factor:g}"})
-    runner.run_test(cfg, out)
+    runner.run_test(cfg, out, prepared=given)
 
 
 def summary(folder: Path) -> dict:

@@ -41,7 +41,7 @@ from ..config import RunConfig
 from ..errors import ConfigError, RunStoreError
 from ..store import Run, RunWriter, load_run
 from .cyclic import RunFailed, ShearController, ShearState
-from .prepare import prepare_sample
+from .prepare import Prepared, prepare_sample
 from .writers import (
     SERIES_SCHEMA,
     CheckpointWriter,
@@ -141,7 +141,7 @@ class _Signals:
 
 def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Path | None = None,
              *, resume: bool = False, progress: bool | Callable[[dict[str, Any]], None] = False,
-             **overrides: Any) -> Run:
+             prepared: Prepared | None = None, **overrides: Any) -> Run:
     """Run (or, with ``resume=True``, continue) the cyclic simple shear test; return the Run.
 
     ``config``: a RunConfig, a TOML path, a nested dict, or None (the default case, Dr62 at
@@ -151,6 +151,12 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
     folder under ``runs/`` named after the case; an existing non-empty folder is refused). With
     ``resume=True``, ``out`` is the folder to continue and ``config``/``overrides`` must be empty.
     ``progress``: True for the terminal display, or a callable receiving progress dicts.
+    ``prepared``: shear this consolidated sample (a :class:`~.prepare.Prepared`, e.g. from
+    :func:`~.prepare.prepare_sample` or a cache entry) instead of preparing one; it must have
+    the configuration's particle count. With the automatic timestep it is sheared at the
+    configuration's ``numerics.dt_safety``, whatever factor prepared it (the timestep study
+    shears one sample at several factors). Its preparation record is kept with
+    ``"given": true``; resumes need nothing more (the checkpoint holds the state).
     Raises RunInterrupted on SIGINT / SIGTERM / SIGHUP (after a checkpoint), RunFailed when the
     run cannot go on (status "failed"), ConfigError / RunStoreError on bad input.
     """
@@ -165,7 +171,7 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
     else:
         report = reporter = None
     try:
-        return _run(config, out, resume, report, overrides)
+        return _run(config, out, resume, report, overrides, prepared)
     finally:
         if reporter is not None:
             reporter.close()
@@ -182,6 +188,7 @@ class _Session:
         self.wall0 = time.monotonic()
         self.wall_before = 0.0  # wall seconds spent in earlier sessions of this run
         self.prep_info: dict[str, Any] = {}
+        self.given: Prepared | None = None  # a prepared sample given to run_test
         self.controller: ShearController | None = None
         triggers = schedule_triggers(schedule)
         self.series = SeriesWriter(triggers["series"], store.append_records,
@@ -271,14 +278,14 @@ class _Session:
 
 
 def _run(config: Any, out: Any, resume: bool, report: Callable | None,
-         overrides: dict[str, Any]) -> Run:
+         overrides: dict[str, Any], prepared: Prepared | None = None) -> Run:
     checkpoint = None
     if resume:
         if out is None:
             raise ConfigError("resume: the run folder to continue is required")
-        if config is not None or overrides:
-            raise ConfigError("resume: the configuration comes from the run folder; "
-                              "give no config or overrides")
+        if config is not None or overrides or prepared is not None:
+            raise ConfigError("resume: the configuration and sample come from the run folder; "
+                              "give no config, overrides or prepared sample")
         store = RunWriter.reopen(out)
         if _recorded_state(store.path) == "finished":
             # checked again under the lock: the run may have finished since the caller looked,
@@ -287,6 +294,8 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
             return load_run(store.path)
     else:
         cfg = _as_config(config, overrides)
+        if prepared is not None:
+            _check_given(prepared, cfg)
         path = Path(out) if out is not None else default_out(cfg)
         schedule = resolve_schedule(cfg.records, cfg.checkpoint_every)
         resolved = cfg.resolved()
@@ -303,12 +312,24 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
             checkpoint = store.read_checkpoint()
             store.restore(checkpoint)
         sess = _Session(store, cfg, schedule, report)
+        sess.given = prepared
         if checkpoint is not None:
             sess.wall_before = float(checkpoint.get("wall_elapsed", 0.0))
         _shear(sess, checkpoint)
     finally:
         store.close()
     return load_run(store.path)
+
+
+def _check_given(prepared: Any, cfg: RunConfig) -> None:
+    """A given prepared sample must be a Prepared with the configuration's particle count."""
+    if not isinstance(prepared, Prepared):
+        raise ConfigError(f"run_test: prepared must be a voidfabric Prepared sample, got "
+                          f"{type(prepared).__name__}")
+    n = len(prepared.state.get("rad", ()))
+    if n != cfg.sample.n_particles:
+        raise ConfigError(f"run_test: the prepared sample has {n} particles, the "
+                          f"configuration sample.n_particles = {cfg.sample.n_particles}")
 
 
 def _recorded_state(path: Path) -> str | None:
@@ -336,10 +357,19 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None) -> None:
         try:
             if checkpoint is None:
                 store.set_status("running", "preparation")
-                prepared = prepare_sample(cfg, progress=prep_progress, check=check)
-                sess.prep_info = prepared.info
-                store.write_preparation(prepared.info)
+                if sess.given is None:
+                    prepared = prepare_sample(cfg, progress=prep_progress, check=check)
+                else:
+                    prepared = Prepared(state=sess.given.state,
+                                        info=dict(sess.given.info, given=True))
                 sim = prepared.simulation(cfg.numerics.threads)
+                if (sess.given is not None and sim.auto_dt
+                        and sim.dt_safety != cfg.numerics.dt_safety):
+                    sim.use_auto_dt(cfg.numerics.dt_safety)
+                # the timestep the shear starts with (s): with the automatic timestep it
+                # follows the contact stiffness at each neighbour-list rebuild
+                sess.prep_info = dict(prepared.info, shear_dt_start=float(sim.dt))
+                store.write_preparation(sess.prep_info)
                 sess.controller = ShearController(cfg, sim)
             else:
                 from ..dem import Simulation
