@@ -45,12 +45,15 @@ def test_the_nine_cases(sample):
         assert cfg.case_name == f"{sample}_CSR{csr:g}_N4000_s1"
 
 
-def test_quick_preset_is_small_loose_and_fast():
+def test_quick_preset_is_a_small_fast_default_case():
     cfg = RunConfig.from_preset(quick=True)
-    assert cfg.sample.n_particles <= 500
-    assert cfg.sample.target_dr <= 0.5
-    assert cfg.test.csr >= 0.2
-    assert cfg.test.post_cycles <= 5
+    default = RunConfig.from_preset()
+    # a fifth of the particles, sheared twice as fast, with at least 3 post-liquefaction cycles
+    assert cfg.sample.n_particles <= default.sample.n_particles / 5
+    assert cfg.shear_rate == pytest.approx(2 * default.shear_rate)
+    assert 3 <= cfg.test.post_cycles <= 5
+    # the same sample density and loading as the default case
+    assert cfg.sample.target_dr == default.sample.target_dr and cfg.test.csr == default.test.csr
     assert cfg.case_name == "quick"
 
 
@@ -200,12 +203,14 @@ def test_errors_from_python_overrides():
 # voidfabric.config on main at commit 0be4465 (before the pydantic models), by building each
 # configuration listed in _KEY_CASES and printing both keys. The preparation cache of existing
 # users and the study's samples are addressed by these dicts (hashed as JSON with sorted keys),
-# so they must not change for today's fields. The prepared key of the default case is written
+# so they must not change for today's fields, except where a default was changed on purpose
+# (and with it the samples it makes): numerics.dt_safety 0.3 -> 0.6 (issue 10, goal 4) and the
+# quick preset (800 disks at Dr 0.62, issue 12.2). The prepared key of the default case is written
 # out in full; the others as their differences from it; the sample key is the prepared key
 # restricted to _SAMPLE_KEY_NAMES.
 _DEFAULT_PREPARED_KEY = {
     "chunk_steps": 2000, "cloud_fraction": 0.45, "density": 2650.0, "dt": None,
-    "dt_safety": 0.3, "e_tolerance": 0.002, "emax_friction": 1.0, "emin_friction": 0.0,
+    "dt_safety": 0.6, "e_tolerance": 0.002, "emax_friction": 1.0, "emin_friction": 0.0,
     "friction": 0.5, "local_damping": 0.02, "max_search_iterations": 14, "n_particles": 4000,
     "poisson": 0.3, "prep_local_damping": 0.3, "prep_strain_rate": 102.38251947232521,
     "r_max": 0.00045, "r_min": 0.00015, "seed": 1, "servo_gain": None, "stress": 100000.0,
@@ -218,7 +223,7 @@ _SAMPLE_KEY_NAMES = {
     "r_max", "r_min", "seed", "servo_gain", "stress", "stress_tolerance", "thickness",
     "unbalanced_tolerance", "viscous_damping", "young",
 }
-_QUICK_DIFF = {"e_tolerance": 0.004, "max_search_iterations": 8, "n_particles": 300, "seed": 7,
+_QUICK_DIFF = {"e_tolerance": 0.004, "max_search_iterations": 8, "n_particles": 800, "seed": 7,
                "unbalanced_tolerance": 0.005}
 _TINY = {"name": "tiny", "sample.n_particles": 40, "sample.target_dr": 0.8, "sample.seed": 3,
          "sample.prep_strain_rate": 300.0, "sample.unbalanced_tolerance": 1e-2,
@@ -236,7 +241,7 @@ _KEY_CASES = [
     (("Dr46", None, True, {}), dict(_QUICK_DIFF, target_dr=0.46)),
     (("Dr62", None, True, {}), _QUICK_DIFF),
     (("Dr74", None, True, {}), dict(_QUICK_DIFF, target_dr=0.74)),
-    ((None, None, True, {}), dict(_QUICK_DIFF, target_dr=0.5)),
+    ((None, None, True, {}), _QUICK_DIFF),
     ((None, None, True, _TINY), _TINY_DIFF),
     ((None, None, True, dict(_TINY, **{"sample.target_dr": 0.3, "test.csr": 0.35})),
      dict(_TINY_DIFF, target_dr=0.3)),

@@ -29,6 +29,8 @@ TINY: dict[str, Any] = {
     "sample.max_search_iterations": 8,
     "test.csr": 0.4,
     "test.post_cycles": 0,
+    "test.rate_factor": 1.0,
+    "test.max_strain": 0.2,
     "numerics.chunk_steps": 500,
     "checkpoint_every": 0.2,
 }

@@ -344,7 +344,7 @@ class NumericsConfig(_Section):
 
     dt: AutoFloat = _field(None, "sample",
                            "fixed timestep (s); auto = from the contact stiffness", gt=0)
-    dt_safety: float = _field(0.3, "sample",
+    dt_safety: float = _field(0.6, "sample",
                               "fraction of the critical timestep used when automatic (-)",
                               gt=0, le=1)
     chunk_steps: int = _field(2000, "sample", "most steps per engine call between checks (-)",
@@ -370,21 +370,25 @@ CASES: dict[str, tuple[float, ...]] = {
     "Dr62": (0.22, 0.25, 0.28),
     "Dr74": (0.30, 0.35, 0.40),
 }
-#: the ``--quick`` case: a small sample (300 disks, Dr 50 %) at CSR 0.22 that liquefies by
-#: cyclic mobility within a few cycles (looser samples of this size flow at the first loading).
-#: Its preparation tolerances are relaxed (e 0.004, unbalanced force 5e-3) for speed
+#: the ``--quick`` case: the Dr62 sample at CSR 0.25 in miniature (800 disks), sheared twice as
+#: fast (I = 2e-3), that liquefies in its 7th cycle and then shows cyclic mobility through 5
+#: post-liquefaction cycles: flow strains, jamming points and a hardening state line (issue 12.2,
+#: chosen among the candidates in docs/quick.md). Smaller samples classify their records worse
+#: (Z and E_d are noisier), and their cycles to liquefaction scatter more from seed to seed.
+#: Its preparation tolerances are relaxed (e 0.004, unbalanced force 5e-3) for speed.
 QUICK: dict[str, Any] = {
     "name": "quick",
     "sample.name": "quick",
-    "sample.n_particles": 300,
-    "sample.target_dr": 0.50,
+    "sample.n_particles": 800,
+    "sample.target_dr": 0.62,
     "sample.seed": 7,
     "sample.unbalanced_tolerance": 5e-3,
     "sample.e_tolerance": 0.004,
     "sample.max_search_iterations": 8,
-    "test.csr": 0.22,
-    "test.post_cycles": 1,
-    "test.max_strain": 0.2,
+    "test.csr": 0.25,
+    "test.post_cycles": 5,
+    "test.rate_factor": 2.0,
+    "test.max_strain": 1.0,
     "test.max_cycles": 40,
 }
 

@@ -26,7 +26,10 @@ def real_run(tmp_path_factory) -> Path:
     from voidfabric.protocols import run_test
 
     out = tmp_path_factory.mktemp("real") / "quick_small"
-    run_test(None, out=out, quick=True, particles=150, post_cycles=2)
+    # a loose miniature (the earlier quick sample) that liquefies in a few cycles
+    run_test(None, out=out, quick=True, particles=150, post_cycles=2,
+             **{"sample.target_dr": 0.5, "test.csr": 0.22, "test.rate_factor": 1.0,
+                "test.max_strain": 0.2})
     return out
 
 

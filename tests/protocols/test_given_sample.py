@@ -33,20 +33,20 @@ def _start_dt(folder) -> float:
 
 def test_given_sample_is_sheared_at_the_configured_factor(tiny_cfg, tiny_prepared, tmp_path):
     assert tiny_prepared.state["dt_safety"] == tiny_cfg.numerics.dt_safety
-    factor = 2 * tiny_cfg.numerics.dt_safety
+    factor = 0.5 * tiny_cfg.numerics.dt_safety
     one = {"test.max_cycles": 1}
     ref = run_test(tiny_cfg.with_overrides(**one), tmp_path / "ref")
     cfg = tiny_cfg.with_overrides(**{"numerics.dt_safety": factor, **one})
-    run = run_test(cfg, tmp_path / "fast", prepared=tiny_prepared)
+    run = run_test(cfg, tmp_path / "slow", prepared=tiny_prepared)
     # the prepared run starts with the timestep of the prepared state (estimated at its last
-    # neighbour-list rebuild); the given one re-estimates it from the state as it is, at twice
-    # the factor: exactly twice the estimate at the old factor
+    # neighbour-list rebuild); the given one re-estimates it from the state as it is, at half
+    # the factor: exactly half the estimate at the old factor
     assert _start_dt(tmp_path / "ref") == tiny_prepared.simulation().dt
     sim = tiny_prepared.simulation()
     at_old = sim.use_auto_dt(tiny_cfg.numerics.dt_safety)
-    np.testing.assert_allclose(_start_dt(tmp_path / "fast") / at_old, 2.0, rtol=1e-12)
+    np.testing.assert_allclose(_start_dt(tmp_path / "slow") / at_old, 0.5, rtol=1e-12)
     # and the run went at about that timestep (rebuilds follow the contact stiffness)
-    for r, folder in ((ref, tmp_path / "ref"), (run, tmp_path / "fast")):
+    for r, folder in ((ref, tmp_path / "ref"), (run, tmp_path / "slow")):
         s = r.series
         mean_dt = (s["t"].iloc[-1] - s["t"].iloc[0]) / (s["step"].iloc[-1] - s["step"].iloc[0])
         np.testing.assert_allclose(mean_dt, _start_dt(folder), rtol=0.3)

@@ -12,9 +12,6 @@ from voidfabric.protocols.runner import run_test
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 12.2: the quick preset (300 disks, Dr 50 %, CSR "
-                   "0.22, strain cap 0.2) still ends in a one-way flow slide; remove this marker "
-                   "when the preset is changed")
 def test_quick_preset_shows_cyclic_mobility(tmp_path, private_cache):
     run = run_test(None, tmp_path / "quick", quick=True)
     assert run.status["state"] == "finished"
