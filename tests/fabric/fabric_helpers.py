@@ -93,26 +93,33 @@ def rotation(alpha: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def branches(t, i: int) -> tuple[np.ndarray, np.ndarray]:
+def branches(t, i: int, min_edge: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Neighbours of cell i and their branch vectors (m), sorted by the branch direction:
     comparable across equivalent cells (the branch is physical, the shift depends on the cell).
+    Neighbours across an edge no longer than ``min_edge`` (m) are left out.
     """
     sl = slice(t.offsets[i], t.offsets[i + 1])
+    v = t.vertices[sl]
+    keep = np.hypot(*(np.roll(v, -1, axis=0) - v).T) > min_edge
     b = t.positions[t.neighbors[sl]] + t.shifts[sl] @ t.cell.T - t.positions[i]
+    b, nb = b[keep], t.neighbors[sl][keep]
     ang = np.arctan2(b[:, 1], b[:, 0])
     ang[ang < -np.pi + 1e-9] += 2 * np.pi  # the direction -x sorts last, whatever its rounding
     order = np.argsort(ang)
-    return t.neighbors[sl][order], b[order]
+    return nb[order], b[order]
 
 
 def assert_same_cells(t1, t2, rtol: float = 1e-10) -> None:
     """The two tessellations have the same neighbours (with the same physical images) and
-    areas, particle by particle."""
+    areas, particle by particle. A degenerate vertex (four or more cells meeting at a point,
+    as in a square lattice) may come out of the two routes as a point or as an edge of zero
+    length within rounding: neighbours across edges shorter than 1e-9 of the mean cell size
+    are not compared (they carry no area and no moment)."""
     assert t1.n == t2.n
     scale = np.sqrt(np.abs(np.linalg.det(t1.cell)) / t1.n)
     for i in range(t1.n):
-        j1, b1 = branches(t1, i)
-        j2, b2 = branches(t2, i)
+        j1, b1 = branches(t1, i, 1e-9 * scale)
+        j2, b2 = branches(t2, i, 1e-9 * scale)
         assert j1.tolist() == j2.tolist(), f"particle {i}: neighbours {j1} vs {j2}"
         np.testing.assert_allclose(b1, b2, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(t1.areas, t2.areas, rtol=rtol)

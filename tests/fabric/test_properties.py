@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 from fabric_helpers import assert_same_cells, rotation, rsa_packing
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from voidfabric.fabric import describe, tessellate
@@ -30,8 +30,15 @@ def packings(draw):
     return pos, r, cell
 
 
+# found by hypothesis: one disk in a square cell sheared by 1e-10, whose cell has a degenerate
+# vertex (a zero-length edge in one route, two in the other)
+_DEGENERATE = (np.array([[2.08975890e-04, 3.17379552e-05]]), np.array([0.00030902]),
+               np.array([[7.74596669e-04, 7.74596669e-14], [0.0, 7.74596669e-04]]))
+
+
 @SETTINGS
 @given(packings())
+@example(_DEGENERATE)
 def test_routes_agree_and_cells_partition_the_cell(p):
     pos, r, cell = p
     tf = tessellate(pos, r, cell)
