@@ -13,6 +13,7 @@ import pytest
 
 from voidfabric.config import RunConfig
 from voidfabric.protocols import prepare as prep
+from voidfabric.protocols.prepare import void_ratio_limits
 
 E_MIN, E_MAX = 0.18, 0.255
 
@@ -158,4 +159,28 @@ def test_prepared_sample_hands_over_at_the_shearing_timestep_factor(tiny_cfg, ti
     assert sim.auto_dt and sim.dt_safety == tiny_cfg.numerics.dt_safety
     s = tiny_cfg.sample
     sim0 = prep._fresh(tiny_cfg, prep._cloud(tiny_cfg), s.emax_friction, s.prep_local_damping)
-    assert sim0.dt_safety == tiny_cfg.prep_dt_safety
+    assert sim0.dt_safety == tiny_cfg.prep_dt_safety != tiny_cfg.numerics.dt_safety
+    old = tiny_cfg.with_overrides(**{"sample.prep_dt_safety": "auto"})
+    sim1 = prep._fresh(old, prep._cloud(old), s.emax_friction, s.prep_local_damping)
+    assert sim1.dt_safety == tiny_cfg.numerics.dt_safety  # the schedule before
+    assert sim1.dt == pytest.approx(sim0.dt * sim1.dt_safety / sim0.dt_safety)
+
+
+def test_limits_at_the_preparation_factor_are_deterministic_and_in_equilibrium(tiny_cfg,
+                                                                              tiny_prepared):
+    """Recomputed without the cache, e_max and e_min are those of the cached preparation bit
+    for bit; both compactions ended at p0 within tolerance and in equilibrium, and the
+    prepared void ratio lies between them."""
+    again = void_ratio_limits(tiny_cfg, use_cache=False)
+    ref = tiny_prepared.info
+    assert (again["e_max"], again["e_min"]) == (ref["e_max"], ref["e_min"])
+    assert again["emax"]["steps"] == ref["steps"]["e_max"]
+    assert again["emin"]["steps"] == ref["steps"]["e_min"]
+    p0, s = tiny_cfg.consolidation_stress, tiny_cfg.sample
+    for stage in ("emax", "emin"):
+        info = again[stage]
+        assert abs(info["sigma_xx"] / p0 - 1) < s.stress_tolerance
+        assert abs(info["sigma_yy"] / p0 - 1) < s.stress_tolerance
+        assert info["unbalanced_force"] < s.unbalanced_tolerance
+    assert ref["e_max"] > ref["e_final"] > ref["e_min"]
+    assert ref["e_max"] > ref["e_target"] > ref["e_min"]
