@@ -13,7 +13,7 @@ import pytest
 
 from voidfabric.config import RunConfig
 from voidfabric.protocols import prepare as prep
-from voidfabric.protocols.prepare import void_ratio_limits
+from voidfabric.protocols.prepare import prepare_sample, void_ratio_limits
 
 E_MIN, E_MAX = 0.18, 0.255
 
@@ -151,19 +151,34 @@ def test_preparation_timestep_factor_and_its_key():
     assert cfg.sample_key() != old.sample_key()
 
 
-def test_prepared_sample_hands_over_at_the_shearing_timestep_factor(tiny_cfg, tiny_prepared):
-    """The compactions ran at the preparation factor, the re-equilibration and the shear
-    continue at numerics.dt_safety."""
-    assert tiny_prepared.info["prep_dt_safety"] == tiny_cfg.prep_dt_safety
-    sim = tiny_prepared.simulation()
-    assert sim.auto_dt and sim.dt_safety == tiny_cfg.numerics.dt_safety
-    s = tiny_cfg.sample
-    sim0 = prep._fresh(tiny_cfg, prep._cloud(tiny_cfg), s.emax_friction, s.prep_local_damping)
-    assert sim0.dt_safety == tiny_cfg.prep_dt_safety != tiny_cfg.numerics.dt_safety
-    old = tiny_cfg.with_overrides(**{"sample.prep_dt_safety": "auto"})
+def test_compactions_run_at_the_preparation_factor(tiny_cfg):
+    """A compaction's timestep factor is sample.prep_dt_safety, whatever the shear uses;
+    with "auto" it is numerics.dt_safety (the schedule before)."""
+    cfg = tiny_cfg.with_overrides(**{"numerics.dt_safety": 0.3, "sample.prep_dt_safety": 0.6})
+    s = cfg.sample
+    sim0 = prep._fresh(cfg, prep._cloud(cfg), s.emax_friction, s.prep_local_damping)
+    assert sim0.auto_dt and sim0.dt_safety == cfg.prep_dt_safety == 0.6
+    old = cfg.with_overrides(**{"sample.prep_dt_safety": "auto"})
     sim1 = prep._fresh(old, prep._cloud(old), s.emax_friction, s.prep_local_damping)
-    assert sim1.dt_safety == tiny_cfg.numerics.dt_safety  # the schedule before
-    assert sim1.dt == pytest.approx(sim0.dt * sim1.dt_safety / sim0.dt_safety)
+    assert sim1.dt_safety == old.prep_dt_safety == 0.3  # the schedule before
+    assert sim1.dt == pytest.approx(sim0.dt * 0.3 / 0.6)
+
+
+def test_prepared_sample_hands_over_at_the_shearing_timestep_factor(tiny_cfg, tmp_path,
+                                                                    monkeypatch):
+    """Compactions at 0.6, shear at 0.3: the re-equilibration and the prepared state (the
+    shear's start) are at 0.3, re-equilibrated at p0; the record names the factor."""
+    monkeypatch.setenv("VOIDFABRIC_CACHE", str(tmp_path))
+    cfg = tiny_cfg.with_overrides(**{"numerics.dt_safety": 0.3, "sample.prep_dt_safety": 0.6})
+    p = prepare_sample(cfg)
+    assert p.info["prep_dt_safety"] == 0.6
+    sim = p.simulation()
+    assert sim.auto_dt and sim.dt_safety == 0.3
+    assert sim.dt == pytest.approx(0.3 * sim.critical_timestep(), rel=0.2)
+    eq = p.info["equilibrium"]
+    p0 = cfg.consolidation_stress
+    assert abs(eq["sigma_xx"] / p0 - 1) < cfg.sample.stress_tolerance
+    assert eq["unbalanced_force"] < cfg.sample.unbalanced_tolerance
 
 
 def test_limits_at_the_preparation_factor_are_deterministic_and_in_equilibrium(tiny_cfg,
