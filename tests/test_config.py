@@ -274,7 +274,7 @@ def test_cache_keys_are_those_of_earlier_versions(case, diff, schedule):
     cfg = RunConfig.from_preset(sample, csr, quick=quick, **overrides)
     prepared = dict(_DEFAULT_PREPARED_KEY, **diff)
     sample_names = set(_SAMPLE_KEY_NAMES)
-    if schedule == "new":
+    if schedule == "new" and not quick:  # the quick preset keeps the schedule before
         prepared.update(_NEW_SCHEDULE_KEY)
         sample_names.add("prep_dt_safety")
     expected_sample = {k: v for k, v in prepared.items() if k in sample_names}

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from voidfabric.config import PREP_DT_SAFETY, SEARCH_SHAPE
+
 TINY: dict[str, Any] = {
     "sample.n_particles": 40,
     "sample.target_dr": 0.8,
@@ -31,6 +33,9 @@ TINY: dict[str, Any] = {
     "test.post_cycles": 0,
     "test.rate_factor": 1.0,
     "test.max_strain": 0.2,
+    # the package's preparation schedule (the quick preset keeps the one before)
+    "sample.prep_dt_safety": PREP_DT_SAFETY,
+    "sample.search_shape": SEARCH_SHAPE,
     "numerics.chunk_steps": 500,
     "checkpoint_every": 0.2,
 }

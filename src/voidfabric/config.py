@@ -375,7 +375,10 @@ CASES: dict[str, tuple[float, ...]] = {
 #: post-liquefaction cycles: flow strains, jamming points and a hardening state line (issue 12.2,
 #: chosen among the candidates in docs/quick.md). Smaller samples classify their records worse
 #: (Z and E_d are noisier), and their cycles to liquefaction scatter more from seed to seed.
-#: Its preparation tolerances are relaxed (e 0.004, unbalanced force 5e-3) for speed.
+#: Its preparation tolerances are relaxed (e 0.004, unbalanced force 5e-3) for speed, and it
+#: keeps the preparation schedule it was chosen with (compactions at the shear's timestep
+#: factor, the secant density search): at 800 disks the outcome depends on the realization of
+#: the sample (with the newer schedule seed 7 liquefies in cycle 20 and classifies at 0.75).
 QUICK: dict[str, Any] = {
     "name": "quick",
     "sample.name": "quick",
@@ -385,6 +388,8 @@ QUICK: dict[str, Any] = {
     "sample.unbalanced_tolerance": 5e-3,
     "sample.e_tolerance": 0.004,
     "sample.max_search_iterations": 8,
+    "sample.prep_dt_safety": "auto",
+    "sample.search_shape": "auto",
     "test.csr": 0.25,
     "test.post_cycles": 5,
     "test.rate_factor": 2.0,
@@ -904,12 +909,15 @@ class RunConfig(BaseModel):
         return cls._build(d, source, check_memory=False)
 
     def to_toml(self) -> str:
-        """The configuration as TOML text (only set values; ``None`` = auto is omitted)."""
+        """The configuration as TOML text: the set values; ``None`` (auto) is omitted where it
+        is the field's default and written ``"auto"`` where it is not (TOML has no null)."""
         doc: dict[str, Any] = {}
         if self.name:
             doc["name"] = self.name
         doc["checkpoint_every"] = self.checkpoint_every
-        for sec in SECTIONS:
-            doc[sec] = {k: v for k, v in getattr(self, sec).model_dump().items()
-                        if v is not None}
+        for sec, model in SECTIONS.items():
+            fields = model.model_fields
+            doc[sec] = {k: ("auto" if v is None else v)
+                        for k, v in getattr(self, sec).model_dump().items()
+                        if v is not None or fields[k].default is not None}
         return tomli_w.dumps(doc)
