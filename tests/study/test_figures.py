@@ -121,7 +121,7 @@ def test_hsl_figure_states_the_test(figures):
     _t, _c, figs = figures
     titles = [ax.get_title() for ax in figs["hsl"].axes]
     assert "p = " in titles[0], titles  # Dr46: two CSRs with jamming points
-    assert "too few points" in titles[1], titles  # Dr74: one (the other never liquefied)
+    assert "one CSR: no uniqueness" in titles[1], titles  # Dr74: one (the other never liquefied)
 
 
 def test_descriptor_figure_names_the_case_that_never_liquefied(figures):

@@ -168,8 +168,10 @@ def hsl_figure(jamming: pd.DataFrame, tests: dict[str, Uniqueness]) -> Figure:
                     f"pooled: $E_0$ = {p.E_0:.3f}, $k$ = {p.k:.3f}")))
                 if math.isfinite(u.p):
                     title += f"\none line: F({u.df1}, {u.df2}) = {u.F:.2f}, p = {u.p:.2g}"
+                elif u.df1 <= 0:
+                    title += "\none CSR: no uniqueness to test"
                 else:
-                    title += "\none line: too few points to test"
+                    title += "\ntoo few points to test uniqueness"
             if not len(g):
                 _empty(ax, "no jamming points")
             ax.set_title(title)
