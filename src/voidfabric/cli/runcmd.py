@@ -69,7 +69,8 @@ def _interrupted(exc: Any) -> None:
               help="Wall-clock seconds between checkpoints (default 300).")
 @click.option("--rate-factor", type=float, help="Multiply the default shear rate (e.g. 0.5).")
 @click.option("--quick", is_flag=True,
-              help="A small loose sample at a high CSR that liquefies in a few minutes.")
+              help="The default case in miniature (800 disks, sheared twice as fast): "
+                   "liquefaction, then cyclic mobility, in about two minutes.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               help="Run folder (default: a new folder under runs/ named after the case).")
 @click.option("--no-progress", is_flag=True, help="No progress display.")
