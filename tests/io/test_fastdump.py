@@ -106,6 +106,17 @@ def _read_all(path: Path, **kw) -> list:
         return list(rd)
 
 
+def _same_error(path: Path) -> str:
+    """Both routes refuse ``path`` with the same DataError; its message."""
+    msgs = []
+    for compiled in (True, False):
+        with pytest.raises(DataError) as info:
+            _read_all(path, compiled=compiled)
+        msgs.append(str(info.value))
+    assert msgs[0] == msgs[1]
+    return msgs[0]
+
+
 def _assert_same(a, b) -> None:
     assert len(a) == len(b)
     for s, t in zip(a, b, strict=True):
@@ -216,13 +227,8 @@ def test_malformed_lines_give_the_same_one_line_error(tmp_path, bad):
     rows = good[:2] + [bad] + good[3:]
     p = _dump(tmp_path, "bad.lammpstrj", [_frame(0, good, "id type x y z radius vx vy"),
                                            _frame(1, rows, "id type x y z radius vx vy")])
-    msgs = []
-    for compiled in (True, False):
-        with pytest.raises(DataError) as info:
-            _read_all(p, compiled=compiled)
-        msgs.append(str(info.value))
-    assert msgs[0] == msgs[1]
-    assert "\n" not in msgs[0] and msgs[0].startswith(f"{p}:")
+    msg = _same_error(p)
+    assert "\n" not in msg and msg.startswith(f"{p}:")
 
 
 @pytest.mark.parametrize("cut", ["no newline", "truncated"])
@@ -235,12 +241,7 @@ def test_end_of_file_cases_agree(tmp_path, cut):
     if cut == "no newline":
         _assert_same(_read_all(p), _read_all(p, compiled=False))
         return
-    msgs = []
-    for compiled in (True, False):
-        with pytest.raises(DataError) as info:
-            _read_all(p, compiled=compiled)
-        msgs.append(str(info.value))
-    assert msgs[0] == msgs[1] and "truncated" in msgs[0]
+    assert "truncated" in _same_error(p)
 
 
 def test_skip_and_scan_agree_with_reading(tmp_path):
@@ -347,9 +348,4 @@ def test_one_pass_route_at_the_end_of_the_file(tmp_path, monkeypatch, block):
     assert slow == []  # the compiled route read every frame, the last line without newline too
     q = tmp_path / "cut.lammpstrj"
     q.write_text(text[: text.rindex(rows[5])])
-    msgs = []
-    for compiled in (True, False):
-        with pytest.raises(DataError) as info:
-            _read_all(q, compiled=compiled)
-        msgs.append(str(info.value))
-    assert msgs[0] == msgs[1] and "truncated" in msgs[0]
+    assert "truncated" in _same_error(q)
