@@ -88,7 +88,7 @@ from .cloud import make_cloud
 
 __all__ = ["PreparationError", "PreparationWarning", "Prepared", "ServoSettings", "cache_dir",
            "consolidate", "void_ratio_limits", "prepare_sample", "void_ratio_of",
-           "dense_packing", "shape_curve", "shape_inverse", "fit_shape"]
+           "dense_packing", "shape_curve", "shape_inverse", "fit_shape", "to_shearing_timestep"]
 
 PROTOCOL_VERSION = 2
 #: the servo's rate cap is multiplied by this while the mean stress is below GAS_STRESS x p0
@@ -665,6 +665,13 @@ def _model_point(sr: dict[str, Any], e_min: float, e_max: float, e_target: float
     return x
 
 
+def to_shearing_timestep(sim: Simulation, cfg: RunConfig) -> None:
+    """Give an automatic timestep the shear's factor ``numerics.dt_safety`` (re-estimated from
+    the state as it is); nothing when it already has it or the timestep is fixed."""
+    if sim.auto_dt and sim.dt_safety != cfg.numerics.dt_safety:
+        sim.use_auto_dt(cfg.numerics.dt_safety)
+
+
 def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: float
             ) -> tuple[float, Simulation, list[dict[str, Any]], bool]:
     """Friction search (module docstring, step 4); returns (mu, sim, history, converged)."""
@@ -773,8 +780,7 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
             sim.set_friction(cfg.material.friction)
             sim.set_damping(local=cfg.material.local_damping,
                             viscous=cfg.material.viscous_damping)
-            if sim.auto_dt and sim.dt_safety != cfg.numerics.dt_safety:
-                sim.use_auto_dt(cfg.numerics.dt_safety)  # the shearing timestep factor
+            to_shearing_timestep(sim, cfg)
             saved = (sim, 0)
         sim, eq = stages.run(stage, *saved)
         journal.finish(stage, eq, final=sim.get_state())

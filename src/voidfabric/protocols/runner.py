@@ -41,7 +41,7 @@ from ..config import RunConfig
 from ..errors import ConfigError, RunStoreError
 from ..store import Run, RunWriter, load_run
 from .cyclic import RunFailed, ShearController, ShearState
-from .prepare import Prepared, prepare_sample
+from .prepare import Prepared, prepare_sample, to_shearing_timestep
 from .writers import (
     SERIES_SCHEMA,
     CheckpointWriter,
@@ -188,7 +188,6 @@ class _Session:
         self.wall0 = time.monotonic()
         self.wall_before = 0.0  # wall seconds spent in earlier sessions of this run
         self.prep_info: dict[str, Any] = {}
-        self.given: Prepared | None = None  # a prepared sample given to run_test
         self.controller: ShearController | None = None
         triggers = schedule_triggers(schedule)
         self.series = SeriesWriter(triggers["series"], store.append_records,
@@ -312,10 +311,9 @@ def _run(config: Any, out: Any, resume: bool, report: Callable | None,
             checkpoint = store.read_checkpoint()
             store.restore(checkpoint)
         sess = _Session(store, cfg, schedule, report)
-        sess.given = prepared
         if checkpoint is not None:
             sess.wall_before = float(checkpoint.get("wall_elapsed", 0.0))
-        _shear(sess, checkpoint)
+        _shear(sess, checkpoint, prepared)
     finally:
         store.close()
     return load_run(store.path)
@@ -340,7 +338,8 @@ def _recorded_state(path: Path) -> str | None:
         return None
 
 
-def _shear(sess: _Session, checkpoint: dict[str, Any] | None) -> None:
+def _shear(sess: _Session, checkpoint: dict[str, Any] | None,
+           given: Prepared | None = None) -> None:
     cfg, store, report = sess.cfg, sess.store, sess.report
     path = store.path
     with _Signals() as sig:
@@ -357,15 +356,14 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None) -> None:
         try:
             if checkpoint is None:
                 store.set_status("running", "preparation")
-                if sess.given is None:
+                if given is None:
                     prepared = prepare_sample(cfg, progress=prep_progress, check=check)
                 else:
-                    prepared = Prepared(state=sess.given.state,
-                                        info=dict(sess.given.info, given=True))
+                    prepared = Prepared(state=given.state, info=dict(given.info, given=True))
                 sim = prepared.simulation(cfg.numerics.threads)
-                if (sess.given is not None and sim.auto_dt
-                        and sim.dt_safety != cfg.numerics.dt_safety):
-                    sim.use_auto_dt(cfg.numerics.dt_safety)
+                # a given sample may come from another factor (prepare_sample's already
+                # hands over at numerics.dt_safety, so for it this does nothing)
+                to_shearing_timestep(sim, cfg)
                 # the timestep the shear starts with (s): with the automatic timestep it
                 # follows the contact stiffness at each neighbour-list rebuild
                 sess.prep_info = dict(prepared.info, shear_dt_start=float(sim.dt))
