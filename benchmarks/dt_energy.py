@@ -38,6 +38,7 @@ def load_state(path: Path) -> tuple[dict, float | None]:
     """The engine state of a run folder, checkpoint or preparation cache entry, and the shear
     rate (1/s) of the run if it is known."""
     from voidfabric.cache import CACHE_VERSION
+    from voidfabric.errors import DataError
     from voidfabric.io.datafile import read_data
     from voidfabric.store import CHECKPOINT_VERSION
 
@@ -51,7 +52,7 @@ def load_state(path: Path) -> tuple[dict, float | None]:
     try:
         data = read_data(path, kind="checkpoint", versions=CHECKPOINT_VERSION)
         return dict(data["engine"]), rate
-    except Exception:  # not a checkpoint: a preparation cache entry
+    except DataError:  # not a checkpoint (another kind): a preparation cache entry
         data = read_data(path, kind="cache.prepared", versions=CACHE_VERSION)
         return dict(data["state"]), rate
 
