@@ -255,7 +255,8 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
                       "uniqueness"], rows), ""]
     e0 = res.get("e0_fit") or {}
     if math.isfinite(e0.get("c1", math.nan)):
-        L += [f"E_0 against Dr (fraction): E_0 = {e0['c0']:.4f} + {e0['c1']:.4f} Dr "
+        sign = "-" if e0["c1"] < 0 else "+"
+        L += [f"E_0 against Dr (fraction): E_0 = {e0['c0']:.4f} {sign} {abs(e0['c1']):.4f} Dr "
               f"(slope standard error {_fmt(e0.get('c1_se'), '.3g')}, {e0['n']} densities).", ""]
     # ---- flow strain
     L += ["## Flow strain and fabric", "", "![flow strain](flow_strain.png)", ""]
@@ -329,7 +330,7 @@ def _figures(tables: dict[str, pd.DataFrame], res: dict[str, Any], out: Path,
 
     matplotlib.use("Agg")
     from .plots import study as ps
-    from .plots.style import save_figure
+    from .plots.style import save_figures
 
     makers: dict[str, Callable[[], Any]] = {
         "resistance": lambda: ps.resistance_figure(res["curve"], res["resistance"]),
@@ -343,14 +344,16 @@ def _figures(tables: dict[str, pd.DataFrame], res: dict[str, Any], out: Path,
             res["curve"][res["curve"]["n_liquefied"] == 0].groupby("sample")}),
         "gamma_stages": lambda: ps.gamma_stage_figure(res["stages"]),
     }
-    figs: dict[str, list[str]] = {}
+    made = {}
     for name, make in makers.items():
         try:
-            fig = make()
-            figs[name] = [p.name for p in save_figure(fig, out / name, formats, dpi=dpi)]
+            made[name] = make()
         except Exception as exc:  # one figure failing must not sink the report
             problems.append(f"figure {name}: {type(exc).__name__}: {exc}"[:300])
-    return figs
+    failed: dict[str, str] = {}
+    saved = save_figures(made, out, formats, dpi=dpi, errors=failed)
+    problems.extend(f"figure {name}: {msg}"[:300] for name, msg in failed.items())
+    return {name: [p.name for p in paths] for name, paths in saved.items()}
 
 
 def write_study_report(out: str | Path, *, reference: str | Path | dict | None = None,

@@ -39,7 +39,7 @@ from .response import (
     plot_flow_hardening_split,
     plot_stress_strain,
 )
-from .style import save_figure
+from .style import save_figures
 
 __all__ = ["FIGURES", "compare_folders", "fmt", "write_comparison", "write_report"]
 
@@ -188,10 +188,8 @@ def _write_report_files(a: RunAnalysis, out: Path, formats: Sequence[str], dpi: 
     missing = list(a.missing)
     # a run without records yet gets its note (in ``missing``) and no empty figures
     figs = _figures(a, missing, figures) if len(a.series) else {}
-    written = {}
-    for stem, fig in figs.items():
-        paths = save_figure(fig, figdir / stem, formats, dpi)
-        written[stem] = [str(p.relative_to(out)) for p in paths]
+    written = {stem: [str(p.relative_to(out)) for p in paths]
+               for stem, paths in save_figures(figs, figdir, formats, dpi).items()}
     summary = a.summary()
     summary["missing"] = missing
     summary["figures"] = written
@@ -316,10 +314,8 @@ def _write_comparison_files(analyses: list[RunAnalysis], out: Path, formats: Seq
               if s.label.startswith(which)]
         stem = "ed_density_" + ("start" if which.startswith("start") else "flow")
         figs[stem] = _safe(lambda st=st, t=title: plot_ed_density(st, title=t), stem, missing)
-    written = {}
-    for stem, fig in figs.items():
-        written[stem] = [str(p.relative_to(out))
-                         for p in save_figure(fig, figdir / stem, formats, dpi)]
+    written = {stem: [str(p.relative_to(out)) for p in paths]
+               for stem, paths in save_figures(figs, figdir, formats, dpi).items()}
     table = compare_table(analyses)
     table.to_csv(out / "comparison.csv", index=False)
     md = ["# voidfabric comparison", "", f"{len(analyses)} runs.", "", _md_table(table), ""]

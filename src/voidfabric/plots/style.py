@@ -8,7 +8,9 @@ units (stresses in kPa, strains in %), and saved as PNG (300 dpi) and PDF.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator, Sequence
+import os
+import sys
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +29,7 @@ __all__ = [
     "run_color",
     "sample_marker",
     "save_figure",
+    "save_figures",
     "style",
 ]
 
@@ -130,6 +133,121 @@ def save_figure(fig: Figure, stem: str | Path, formats: Sequence[str] = ("png", 
             fig.savefig(p, format=fmt, **({"dpi": dpi} if dpi else {}))
             out.append(p)
     return out
+
+
+#: environment variable: ``1`` saves a report's figures in this process only (no helper)
+FIGURE_PROCESSES_ENV = "VOIDFABRIC_FIGURE_PROCESSES"
+
+
+def _figure_processes(n_figures: int, processes: int | None) -> int:
+    """How many processes save the figures: 2 where a forked helper is safe and useful
+    (Linux, at least two CPUs for this process, at least two figures), else 1."""
+    if processes is None:
+        raw = os.environ.get(FIGURE_PROCESSES_ENV, "").strip()
+        processes = int(raw) if raw.isdigit() else 2
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    if (processes < 2 or n_figures < 2 or cpus < 2 or not sys.platform.startswith("linux")
+            or not hasattr(os, "fork")):
+        return 1
+    return 2
+
+
+def _save_each(items: Sequence[tuple[str, Figure]], folder: Path, formats: Sequence[str],
+               dpi: float | None, keep_going: bool
+               ) -> tuple[dict[str, list[Path]], dict[str, str], OSError | None]:
+    """Save ``items`` in order: (paths per stem, failure per stem, the OSError that stopped
+    it). An OSError stops; another error stops too unless ``keep_going``."""
+    done: dict[str, list[Path]] = {}
+    failed: dict[str, str] = {}
+    for stem, fig in items:
+        try:
+            done[stem] = save_figure(fig, folder / stem, formats, dpi)
+        except OSError as exc:
+            return done, failed, exc
+        except Exception as exc:  # a figure that cannot be drawn
+            failed[stem] = f"{type(exc).__name__}: {exc}"
+            if not keep_going:
+                break
+    return done, failed, None
+
+
+def save_figures(figs: Mapping[str, Figure], folder: str | Path,
+                 formats: Sequence[str] = ("png", "pdf"), dpi: float | None = None,
+                 processes: int | None = None, errors: dict[str, str] | None = None
+                 ) -> dict[str, list[Path]]:
+    """Save each figure as ``folder/stem.<format>`` (:func:`save_figure`); the paths per stem.
+
+    Writing PNG and PDF files is most of a report's time (PDF font subsetting above all), and
+    one figure does not depend on another: where it is safe (Linux, two CPUs or more), a
+    forked helper process saves every other figure while this process saves the rest, so
+    the files are the same and the wall time is about halved. ``processes=1`` (or the
+    environment variable ``VOIDFABRIC_FIGURE_PROCESSES=1``) saves them all here.
+
+    A file that cannot be written raises ``OSError`` (with its file name), whichever process
+    met it. A figure that fails to draw raises ``RuntimeError`` naming it; with ``errors``
+    (a dict) it is recorded there instead (stem: message) and the other figures are saved.
+    """
+    folder = Path(folder)
+    items = list(figs.items())
+    keep_going = errors is not None
+    if _figure_processes(len(items), processes) < 2:
+        done, failed, oserr = _save_each(items, folder, formats, dpi, keep_going)
+        child_failed: dict[str, str] = {}
+        child_oserr = None
+    else:
+        folder.mkdir(parents=True, exist_ok=True)
+        theirs = items[1::2]
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the helper: save its figures, report what failed through the pipe
+            code = 0
+            try:
+                os.close(r)
+                _, bad, err = _save_each(theirs, folder, formats, dpi, keep_going)
+                recs = [f"F\0{stem}\0{msg}" for stem, msg in bad.items()]
+                if err is not None:
+                    recs.append(f"O\0{err.errno or 0}\0{err.strerror or err}\0"
+                                f"{err.filename or ''}")
+                with os.fdopen(w, "wb") as pipe:
+                    pipe.write("\x1e".join(recs).encode("utf-8", "replace"))
+            except BaseException:  # noqa: BLE001 - the exit status tells the parent
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(w)
+        try:
+            done, failed, oserr = _save_each(items[0::2], folder, formats, dpi, keep_going)
+        finally:
+            with os.fdopen(r, "rb") as pipe:
+                report = pipe.read().decode("utf-8", "replace")
+            _, status = os.waitpid(pid, 0)
+        child_failed, child_oserr = {}, None
+        for rec in filter(None, report.split("\x1e")):
+            kind, *rest = rec.split("\0")
+            if kind == "F":
+                child_failed[rest[0]] = rest[1]
+            else:
+                child_oserr = OSError(int(rest[0]), rest[1], rest[2] or None)
+        if status != 0 and not report:
+            raise RuntimeError("the process saving the figures "
+                               f"{', '.join(stem for stem, _ in theirs)} ended with status "
+                               f"{status}")
+        for stem, _ in theirs:
+            if stem not in child_failed and child_oserr is None:
+                done[stem] = [(folder / stem).with_suffix("." + fmt) for fmt in formats]
+    for err in (oserr, child_oserr):
+        if err is not None:
+            raise err
+    failed.update(child_failed)
+    if failed and errors is None:
+        stem = next(s for s, _ in items if s in failed)
+        raise RuntimeError(f"figure {stem}: {failed[stem]}")
+    if errors is not None:
+        errors.update({s: failed[s] for s, _ in items if s in failed})
+    return {stem: done[stem] for stem, _ in items if stem in done}
 
 
 def legend_below(ax: Any, ncols: int = 2, **kwargs: Any) -> Any:
