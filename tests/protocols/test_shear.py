@@ -82,6 +82,8 @@ def test_records_and_counters(cycled, tiny_cfg):
     assert s.phase.iloc[0] == "consolidated" and s.gamma.iloc[0] == 0.0
     assert (np.diff(s.step) > 0).all()  # one record per step, in order
     assert np.isfinite(s.E_d).all() and np.isfinite(s.A_d).all()
+    # segments end with a measurement without rattler removal; every record completes it
+    assert np.isfinite(s.Z_no_rattlers).all() and (s.Z_no_rattlers >= 0).all()
     assert set(s.direction) <= {1, -1}
     ends = s[s.reason == "cycle_end"]
     assert len(ends) == tiny_cfg.test.max_cycles

@@ -712,21 +712,32 @@ class Simulation:
                             "valid DEM state")
 
     # ------------------------------------------------------------------ measurements
-    def measure(self, rate: float | None = None) -> Measurement:
+    def measure(self, rate: float | None = None, *, rattlers: bool = True) -> Measurement:
         """Measure the current state (cheap: one pass over the pairs and particles).
 
         rate : shear rate (1/s) for the inertial number ``I = rate d50 sqrt(rho / p)``;
             default ``|L_xy - L_yx|`` ... the current ``|L_xy|`` (simple shear).
+        rattlers : with False, skip the iterative removal of rattlers (the most expensive
+            part): ``Z_no_rattlers`` is then NaN and ``n_rattlers`` -1; everything else is
+            the same.
         """
         hr = np.ascontiguousarray(self._h @ self._flip_float)
         ncont, count, en, et, mean_cf, mean_net, maxrel = self._contact_measures(hr)
-        nk, ck = rattler_free(self._x, self._rad, self._pair_i, self._pair_j, self._pair_shift,
-                              hr, count, 2)
+        if rattlers:
+            nk, ck = rattler_free(self._x, self._rad, self._pair_i, self._pair_j,
+                                  self._pair_shift, hr, count, 2)
+            z_free = 2.0 * ck / nk if nk > 0 else 0.0
+            n_rattlers = int(self.n - nk)
+        else:
+            z_free, n_rattlers = math.nan, -1
         vol = self.volume
         s = self._acc[K.ACC_SXX:K.ACC_SYY + 1].reshape(2, 2)
         sig = s / vol
-        mu_ = self._mass[:, None, None] * self._u[:, :, None] * self._u[:, None, :]
-        sk = mu_.sum(axis=0) / vol
+        mux = self._mass * self._u[:, 0]
+        muy = self._mass * self._u[:, 1]
+        sxy = float(np.dot(mux, self._u[:, 1]))
+        sk = np.array([[float(np.dot(mux, self._u[:, 0])), sxy],
+                       [sxy, float(np.dot(muy, self._u[:, 1]))]]) / vol
         ke = 0.5 * float(np.sum(self._mass * np.sum(self._u**2, axis=1)))
         ke += 0.5 * float(np.sum(self._inertia * self._w**2))
         eel = en + et
@@ -742,8 +753,8 @@ class Simulation:
             time=self.time, step=self.step_count, cell=self.H, stress=stress,
             stress_tensor=sig.copy(), kinetic_stress=_flip_offdiag(sk), pressure=float(p),
             tau=float(stress[0, 1]), gamma_total=float(self._h[0, 1] / self._h[1, 1]),
-            Z=2.0 * ncont / self.n, Z_no_rattlers=(2.0 * ck / nk if nk > 0 else 0.0),
-            n_contacts=int(ncont), n_rattlers=int(self.n - nk),
+            Z=2.0 * ncont / self.n, Z_no_rattlers=z_free,
+            n_contacts=int(ncont), n_rattlers=n_rattlers,
             unbalanced_force=(mean_net / mean_cf if mean_cf > 0 else 0.0),
             kinetic_energy=ke, elastic_energy=eel, elastic_normal=en, elastic_tangential=et,
             dissipated_friction=fr, dissipated_damping=dd, work_on_cell=work,
@@ -760,7 +771,10 @@ class Simulation:
         if pressure is None:
             sig = self._acc[K.ACC_SXX:K.ACC_SYY + 1].reshape(2, 2) / self.volume
             pressure = 0.5 * float(sig[0, 0] + sig[1, 1])
-        return cell.inertial_number(rate, cell.d50(self._rad), self.material.density, pressure)
+        d50 = getattr(self, "_d50", None)
+        if d50 is None:  # the radii never change (only their order, at rebuilds)
+            d50 = self._d50 = cell.d50(self._rad)
+        return cell.inertial_number(rate, d50, self.material.density, pressure)
 
     @property
     def positions(self) -> np.ndarray:

@@ -137,6 +137,28 @@ class ShearController:
         self._set_L()
         self.measurement = sim.measure(self.rate)
 
+    @property
+    def measurement(self) -> Any:
+        """The engine Measurement at the end of the last segment, every quantity included: a
+        segment ends with :attr:`latest` (no rattler removal, the costly part), completed
+        here once, when a writer first asks for it."""
+        if not self._complete:
+            self._latest = self.sim.measure(self.rate)
+            self._complete = True
+        return self._latest
+
+    @measurement.setter
+    def measurement(self, m: Any) -> None:
+        self._latest = m
+        self._complete = True
+
+    @property
+    def latest(self) -> Any:
+        """The Measurement at the end of the last segment, possibly without the rattler-free
+        coordination (``Z_no_rattlers`` NaN, ``n_rattlers`` -1): what the controller's own
+        checks and the progress display read."""
+        return self._latest
+
     # ---- helpers ---------------------------------------------------------------------------
     def _set_L(self) -> None:
         L = np.zeros((2, 2))
@@ -159,7 +181,7 @@ class ShearController:
                     wall=wall)
 
     def _check_physical(self) -> None:
-        m, step = self.measurement, int(self.sim.step_count)
+        m, step = self._latest, int(self.sim.step_count)
         values = (m.sigma_xx, m.sigma_yy, m.tau, m.kinetic_energy, m.elastic_energy,
                   m.energy_residual)
         if not all(math.isfinite(v) for v in values):
@@ -193,7 +215,7 @@ class ShearController:
         return [{"kind": "start"}]
 
     def _on_reversal(self, events: list[dict[str, Any]]) -> None:
-        st, m = self.state, self.measurement
+        st, m = self.state, self._latest
         st.max_abs_overshoot = max(st.max_abs_overshoot, abs(m.tau) - self.tau_cyc)
         step = int(self.sim.step_count)
         half_steps = step - st.half_start_step
@@ -256,7 +278,8 @@ class ShearController:
             thr, sense = 0.0, +1
         sim.run(n, stop_when=("xy", thr, sense))
         self._update_gamma()
-        self.measurement = m = sim.measure(self.rate)
+        self._latest = m = sim.measure(self.rate, rattlers=False)
+        self._complete = False
         self._check_physical()
         step = int(sim.step_count)
         if (m.tau >= thr) if sense > 0 else (m.tau <= thr):

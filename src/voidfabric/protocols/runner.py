@@ -405,7 +405,7 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None,
 def _progress_info(sess: _Session) -> dict[str, Any]:
     ctl = sess.controller
     assert ctl is not None
-    st, m = ctl.state, ctl.measurement
+    st, m = ctl.state, ctl.latest
     return {
         "phase": "shear" if not st.liquefied else "post-liquefaction",
         "cycle": st.cycle, "post_cycle": st.post_cycle, "half_cycle": st.half_cycle,
