@@ -124,6 +124,24 @@ def test_hsl_figure_states_the_test(figures):
     assert "one CSR: no uniqueness" in titles[1], titles  # Dr74: one (the other never liquefied)
 
 
+@pytest.mark.parametrize("shift, verdict", [(0.0, "one line"), (0.02, "lines differ")])
+def test_hsl_figure_title_gives_the_tests_verdict(shift, verdict):
+    """Two CSRs on one line, or the second one's E_0 shifted by 0.02 (20 noise sd): the title
+    says what the F-test found, as the table does."""
+    rng = np.random.default_rng(5)
+    rows = []
+    for j, csr in enumerate((0.35, 0.40)):
+        for xi in rng.uniform(0.05, 0.45, 12):
+            rows.append({"case": st.case_key("Dr74", csr), "sample": "Dr74", "dr": 0.74,
+                         "csr": csr, "seed": 1, "run": f"r{j}", "abs_A_d": xi,
+                         "E_d": 0.11 + j * shift - 0.024 * xi + rng.normal(0, 0.001)})
+    jam = pd.DataFrame(rows)
+    u = st.hsl_uniqueness(jam)
+    assert u.unique is (shift == 0.0)
+    title = ps.hsl_figure(jam, {"Dr74": u}).axes[0].get_title()
+    assert f"{verdict}: F({u.df1}, {u.df2})" in title, title
+
+
 def test_descriptor_figure_names_the_case_that_never_liquefied(figures):
     _t, _c, figs = figures
     texts = [t.get_text() for ax in figs["descriptors"].axes if ax.get_legend()

@@ -167,7 +167,8 @@ def hsl_figure(jamming: pd.DataFrame, tests: dict[str, Uniqueness]) -> Figure:
                 handles.append(Line2D([], [], color="black", lw=1.1, label=(
                     f"pooled: $E_0$ = {p.E_0:.3f}, $k$ = {p.k:.3f}")))
                 if math.isfinite(u.p):
-                    title += f"\none line: F({u.df1}, {u.df2}) = {u.F:.2f}, p = {u.p:.2g}"
+                    verdict = "one line" if u.unique else "lines differ"
+                    title += f"\n{verdict}: F({u.df1}, {u.df2}) = {u.F:.2f}, p = {u.p:.2g}"
                 elif u.df1 <= 0:
                     title += "\none CSR: no uniqueness to test"
                 else:
