@@ -117,6 +117,38 @@ def test_legends_are_below_the_axes(figures):
             assert lb.y1 <= ab.y0 + 1, name  # entirely under the axes: covers no data
 
 
+def test_legends_of_neighbouring_panels_do_not_overlap(figures):
+    """Each panel's legend hangs under it; side by side they must not run into each other."""
+    _t, _c, figs = figures
+    for name, fig in figs.items():
+        fig.canvas.draw()
+        boxes = [ax.get_legend().get_window_extent() for ax in fig.axes if ax.get_legend()]
+        for a in range(len(boxes)):
+            for b in range(a + 1, len(boxes)):
+                assert not boxes[a].overlaps(boxes[b]), name
+
+
+def test_pooled_hsl_legends_do_not_overlap_with_three_densities():
+    """Three densities (so E_0(Dr) has a slope error and the longest legend): the legends of
+    panels (a) and (b) stay apart."""
+    rng = np.random.default_rng(2)
+    rows = []
+    for sample, dr, e0 in (("Dr46", 0.46, 0.121), ("Dr62", 0.62, 0.114), ("Dr74", 0.74, 0.109)):
+        for csr in (0.2, 0.3):
+            for xi in rng.uniform(0.02, 0.5, 15):
+                rows.append({"case": st.case_key(sample, csr), "sample": sample, "dr": dr,
+                             "csr": csr, "seed": 1, "run": f"{sample}{csr}", "abs_A_d": xi,
+                             "E_d": e0 - 0.02 * xi + rng.normal(0, 0.001)})
+    jam = pd.DataFrame(rows)
+    lines = st.density_lines(jam)
+    e0 = st.e0_against_dr(lines)
+    assert math.isfinite(e0["c1_se"])
+    fig = ps.pooled_hsl_figure(jam, lines, e0)
+    fig.canvas.draw()
+    (a, b) = [ax.get_legend().get_window_extent() for ax in fig.axes]
+    assert not a.overlaps(b)
+
+
 def test_hsl_figure_states_the_test(figures):
     _t, _c, figs = figures
     titles = [ax.get_title() for ax in figs["hsl"].axes]

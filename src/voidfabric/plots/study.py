@@ -201,7 +201,7 @@ def pooled_hsl_figure(jamming: pd.DataFrame, lines: pd.DataFrame,
             if len(r) and math.isfinite(float(r["E_0"].iloc[0])):
                 e0, k = float(r["E_0"].iloc[0]), float(r["k"].iloc[0])
                 ax.plot(xl, e0 - k * xl, "-", color=col,
-                        label=f"{_dr_label(sample, dr)}: $E_0$ = {e0:.3f}, $k$ = {k:.3f}")
+                        label=f"{sample}: $E_0$ = {e0:.3f}, $k$ = {k:.3f}")
         ax.set_xlabel(LABELS["abs_A_d"])
         ax.set_ylabel(r"$E_d$ at the jamming transition (–)")
         ax.set_title("(a) pooled HSL per density")
@@ -220,8 +220,8 @@ def pooled_hsl_figure(jamming: pd.DataFrame, lines: pd.DataFrame,
             se = e0_fit.get("c1_se", math.nan)
             c1 = e0_fit["c1"]
             lab = (f"$E_0$ = {e0_fit['c0']:.3f} {'+' if c1 >= 0 else '−'} {abs(c1):.3f} $D_r$"
-                   + (f" (slope ± {1.96 * se:.3f}, 95 %)" if math.isfinite(se) else "")
-                   + ", $D_r$ as a fraction")
+                   + "\n($D_r$ as a fraction"
+                   + (f"; slope ± {1.96 * se:.3f}, 95 %)" if math.isfinite(se) else ")"))
             bx.plot(100 * xx, e0_fit["c0"] + e0_fit["c1"] * xx, "-", color="0.4", lw=0.8,
                     label=lab)
             legend_below(bx, ncols=1)
