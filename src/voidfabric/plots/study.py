@@ -193,7 +193,7 @@ def pooled_hsl_figure(jamming: pd.DataFrame, lines: pd.DataFrame,
         x_all = jamming["abs_A_d"].to_numpy(dtype=float) if len(jamming) else np.empty(0)
         xl = np.linspace(0.0, max(float(np.nanmax(x_all)) * 1.05, 0.05) if x_all.size else 0.5,
                          20)
-        for i, (sample, dr) in enumerate(samples):
+        for i, (sample, _dr) in enumerate(samples):
             col, mk = run_color(i), sample_marker(sample, i)
             g = jamming[jamming["sample"] == sample]
             ax.plot(g["abs_A_d"], g["E_d"], mk, color=col, ms=3, alpha=0.5, mfc="none", lw=0)
