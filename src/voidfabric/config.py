@@ -298,7 +298,7 @@ class TestConfig(_Section):
     post_cycles: int = _field(10, "run", "stop after this many cycles after initial liquefaction",
                               ge=0)
     max_strain: float = _field(1.0, "run", "stop when |gamma| reaches this (-)", gt=0)
-    max_cycles: int = _field(200, "run", "stop after this many loading cycles (-)", ge=1)
+    max_cycles: int = _field(300, "run", "stop after this many loading cycles (-)", ge=1)
 
     @model_validator(mode="after")
     def _combinations(self) -> TestConfig:
