@@ -194,7 +194,8 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
     n_runs = len(cases)
     L.append(f"{n_runs} run(s) of {len(sp)} case(s) in `{meta.get('out', '')}`"
              f" (report written {meta.get('written', '')}). Numbers with several seeds are "
-             "the mean and, in brackets, the 95 % t interval over the seeds.")
+             "the mean and, in brackets, the 95 % t interval over the seeds; for N_L, which "
+             "scatters by factors, the geometric mean and the interval of log N_L.")
     L.append("")
     # ---- cases
     L += ["## Cases", ""]

@@ -185,15 +185,30 @@ def test_uneven_seeds_spread():
     cases = _cases(rows)
     sp = case_spread(cases).set_index("case")
     assert sp.loc["Dr62:0.25", "n_seeds"] == 3 and sp.loc["Dr62:0.22", "n_seeds"] == 1
-    h = 4.302652729911275 * 4.0 / math.sqrt(3)
-    assert sp.loc["Dr62:0.25", "N_L"] == pytest.approx(24.0)
-    assert sp.loc["Dr62:0.25", "N_L_hi"] == pytest.approx(24.0 + h)
+    # N_L on the log scale: geometric mean, t interval of the logs (written out here)
+    logs = [math.log(v) for v in (20.0, 24.0, 28.0)]
+    mlog = sum(logs) / 3
+    slog = math.sqrt(sum((v - mlog) ** 2 for v in logs) / 2)
+    h = 4.302652729911275 * slog / math.sqrt(3)
+    assert sp.loc["Dr62:0.25", "N_L"] == pytest.approx((20.0 * 24.0 * 28.0) ** (1 / 3))
+    assert sp.loc["Dr62:0.25", "N_L_hi"] == pytest.approx(math.exp(mlog + h))
     assert sp.loc["Dr62:0.25", "E_0"] == pytest.approx(0.32)
     assert math.isnan(sp.loc["Dr62:0.22", "N_L_lo"])
     assert sp.loc["Dr62:0.28", "n_liquefied"] == 1 and sp.loc["Dr62:0.28", "N_L_n"] == 1
     curve = resistance_curve(cases).set_index("case")
     assert curve.loc["Dr62:0.28", "censored"] and curve.loc["Dr62:0.28", "N_L"] == 10.0
-    assert curve.loc["Dr62:0.25", "N_L_lo"] == pytest.approx(24.0 - h)
+    assert curve.loc["Dr62:0.25", "N_L_lo"] == pytest.approx(math.exp(mlog - h))
+    assert curve.loc["Dr62:0.25", "N_L_lo"] > 0
+
+
+def test_n_l_interval_stays_positive_when_seeds_scatter_by_factors():
+    """N_L of 28, 38 and 64 cycles (the default case's seeds): the arithmetic t interval goes
+    below zero, the interval of log N_L does not, and it is symmetric on the log axis."""
+    rows = [("Dr62", 0.62, 0.25, s, nl, {}) for s, nl in ((1, 27.8), (2, 37.9), (3, 63.9))]
+    curve = resistance_curve(_cases(rows)).set_index("case")
+    lo, mid, hi = (curve.loc["Dr62:0.25", k] for k in ("N_L_lo", "N_L", "N_L_hi"))
+    assert 0 < lo < 27.8 and hi > 63.9
+    assert math.log(mid) - math.log(lo) == pytest.approx(math.log(hi) - math.log(mid))
 
 
 def test_flow_strain_fits_per_density_and_sign():

@@ -282,6 +282,25 @@ def t_interval(values: Any, confidence: float = 0.95) -> Interval:
     return Interval(m, m - h, m + h, n, sd, confidence)
 
 
+def log_t_interval(values: Any, confidence: float = 0.95) -> Interval:
+    """Geometric mean and interval of the finite positive ``values``: the t interval of their
+    logarithms, mapped back (``exp``). For counts that scatter by factors (N_L): the
+    interval stays positive and is symmetric on a log axis; ``sd`` is that of the logs."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x) & (x > 0)]
+    iv = t_interval(np.log(x), confidence)
+    if iv.n == 1:  # the value itself, not exp(log(value)) with its rounding
+        return Interval(float(x[0]), math.nan, math.nan, 1, math.nan, confidence)
+    return Interval(math.exp(iv.mean) if iv.n else math.nan,
+                    math.exp(iv.lo) if math.isfinite(iv.lo) else math.nan,
+                    math.exp(iv.hi) if math.isfinite(iv.hi) else math.nan, iv.n, iv.sd,
+                    confidence)
+
+
+#: columns whose spread over seeds is taken on the log scale (:func:`log_t_interval`)
+LOG_SCALE = ("N_L",)
+
+
 def _spread(df: pd.DataFrame, by: Sequence[str], columns: Sequence[str],
             confidence: float) -> pd.DataFrame:
     """Per group: n_seeds and for each column its mean, lo, hi, n (``col``, ``col_lo`` ...)."""
@@ -293,7 +312,8 @@ def _spread(df: pd.DataFrame, by: Sequence[str], columns: Sequence[str],
         r: dict[str, Any] = dict(zip(by, keys, strict=True))
         r["n_seeds"] = len(g)  # runs (one per seed; see duplicate_runs)
         for c in columns:
-            iv = t_interval(g[c].to_numpy(dtype=float) if c in g else [], confidence)
+            interval = log_t_interval if c in LOG_SCALE else t_interval
+            iv = interval(g[c].to_numpy(dtype=float) if c in g else [], confidence)
             r[c], r[f"{c}_lo"], r[f"{c}_hi"], r[f"{c}_n"] = iv.mean, iv.lo, iv.hi, iv.n
         rows.append(r)
     return pd.DataFrame(rows)
@@ -317,7 +337,8 @@ _CASE_COLS = ("N_L", "E_d_liq", "A_d_liq", "Z_cons", "Z_liq", "gamma_0_max", "E_
 
 def case_spread(cases: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     """Per case (sample, dr, csr): mean and t interval over its seeds of the per-run numbers
-    (N_L over the liquefied seeds only), ``n_seeds``, ``n_liquefied`` and ``N_reached_max``."""
+    (N_L over the liquefied seeds only, geometric: :func:`log_t_interval`), ``n_seeds``,
+    ``n_liquefied`` and ``N_reached_max``."""
     out = _spread(cases, ["case", "sample", "dr", "csr"], _CASE_COLS, confidence)
     if not len(out):
         return out
@@ -344,14 +365,15 @@ def stage_spread(stages: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame
 # liquefaction resistance
 # ------------------------------------------------------------------------------------------
 def resistance_curve(cases: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
-    """CSR against N_L per case: ``N_L`` mean and interval over the liquefied seeds,
+    """CSR against N_L per case: ``N_L`` geometric mean and interval over the liquefied seeds
+    (:func:`log_t_interval`),
     ``n_seeds``, ``n_liquefied``, ``censored`` (some seed did not liquefy) and ``N_bound``
     (the most cycles a non-liquefied seed reached: N_L > N_bound for it; NaN if all liquefied).
     """
     rows = []
     for (case, sample, dr, csr), g in cases.groupby(["case", "sample", "dr", "csr"]):
         liq = g[g["liquefied"].astype(bool)]
-        iv = t_interval(liq["N_L"], confidence)
+        iv = log_t_interval(liq["N_L"], confidence)
         notl = g[~g["liquefied"].astype(bool)]
         rows.append({"case": case, "sample": sample, "dr": dr, "csr": csr,
                      "n_seeds": int(len(g)), "n_liquefied": int(len(liq)),
