@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from voidfabric.dem import Material, Simulation
 
@@ -25,6 +26,13 @@ def test_light_measurement_equals_the_full_one_but_the_rattler_free_coordination
             continue
         w = getattr(light, name)
         assert np.array_equal(np.asarray(v), np.asarray(w)), name
+    # completed afterwards (the counts of the light measurement reused), or from a fresh
+    # count: every field equal to the full measurement's
+    for done in (sim.with_rattlers(light), _fresh_counts(sim).with_rattlers(light)):
+        for name, v in full.__dict__.items():
+            if name != "extra":
+                assert np.array_equal(np.asarray(v), np.asarray(getattr(done, name))), name
+    assert sim.with_rattlers(full) is full
     # the kinetic stress sum m u (x) u / V of the fluctuating velocities, written as a loop
     u, m = sim._u, sim._mass
     sk = np.zeros((2, 2))
@@ -36,3 +44,16 @@ def test_light_measurement_equals_the_full_one_but_the_rattler_free_coordination
     assert np.allclose(full.kinetic_stress, sk, rtol=1e-12, atol=0.0)
     assert np.isclose(full.kinetic_energy, 0.5 * np.sum(m * np.sum(u**2, axis=1))
                       + 0.5 * np.sum(sim._inertia * sim._w**2), rtol=1e-12)
+
+
+def _fresh_counts(sim):
+    sim._counts_at = (None, None)  # as if no measurement of this state had been taken
+    return sim
+
+
+def test_with_rattlers_refuses_a_measurement_of_another_step():
+    sim = Simulation(load_dense200(), Material(friction=0.5), dt=2e-8, skin=2e-5, threads=1)
+    light = sim.measure(rattlers=False)
+    sim.run(10)
+    with pytest.raises(ValueError, match="step 0"):
+        sim.with_rattlers(light)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -719,15 +719,14 @@ class Simulation:
             default ``|L_xy - L_yx|`` ... the current ``|L_xy|`` (simple shear).
         rattlers : with False, skip the iterative removal of rattlers (the most expensive
             part): ``Z_no_rattlers`` is then NaN and ``n_rattlers`` -1; everything else is
-            the same.
+            the same, and :meth:`with_rattlers` completes it later.
         """
         hr = np.ascontiguousarray(self._h @ self._flip_float)
         ncont, count, en, et, mean_cf, mean_net, maxrel = self._contact_measures(hr)
+        # the contact counts of this state, for with_rattlers (the state changes only by steps)
+        self._counts_at = (self.step_count, count)
         if rattlers:
-            nk, ck = rattler_free(self._x, self._rad, self._pair_i, self._pair_j,
-                                  self._pair_shift, hr, count, 2)
-            z_free = 2.0 * ck / nk if nk > 0 else 0.0
-            n_rattlers = int(self.n - nk)
+            z_free, n_rattlers = self._rattler_free(hr, count)
         else:
             z_free, n_rattlers = math.nan, -1
         vol = self.volume
@@ -763,6 +762,28 @@ class Simulation:
             max_overlap=float(maxrel), inertial_number=inertial,
             extra={"dt": self.dt, "n_pairs": self.n_pairs, "n_rebuilds": self.n_rebuilds,
                    "n_flips": self.n_flips, "kinetic_stress_tensor": sk})
+
+    def _rattler_free(self, hr: np.ndarray, count: np.ndarray) -> tuple[float, int]:
+        """(Z without rattlers, number of rattlers) from the contact counts of this state."""
+        nk, ck = rattler_free(self._x, self._rad, self._pair_i, self._pair_j, self._pair_shift,
+                              hr, count, 2)
+        return (2.0 * ck / nk if nk > 0 else 0.0), int(self.n - nk)
+
+    def with_rattlers(self, m: Measurement) -> Measurement:
+        """``m``, a :meth:`measure` of the current state, with the rattler-free coordination
+        filled in (the same values as ``measure(rattlers=True)``); the contact counts of the
+        measurement are reused when no step was taken since. ``m`` itself if complete."""
+        if m.n_rattlers >= 0:
+            return m
+        if m.step != self.step_count:
+            raise ValueError(f"Simulation.with_rattlers: the measurement is of step {m.step}, "
+                             f"the state of step {self.step_count}")
+        hr = np.ascontiguousarray(self._h @ self._flip_float)
+        step, count = getattr(self, "_counts_at", (None, None))
+        if step != self.step_count:
+            count = self._contact_measures(hr)[1]
+        z_free, n_rattlers = self._rattler_free(hr, count)
+        return replace(m, Z_no_rattlers=z_free, n_rattlers=n_rattlers)
 
     def inertial_number(self, rate: float, pressure: float | None = None) -> float:
         """Inertial number (:func:`voidfabric.cell.inertial_number`) at shear rate ``rate``

@@ -143,7 +143,7 @@ class ShearController:
         segment ends with :attr:`latest` (no rattler removal, the costly part), completed
         here once, when a writer first asks for it."""
         if not self._complete:
-            self._latest = self.sim.measure(self.rate)
+            self._latest = self.sim.with_rattlers(self._latest)
             self._complete = True
         return self._latest
 
