@@ -126,13 +126,16 @@ def save_figure(fig: Figure, stem: str | Path, formats: Sequence[str] = ("png", 
     logging.getLogger("fontTools").setLevel(logging.ERROR)
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
-    out = []
+    out = _figure_paths(stem, formats)
     with style():
-        for fmt in formats:
-            p = stem.with_suffix("." + fmt)
+        for fmt, p in zip(formats, out, strict=True):
             fig.savefig(p, format=fmt, **({"dpi": dpi} if dpi else {}))
-            out.append(p)
     return out
+
+
+def _figure_paths(stem: Path, formats: Sequence[str]) -> list[Path]:
+    """The files of figure ``stem``: ``stem.<format>`` for each format."""
+    return [stem.with_suffix("." + fmt) for fmt in formats]
 
 
 #: environment variable: ``1`` saves a report's figures in this process only (no helper)
@@ -237,7 +240,7 @@ def save_figures(figs: Mapping[str, Figure], folder: str | Path,
                                f"{status}")
         for stem, _ in theirs:
             if stem not in child_failed and child_oserr is None:
-                done[stem] = [(folder / stem).with_suffix("." + fmt) for fmt in formats]
+                done[stem] = _figure_paths(folder / stem, formats)
     for err in (oserr, child_oserr):
         if err is not None:
             raise err
