@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/dt_energy.py STATE [STATE ...] --factors 0.3,0.45,0.6,0.8 --strain 0.04
+    python benchmarks/dt_energy.py STATE --factors 0.6 --floors 1e-3,1e-4,1e-5 --strain 0.04
 
 Each STATE is a run folder (its ``checkpoint.vfdata``: the engine state where the run stopped,
 e.g. after its post-liquefaction cycles), a ``.vfdata`` checkpoint, or a preparation cache entry
@@ -19,7 +20,9 @@ prints, per factor:
   at the same strains (kPa), next to that curve's mean |tau|;
 - the steps and the wall time.
 
-The first factor is the reference. This is a benchmark (it prints figures), not a test.
+``--floors``: instead, the first factor with each floor of the automatic timestep in turn
+(``dt_floor_overlap``, a fraction of r_min; the first floor is the reference). The first
+factor is the reference. This is a benchmark (it prints figures), not a test.
 """
 
 from __future__ import annotations
@@ -57,14 +60,16 @@ def load_state(path: Path) -> tuple[dict, float | None]:
         return dict(data["state"]), rate
 
 
-def shear(state: dict, factor: float, rate: float, strain: float, n_points: int = 200):
-    """Shear ``state`` at ``factor`` through ``strain``; (gamma, tau, energy figures)."""
+def shear(state: dict, factor: float, rate: float, strain: float, n_points: int = 200,
+          floor: float | None = None):
+    """Shear ``state`` at ``factor`` (and timestep floor ``floor``, None: the state's) through
+    ``strain``; (gamma, tau, energy figures)."""
     from voidfabric.dem.simulation import Simulation
 
     st = dict(state)
     st["dt_safety"] = float(factor)
     sim = Simulation.from_state(st, threads=1)
-    sim.use_auto_dt(factor)
+    sim.use_auto_dt(factor, floor)
     L = np.zeros((2, 2))
     L[0, 1] = rate
     sim.L = L
@@ -87,7 +92,8 @@ def shear(state: dict, factor: float, rate: float, strain: float, n_points: int 
               - m0.dissipated_friction - m0.dissipated_damping)
     through = abs(d_work) + abs(d_diss)
     return np.array(gam), np.array(tau), {
-        "factor": factor, "steps": steps, "wall_s": wall, "dt": float(sim.dt),
+        "factor": factor, "floor": sim.dt_floor_overlap, "steps": steps, "wall_s": wall,
+        "dt": float(sim.dt),
         "residual_J": d_res, "work_J": d_work, "dissipated_J": d_diss,
         "relative_error": d_res / through if through > 0 else float("nan"),
         "p_start_kPa": m0.pressure / 1e3, "p_end_kPa": m.pressure / 1e3,
@@ -100,8 +106,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--factors", default="0.3,0.45,0.6,0.8")
     ap.add_argument("--strain", type=float, default=0.04, help="shear strain to apply (-)")
     ap.add_argument("--rate", type=float, default=None, help="shear rate (1/s)")
+    ap.add_argument("--floors", default="", help="timestep floors (fraction of r_min) at "
+                    "the first factor")
     args = ap.parse_args(argv)
     factors = [float(v) for v in args.factors.split(",")]
+    floors = [float(v) for v in args.floors.split(",") if v]
+    variants = [(factors[0], fl) for fl in floors] if floors else [(f, None) for f in factors]
     print(f"# {platform.node()} {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}, 1 engine thread")
     for path in args.states:
@@ -109,17 +119,18 @@ def main(argv: list[str] | None = None) -> int:
         rate = args.rate or rate or 10.24
         print(f"\n## {path.name}: {len(state['rad'])} particles, shear rate {rate:g} /s, "
               f"strain {args.strain:g}")
-        print("| dt factor | dt (s) | steps | energy error (residual / (|work| + dissipation)) "
-              "| per step | max / mean |tau - tau_ref| (kPa) | mean |tau_ref| (kPa) | "
-              "p start -> end (kPa) | wall (s) |")
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("| dt factor | floor | dt (s) | steps | energy error (residual / (|work| + "
+              "dissipation)) | per step | max / mean |tau - tau_ref| (kPa) | "
+              "mean |tau_ref| (kPa) | p start -> end (kPa) | wall (s) |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         ref = None
-        for f in factors:
-            g, t, r = shear(state, f, rate, args.strain)
+        for f, fl in variants:
+            g, t, r = shear(state, f, rate, args.strain, floor=fl)
             if ref is None:
                 ref = (g, t)
             dt = np.abs(np.interp(ref[0], g, t) - ref[1]) / 1e3
-            print(f"| {f:g} | {r['dt']:.3e} | {r['steps']} | {r['relative_error']:.2e} | "
+            print(f"| {f:g} | {r['floor']:g} | {r['dt']:.3e} | {r['steps']} | "
+                  f"{r['relative_error']:.2e} | "
                   f"{r['relative_error'] / max(r['steps'], 1):.1e} | {dt.max():.2f} / "
                   f"{dt.mean():.2f} | {np.abs(ref[1]).mean() / 1e3:.2f} | "
                   f"{r['p_start_kPa']:.1f} -> {r['p_end_kPa']:.1f} | {r['wall_s']:.1f} |",

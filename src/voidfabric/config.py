@@ -347,6 +347,12 @@ class NumericsConfig(_Section):
     dt_safety: float = _field(0.6, "sample",
                               "fraction of the critical timestep used when automatic (-)",
                               gt=0, le=1)
+    dt_floor_overlap: float = _field(1e-4, "run",
+                                     "floor of the shear's automatic timestep: the critical "
+                                     "estimate is never taken above that of a contact of the "
+                                     "two smallest disks at this overlap, a fraction of "
+                                     "r_min (-); the preparation keeps 1e-3 "
+                                     "(docs/dt_factor.md)", gt=0, le=0.1)
     chunk_steps: int = _field(2000, "sample", "most steps per engine call between checks (-)",
                               ge=1)
     threads: AutoInt = _field(None, "run", "numba threads; auto = the engine default", ge=1)

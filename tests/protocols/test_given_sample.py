@@ -38,12 +38,12 @@ def test_given_sample_is_sheared_at_the_configured_factor(tiny_cfg, tiny_prepare
     ref = run_test(tiny_cfg.with_overrides(**one), tmp_path / "ref")
     cfg = tiny_cfg.with_overrides(**{"numerics.dt_safety": factor, **one})
     run = run_test(cfg, tmp_path / "slow", prepared=tiny_prepared)
-    # the prepared run starts with the timestep of the prepared state (estimated at its last
-    # neighbour-list rebuild); the given one re-estimates it from the state as it is, at half
-    # the factor: exactly half the estimate at the old factor
-    assert _start_dt(tmp_path / "ref") == tiny_prepared.simulation().dt
-    sim = tiny_prepared.simulation()
-    at_old = sim.use_auto_dt(tiny_cfg.numerics.dt_safety)
+    # both runs re-estimate the timestep from the prepared state as it is, with the shear's
+    # floor (numerics.dt_floor_overlap; the prepared state has the preparation's): the given
+    # one at half the factor, so exactly half the estimate at the old factor
+    floor = tiny_cfg.numerics.dt_floor_overlap
+    at_old = tiny_prepared.simulation().use_auto_dt(tiny_cfg.numerics.dt_safety, floor)
+    assert _start_dt(tmp_path / "ref") == at_old
     np.testing.assert_allclose(_start_dt(tmp_path / "slow") / at_old, 0.5, rtol=1e-12)
     # and the run went at about that timestep (rebuilds follow the contact stiffness)
     for r, folder in ((ref, tmp_path / "ref"), (run, tmp_path / "slow")):
@@ -64,3 +64,23 @@ def test_a_sample_that_does_not_fit_is_refused(tiny_cfg, tiny_prepared, tmp_path
         run_test(out=tmp_path / "c", resume=True,
                  prepared=Prepared(tiny_prepared.state, tiny_prepared.info))
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_the_shear_takes_the_configured_timestep_floor_and_the_sample_keeps_its_own(
+        tiny_cfg, tiny_prepared, tmp_path):
+    """``numerics.dt_floor_overlap`` reaches the shear's engine (and its checkpoint, so a
+    resume keeps it); the prepared state and the cache keys do not depend on it."""
+    from voidfabric.io.datafile import read_data
+    from voidfabric.store import CHECKPOINT_FILE, CHECKPOINT_VERSION
+
+    assert tiny_prepared.state["dt_floor_overlap"] == 1e-3
+    assert tiny_cfg.numerics.dt_floor_overlap == 1e-4  # the shear's default
+    cfg = tiny_cfg.with_overrides(**{"numerics.dt_floor_overlap": 2e-5,
+                                     "test.max_cycles": 1})
+    assert cfg.prepared_key() == tiny_cfg.prepared_key()
+    assert cfg.sample_key() == tiny_cfg.sample_key()
+    run_test(cfg, tmp_path / "low", prepared=tiny_prepared)
+    engine = read_data(tmp_path / "low" / CHECKPOINT_FILE, kind="checkpoint",
+                       versions=CHECKPOINT_VERSION)["engine"]
+    assert engine["dt_floor_overlap"] == 2e-5 and engine["dt_safety"] == 0.6
+    assert tiny_prepared.state["dt_floor_overlap"] == 1e-3  # left as it was

@@ -51,7 +51,7 @@ SLOT_ORDER = "pair"
 PAIR_CHUNK = 256
 PARTICLE_CHUNK = 128
 MAX_INITIAL_OVERLAP = 0.5  # of the smaller radius
-REFERENCE_OVERLAP = 1e-3  # of R_min, floor of the critical-timestep estimate
+REFERENCE_OVERLAP = 1e-3  # of R_min, default floor of the critical-timestep estimate
 
 
 @dataclass(frozen=True)
@@ -213,6 +213,12 @@ class _Column:
             prt[:, self.start:self.start + self.width] = value
 
 
+def _check_floor_overlap(value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 0.1):
+        raise ConfigError(f"Simulation: dt_floor_overlap = {value!r} must lie in (0, 0.1] "
+                          "(a fraction of the smallest radius)")
+
+
 def _imat_inverse(m: np.ndarray) -> np.ndarray:
     """Inverse of an integer unimodular 2x2 matrix (exact)."""
     det = int(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])
@@ -234,6 +240,12 @@ class Simulation:
     dt : fixed timestep (s); ``None`` chooses it automatically, ``dt_safety`` times
         :meth:`critical_timestep`, recomputed at each neighbour-list rebuild.
     dt_safety : safety factor of the automatic timestep.
+    dt_floor_overlap : the automatic timestep's floor, as an overlap (fraction of R_min):
+        the critical estimate is never taken above that of a contact of the two smallest
+        particles at this overlap (:meth:`critical_timestep`). The default, 1e-3, is about
+        the largest overlap at 100 kPa, and it lets a gas (few or no contacts) collide
+        safely; the cyclic test shears with a lower floor (``numerics.dt_floor_overlap``,
+        docs/dt_factor.md).
     threads : numba threads for the kernels. Results do not depend on it. ``None``: the
         automatic policy of :mod:`voidfabric.dem.threads` (the CPUs this process may use,
         shared among ``VOIDFABRIC_WORKERS`` processes; timed trials choose between one thread
@@ -253,7 +265,8 @@ class Simulation:
 
     def __init__(self, snapshot: Snapshot, material: Material | None = None, *,
                  thickness: float | None = None, dt: float | None = None,
-                 dt_safety: float = 0.3, threads: int | None = None,
+                 dt_safety: float = 0.3, dt_floor_overlap: float = REFERENCE_OVERLAP,
+                 threads: int | None = None,
                  skin: float | None = None, flip_threshold: float = 0.55) -> None:
         if not isinstance(snapshot, Snapshot):
             raise DataError(f"Simulation: expected a Snapshot, got {type(snapshot).__name__}")
@@ -274,11 +287,13 @@ class Simulation:
             raise ConfigError(f"Simulation: dt_safety = {dt_safety!r} must lie in (0, 1]")
         if dt is not None and not (math.isfinite(dt) and dt > 0):
             raise ConfigError(f"Simulation: dt = {dt!r} must be > 0 (s)")
+        _check_floor_overlap(dt_floor_overlap)
         if skin is None:
             skin = 0.05 * rad.mean()
         if not (math.isfinite(skin) and skin > 0):
             raise ConfigError(f"Simulation: skin = {skin!r} must be > 0 (m)")
         self.dt_safety = float(dt_safety)
+        self.dt_floor_overlap = float(dt_floor_overlap)
         self.flip_threshold = float(flip_threshold)
         self._auto_dt = dt is None
         # per-particle arrays (internal order; self._order[k] = original index of particle k)
@@ -383,10 +398,18 @@ class Simulation:
         """True while the timestep is chosen automatically."""
         return self._auto_dt
 
-    def use_auto_dt(self, safety: float | None = None) -> float:
-        """Switch to the automatic timestep; returns the timestep now in use (s)."""
+    def use_auto_dt(self, safety: float | None = None,
+                    floor_overlap: float | None = None) -> float:
+        """Switch to the automatic timestep, optionally with a new safety factor and floor
+        overlap (fraction of R_min, see the class docstring); returns the timestep now in
+        use (s)."""
         if safety is not None:
+            if not (math.isfinite(safety) and 0 < safety <= 1):
+                raise ConfigError(f"Simulation: dt_safety = {safety!r} must lie in (0, 1]")
             self.dt_safety = float(safety)
+        if floor_overlap is not None:
+            _check_floor_overlap(floor_overlap)
+            self.dt_floor_overlap = float(floor_overlap)
         self._auto_dt = True
         self._par[K.PAR_DT] = self._auto_timestep()
         return self.dt
@@ -630,8 +653,8 @@ class Simulation:
         """Critical timestep estimate (s) from the current contacts: ``2 / sqrt(lambda_max)``
         with lambda the per-particle sum of contact ``omega^2`` (normal Hertz tangent stiffness
         on the translations, Mindlin stiffness on translations and rotations), floored by a
-        contact of the two smallest particles at ``REFERENCE_OVERLAP x R_min`` overlap (about
-        the largest overlaps at 100 kPa for METHOD.md's material)."""
+        contact of the two smallest particles at ``dt_floor_overlap x R_min`` overlap (the
+        default 1e-3 is about the largest overlaps at 100 kPa for METHOD.md's material)."""
         hr = np.ascontiguousarray(self._h @ self._flip_float)
         lam = stiffness_rates(self._x, self._rad, self._mass, self._inertia, self._pair_i,
                               self._pair_j, self._pair_shift, hr, self._par[K.PAR_E_STAR],
@@ -640,13 +663,13 @@ class Simulation:
 
     def _reference_rate(self) -> float:
         """omega^2 bound (1/s^2) of a contact between the two smallest particles at the
-        reference overlap ``REFERENCE_OVERLAP x R_min``: the floor of the estimate, which
-        keeps a gas (few or no contacts) from taking steps its first collisions cannot."""
+        floor overlap ``dt_floor_overlap x R_min``: the floor of the estimate, which keeps a
+        gas (few or no contacts) from taking steps its first collisions cannot."""
         r = float(self._rad.min())
         rho = self.material.density
         m = 4.0 / 3.0 * math.pi * r**3 * rho
         inertia = 0.4 * m * r * r
-        delta = REFERENCE_OVERLAP * r
+        delta = self.dt_floor_overlap * r
         s = math.sqrt(0.5 * r * delta)
         kn = 2.0 * self.material.e_star * s
         kt = 8.0 * self.material.g_star * s
@@ -885,6 +908,7 @@ class Simulation:
         st = {name.lstrip("_"): getattr(self, name).copy() for name in self._STATE_ARRAYS}
         st.update(version=STATE_VERSION, material=self.material.to_dict(),
                   auto_dt=bool(self._auto_dt), dt_safety=float(self.dt_safety),
+                  dt_floor_overlap=float(self.dt_floor_overlap),
                   flip_threshold=float(self.flip_threshold), n_rebuilds=int(self.n_rebuilds),
                   n_flips=int(self.n_flips), lost_springs=int(self.lost_springs),
                   e0=float(self._e0), phase=int(self._phase), slot_order=SLOT_ORDER)
@@ -904,6 +928,8 @@ class Simulation:
             setattr(self, name, np.array(state[name.lstrip("_")]).copy())
         self._auto_dt = bool(state["auto_dt"])
         self.dt_safety = float(state["dt_safety"])
+        # states written before the floor was a parameter had the default
+        self.dt_floor_overlap = float(state.get("dt_floor_overlap", REFERENCE_OVERLAP))
         self.flip_threshold = float(state["flip_threshold"])
         self.n_rebuilds = int(state["n_rebuilds"])
         self.n_flips = int(state["n_flips"])

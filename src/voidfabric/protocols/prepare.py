@@ -665,11 +665,16 @@ def _model_point(sr: dict[str, Any], e_min: float, e_max: float, e_target: float
     return x
 
 
-def to_shearing_timestep(sim: Simulation, cfg: RunConfig) -> None:
-    """Give an automatic timestep the shear's factor ``numerics.dt_safety`` (re-estimated from
-    the state as it is); nothing when it already has it or the timestep is fixed."""
-    if sim.auto_dt and sim.dt_safety != cfg.numerics.dt_safety:
-        sim.use_auto_dt(cfg.numerics.dt_safety)
+def to_shearing_timestep(sim: Simulation, cfg: RunConfig, *, floor: bool = True) -> None:
+    """Give an automatic timestep the shear's factor ``numerics.dt_safety`` and, with
+    ``floor``, its floor ``numerics.dt_floor_overlap`` (re-estimated from the state as it is);
+    nothing when it already has them or the timestep is fixed. The preparation's
+    re-equilibration takes the factor only: a prepared state (and its cache key) does not
+    depend on the shear's floor."""
+    num = cfg.numerics
+    new_floor = floor and sim.dt_floor_overlap != num.dt_floor_overlap
+    if sim.auto_dt and (sim.dt_safety != num.dt_safety or new_floor):
+        sim.use_auto_dt(num.dt_safety, num.dt_floor_overlap if floor else None)
 
 
 def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: float
@@ -780,7 +785,7 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
             sim.set_friction(cfg.material.friction)
             sim.set_damping(local=cfg.material.local_damping,
                             viscous=cfg.material.viscous_damping)
-            to_shearing_timestep(sim, cfg)
+            to_shearing_timestep(sim, cfg, floor=False)
             saved = (sim, 0)
         sim, eq = stages.run(stage, *saved)
         journal.finish(stage, eq, final=sim.get_state())

@@ -361,8 +361,8 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None,
                 else:
                     prepared = Prepared(state=given.state, info=dict(given.info, given=True))
                 sim = prepared.simulation(cfg.numerics.threads)
-                # a given sample may come from another factor (prepare_sample's already
-                # hands over at numerics.dt_safety, so for it this does nothing)
+                # the shear's timestep factor (a given sample may come from another) and
+                # its floor (prepared states keep the preparation's, 1e-3 of r_min)
                 to_shearing_timestep(sim, cfg)
                 # the timestep the shear starts with (s): with the automatic timestep it
                 # follows the contact stiffness at each neighbour-list rebuild
