@@ -52,6 +52,24 @@ def test_cell_lists_equal_brute_force_at_random_shear(shear, stretch, skin, seed
     assert len(got) == len(pi)  # no duplicates
 
 
+@settings(max_examples=10, deadline=None)
+@given(shear=st.floats(-0.6, 0.6), skin=st.floats(1e-5, 4e-4), guess=st.floats(0.0, 2.0))
+def test_a_guess_of_the_pair_count_gives_the_same_list(shear, skin, guess):
+    """One pass with room for ``expected`` pairs, or two when the guess is short: the same
+    arrays, in the same order."""
+    base = load_dense200()
+    h = base.cell @ np.array([[1.0, shear], [0.0, 1.0]])
+    hr, _ = reduce_basis(h)
+    s = np.linalg.solve(base.cell, base.positions.T).T
+    x = wrap(s @ h.T, hr)[0]
+    ref = build_pairs(x, base.radii, hr, skin)
+    expected = int(guess * ref[0].shape[0])
+    got = build_pairs(x, base.radii, hr, skin, expected=expected)
+    for r, g in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(g, r)
+        assert g.dtype == r.dtype
+
+
 def test_running_simulation_never_misses_a_contact_through_flips():
     snap = load_dense200()
     sim = Simulation(snap, Material(friction=0.5, local_damping=0.1), dt=1.5e-8, threads=1,

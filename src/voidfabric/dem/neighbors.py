@@ -48,6 +48,7 @@ def _bin_pairs(x, rad, hr, skin, nb1, nb2, fill, pi, pj, psh):
     hinv11 = hr[0, 0]
     det = hr[0, 0] * hr[1, 1] - hr[0, 1] * hr[1, 0]
     nbin = nb1 * nb2
+    cap = pi.shape[0]  # pairs beyond it are counted, not written
     b = np.empty(n, dtype=np.int64)
     for i in range(n):
         s1 = (hinv00 * x[i, 0] + hinv01 * x[i, 1]) / det
@@ -102,7 +103,7 @@ def _bin_pairs(x, rad, hr, skin, nb1, nb2, fill, pi, pj, psh):
                     ly = x[j, 1] + oy
                     rc = rad[i] + rad[j] + skin
                     if lx * lx + ly * ly < rc * rc:
-                        if fill:
+                        if fill and cnt < cap:
                             pi[cnt] = i
                             pj[cnt] = j
                             psh[cnt, 0] = s0
@@ -157,15 +158,25 @@ def brute_force_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: floa
     return a, b, c
 
 
-def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float):
+def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float,
+                expected: int | None = None):
     """All candidate pairs within ``R_i + R_j + skin`` (m); positions must be wrapped into
-    ``hr``. Pairs come sorted by their first particle. Returns ``(pi, pj, psh)`` (int32)."""
+    ``hr``. Pairs come sorted by their first particle. Returns ``(pi, pj, psh)`` (int32).
+
+    ``expected``: a guess of the number of pairs (the last list's, say). With room for it
+    and a margin the search runs once, filling as it counts; without (or when the guess was
+    short) it counts first, then fills. The pairs are the same either way."""
     rcut = 2.0 * float(rad.max()) + skin
     nb1, nb2 = bin_counts(hr, rcut)
     if nb1 < 3 or nb2 < 3:
         pi, pj, psh = brute_force_pairs(x, rad, hr, skin)
         order = np.argsort(pi, kind="stable")
         return pi[order], pj[order], psh[order]
+    if expected is not None:
+        a, b, c = _empty(int(1.25 * expected) + 64)
+        p = _bin_pairs(x, rad, hr, skin, nb1, nb2, True, a, b, c)
+        if p <= a.shape[0]:
+            return a[:p], b[:p], c[:p]
     a, b, c = _empty(0)
     p = _bin_pairs(x, rad, hr, skin, nb1, nb2, False, a, b, c)
     a, b, c = _empty(p)

@@ -628,7 +628,9 @@ class Simulation:
         perm = np.argsort(bin_index(self._x, hr, rcut), kind="stable")
         inv = np.empty(n, dtype=np.int64)
         inv[perm] = np.arange(n)
-        for name in ("_x", "_u", "_w", "_rad", "_mass", "_inertia", "_order"):
+        # the particle records move as whole rows (x, u, omega, R, 1/m, 1/I together)
+        self._prt = np.ascontiguousarray(self._prt[perm])
+        for name in ("_mass", "_inertia", "_order"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
         oi = inv[pi]
         oj = inv[pj]
@@ -636,7 +638,8 @@ class Simulation:
         oi, oj = np.where(swap, oj, oi), np.where(swap, oi, oj)
         sh = np.where(swap[:, None], -sh, sh)
         # 4. new list, springs carried over
-        npi, npj, npsh = build_pairs(self._x, self._rad, np.ascontiguousarray(hr), self.skin)
+        npi, npj, npsh = build_pairs(self._x, self._rad, np.ascontiguousarray(hr), self.skin,
+                                     expected=pi.shape[0] if pi.shape[0] else None)
         nft = np.zeros(npi.shape[0])
         lost = transfer_springs(n, oi, oj, sh, ft, npi, npj, npsh, nft)
         self.lost_springs += int(lost)
