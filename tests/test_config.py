@@ -539,3 +539,12 @@ def test_target_ways_refused(tmp_path, text, fields):
     msg = _err(tmp_path, text)
     for f in fields:
         assert f in msg
+
+
+def test_the_shear_floor_defaults_to_1e4_and_the_quick_preset_keeps_1e3():
+    """The package's shear timestep floor (docs/dt_factor.md section 6); the quick preset
+    keeps the one it was chosen with (docs/quick.md)."""
+    assert RunConfig.from_preset().numerics.dt_floor_overlap == 1e-4
+    assert RunConfig.from_preset(quick=True).numerics.dt_floor_overlap == 1e-3
+    with pytest.raises(ConfigError, match="dt_floor_overlap"):
+        RunConfig.from_preset(**{"numerics.dt_floor_overlap": 0.5})

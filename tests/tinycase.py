@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from voidfabric.config import PREP_DT_SAFETY, SEARCH_SHAPE
+from voidfabric.config import PREP_DT_SAFETY, SEARCH_SHAPE, NumericsConfig
 
 TINY: dict[str, Any] = {
     "sample.n_particles": 40,
@@ -36,6 +36,8 @@ TINY: dict[str, Any] = {
     # the package's preparation schedule (the quick preset keeps the one before)
     "sample.prep_dt_safety": PREP_DT_SAFETY,
     "sample.search_shape": SEARCH_SHAPE,
+    # and the package's shear timestep floor (the quick preset keeps 1e-3)
+    "numerics.dt_floor_overlap": NumericsConfig.model_fields["dt_floor_overlap"].default,
     "numerics.chunk_steps": 500,
     "checkpoint_every": 0.2,
 }

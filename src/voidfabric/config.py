@@ -385,6 +385,8 @@ CASES: dict[str, tuple[float, ...]] = {
 #: keeps the preparation schedule it was chosen with (compactions at the shear's timestep
 #: factor, the secant density search): at 800 disks the outcome depends on the realization of
 #: the sample (with the newer schedule seed 7 liquefies in cycle 20 and classifies at 0.75).
+#: For the same reason it keeps the shear's timestep floor it was chosen with (1e-3 r_min;
+#: with the package's 1e-4 it classifies at 0.785, docs/quick.md).
 QUICK: dict[str, Any] = {
     "name": "quick",
     "sample.name": "quick",
@@ -401,6 +403,7 @@ QUICK: dict[str, Any] = {
     "test.rate_factor": 2.0,
     "test.max_strain": 1.0,
     "test.max_cycles": 40,
+    "numerics.dt_floor_overlap": 1e-3,
 }
 
 #: short flag names accepted by :meth:`RunConfig.from_preset` / ``with_overrides``
