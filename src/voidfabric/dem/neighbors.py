@@ -164,8 +164,9 @@ def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float,
     ``hr``. Pairs come sorted by their first particle. Returns ``(pi, pj, psh)`` (int32).
 
     ``expected``: a guess of the number of pairs (the last list's, say). With room for it
-    and a margin the search runs once, filling as it counts; without (or when the guess was
-    short) it counts first, then fills. The pairs are the same either way."""
+    and a margin the search runs once, filling as it counts (a short guess still counts
+    them all, and one more pass fills an exact list); without, it counts first, then fills.
+    The pairs are the same either way."""
     rcut = 2.0 * float(rad.max()) + skin
     nb1, nb2 = bin_counts(hr, rcut)
     if nb1 < 3 or nb2 < 3:
@@ -177,8 +178,10 @@ def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float,
         p = _bin_pairs(x, rad, hr, skin, nb1, nb2, True, a, b, c)
         if p <= a.shape[0]:
             return a[:p], b[:p], c[:p]
-    a, b, c = _empty(0)
-    p = _bin_pairs(x, rad, hr, skin, nb1, nb2, False, a, b, c)
+    else:
+        a, b, c = _empty(0)
+        p = _bin_pairs(x, rad, hr, skin, nb1, nb2, False, a, b, c)
+    # p is the count now (a short guess counted past its room): fill once more, exactly
     a, b, c = _empty(p)
     _bin_pairs(x, rad, hr, skin, nb1, nb2, True, a, b, c)
     return a, b, c
