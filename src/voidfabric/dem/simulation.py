@@ -213,6 +213,11 @@ class _Column:
             prt[:, self.start:self.start + self.width] = value
 
 
+def _check_dt_safety(value: float) -> None:
+    if not (math.isfinite(value) and 0 < value <= 1):
+        raise ConfigError(f"Simulation: dt_safety = {value!r} must lie in (0, 1]")
+
+
 def _check_floor_overlap(value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 0.1):
         raise ConfigError(f"Simulation: dt_floor_overlap = {value!r} must lie in (0, 0.1] "
@@ -283,8 +288,7 @@ class Simulation:
             thickness = snapshot.thickness if snapshot.thickness is not None else 2 * rad.mean()
         if not (math.isfinite(thickness) and thickness > 0):
             raise ConfigError(f"Simulation: thickness = {thickness!r} must be > 0 (m)")
-        if not (math.isfinite(dt_safety) and 0 < dt_safety <= 1):
-            raise ConfigError(f"Simulation: dt_safety = {dt_safety!r} must lie in (0, 1]")
+        _check_dt_safety(dt_safety)
         if dt is not None and not (math.isfinite(dt) and dt > 0):
             raise ConfigError(f"Simulation: dt = {dt!r} must be > 0 (s)")
         _check_floor_overlap(dt_floor_overlap)
@@ -404,8 +408,7 @@ class Simulation:
         overlap (fraction of R_min, see the class docstring); returns the timestep now in
         use (s)."""
         if safety is not None:
-            if not (math.isfinite(safety) and 0 < safety <= 1):
-                raise ConfigError(f"Simulation: dt_safety = {safety!r} must lie in (0, 1]")
+            _check_dt_safety(safety)
             self.dt_safety = float(safety)
         if floor_overlap is not None:
             _check_floor_overlap(floor_overlap)
