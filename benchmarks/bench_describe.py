@@ -1,6 +1,7 @@
 """Benchmark of voidfabric.fabric: ms per snapshot, tessellation and descriptors separately.
 
     python benchmarks/bench_describe.py [--json] [--sizes 1000 4000 16000 64000] [--repeats 7]
+                                        [--threads 2]
     python benchmarks/bench_describe.py --trajectory [--frames 1000] [--particles 4000]
                                         [--workers default 1 2] [--stage-frames 200]
 
@@ -22,7 +23,9 @@ overlapping pair pushed apart along its branch by half the overlap, cell list, n
 that the remaining overlaps are small (the residual is printed). Then, on one core (numba
 threads = 1, BLAS threads = 1), the minimum over ``repeats`` after one warm-up of:
 
-* tessellation: ``voidfabric.fabric.tessellate(positions, radii, cell)`` (fast route);
+* tessellation: ``voidfabric.fabric.tessellate(positions, radii, cell)`` (fast route), and
+  with ``--threads T`` also split between T threads (numba gets T threads; the cells are
+  checked to be the one-thread cells bit for bit);
 * descriptors: ``describe_tessellation(t)`` (S0, S2, e_d, theta_d, packing values);
 * qhull alone: ``scipy.spatial.ConvexHull`` of the same lifted points (x, y, x^2+y^2-R^2)
   with the periodic ghosts the qhull route uses: the floor of any qhull-based route;
@@ -34,14 +37,26 @@ threads = 1, BLAS threads = 1), the minimum over ``repeats`` after one warm-up o
 from __future__ import annotations
 
 import os
+import sys
 
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+
+def _threads_option(argv: list[str]) -> int:
+    """The value of ``--threads`` (read before numba is imported: it fixes numba's pool)."""
+    for k, a in enumerate(argv):
+        if a == "--threads" and k + 1 < len(argv):
+            return max(1, int(argv[k + 1]))
+        if a.startswith("--threads="):
+            return max(1, int(a.split("=", 1)[1]))
+    return 1
+
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", str(_threads_option(sys.argv[1:])))
 
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 
 import numba  # noqa: E402
@@ -184,14 +199,23 @@ def _pyvoro_fn(pos, radii, side):
     return run
 
 
-def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int) -> dict:
-    """Timings (ms) of one packing size."""
+def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int, threads: int = 1) -> dict:
+    """Timings (ms) of one packing size; with ``threads`` > 1 also the tessellation split
+    between that many threads (and a check that its cells are the one-thread cells)."""
     pos, radii, cell, worst = dense_packing(n, seed=seed)
     t = tessellate(pos, radii, cell)
     row = {"n": n, "packing_fraction": PHI, "max_overlap_rel": worst,
            "mean_vertices": float(np.diff(t.offsets).mean())}
     row["tessellation_ms"] = _best(lambda: tessellate(pos, radii, cell), repeats)
     row["tessellation_cpu_ms"] = _CPU["last"]
+    row["threads"] = threads
+    if threads > 1:
+        tt = tessellate(pos, radii, cell, threads=threads)
+        row["same_cells_with_threads"] = bool(
+            np.array_equal(tt.vertices, t.vertices) and np.array_equal(tt.areas, t.areas)
+            and np.array_equal(tt.neighbors, t.neighbors))
+        row["tessellation_threads_ms"] = _best(
+            lambda: tessellate(pos, radii, cell, threads=threads), repeats)
     row["descriptors_ms"] = _best(lambda: describe_tessellation(t), repeats)
     row["descriptors_cpu_ms"] = _CPU["last"]
     row["describe_ms"] = row["tessellation_ms"] + row["descriptors_ms"]
@@ -356,6 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 4000, 16000, 64000])
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--threads", type=int, default=1,
+                    help="also time the tessellation split between this many threads")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pyvoro-max", type=int, default=16000,
                     help="largest N timed with pyvoro (it is slow), when pyvoro is installed")
@@ -390,7 +416,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     rows = []
     for n in args.sizes:
-        rows.append(bench_one(n, args.seed, args.repeats, args.pyvoro_max))
+        rows.append(bench_one(n, args.seed, args.repeats, args.pyvoro_max, args.threads))
         if not args.json:
             print(f"  N={n}: done", file=sys.stderr)
     info = machine()
@@ -413,6 +439,12 @@ def main(argv: list[str] | None = None) -> int:
               f" {r['qhull_alone_ms']:8.2f}"
               f" {r['qhull_alone_over_describe']:7.1f} {r['qhull_route_ms']:8.1f}"
               f" {r['qhull_route_over_describe']:8.1f} {pv} {r['max_overlap_rel']:8.3f}")
+    for r in rows:
+        if r["threads"] > 1:
+            print(f"N={r['n']}: tessellation with {r['threads']} threads "
+                  f"{r['tessellation_threads_ms']:.2f} ms (one thread {r['tessellation_ms']:.2f}:"
+                  f" {r['tessellation_ms'] / r['tessellation_threads_ms']:.2f}x), same cells: "
+                  f"{r['same_cells_with_threads']}")
     return 0
 
 

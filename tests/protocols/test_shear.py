@@ -161,11 +161,11 @@ def test_failed_description_stops_the_run_failed(tiny_cfg, tiny_prepared, tmp_pa
     real = fabric.describe
     calls = {"n": 0}
 
-    def flaky(snap):
+    def flaky(snap, **kw):
         calls["n"] += 1
         if calls["n"] == 3:
             raise DataError("power tessellation: particle 5 lies outside its own cell")
-        return real(snap)
+        return real(snap, **kw)
 
     monkeypatch.setattr(fabric, "describe", flaky)
     with pytest.raises(RecordError) as info:

@@ -39,8 +39,10 @@ class FakeSim:
     def H(self):
         return np.array([[1.0, 0.0], [0.0, 1.0]])
 
-    def to_snapshot(self):
-        return SimpleNamespace(step=self.step_count)
+    threads_in_use = 1
+
+    def to_snapshot(self, contacts=True):
+        return SimpleNamespace(step=self.step_count, contacts=contacts)
 
     def get_state(self):
         return {"step": self.step_count, "x": np.arange(3.0)}
@@ -137,7 +139,7 @@ def _plain(obj):
     raise TypeError(f"not plain data: {type(obj).__name__}")
 
 
-def _fabric(snap):
+def _fabric(snap, threads=1):
     return SimpleNamespace(E_d=0.3 + 1e-6 * snap.step, A_d=0.01, Theta_d=1.0)
 
 
@@ -230,7 +232,7 @@ def test_default_schedule_records_per_cycle(cfg, monkeypatch):
 
 
 def test_failed_description_is_an_error_naming_the_step(cfg, monkeypatch):
-    def fabric(snap):
+    def fabric(snap, threads=1):
         if snap.step >= 2000:
             raise DataError("tessellation: particle 7 lies outside its power cell")
         return _fabric(snap)
@@ -248,7 +250,7 @@ def test_failed_description_is_an_error_naming_the_step(cfg, monkeypatch):
 
 
 def test_nan_descriptor_is_an_error(cfg, monkeypatch):
-    def fabric(snap):
+    def fabric(snap, threads=1):
         return SimpleNamespace(E_d=math.nan if snap.step == 1000 else 0.3, A_d=0.0,
                                Theta_d=math.nan)
 
@@ -299,3 +301,22 @@ def test_schedule_from_the_configuration(tmp_path):
     toml.write_text('[records.schedule.snapshots]\nkind = "sometimes"\n')
     with pytest.raises(ConfigError, match="records.schedule.snapshots"):
         resolve_schedule(RunConfig.from_toml(toml).records, 300.0)
+
+
+def test_records_describe_the_geometry_with_the_engines_threads(cfg, monkeypatch):
+    """A record's description gets the positions-only snapshot (no contacts: cheaper) and the
+    thread count the engine runs with at that moment."""
+    seen = []
+
+    def fabric(snap, threads=1):
+        seen.append((snap.contacts, threads))
+        return _fabric(snap)
+
+    schedule = {"series": Or([OnEvent("start"), EverySteps(1000)]).to_data(),
+                "snapshots": OnEvent("start").to_data(), "events": OnEvent("reversal").to_data(),
+                "checkpoint": OnEvent("start").to_data()}
+    sess, store = _session(cfg, {3000: ["stop"]}, schedule, monkeypatch, fabric)
+    sess.controller.sim.threads_in_use = 2
+    sess.loop(lambda: None)
+    assert len(seen) == len(_col(store, "step")) >= 3
+    assert set(seen) == {(False, 2)}

@@ -880,16 +880,24 @@ class Simulation:
         forces = -self._pair_forces()[sel]
         return pairs, self._pair_shift[sel].astype(np.int64), forces, ov[sel]
 
-    def to_snapshot(self, reduced: bool = False, source: str = "voidfabric.dem") -> Snapshot:
+    def to_snapshot(self, reduced: bool = False, source: str = "voidfabric.dem", *,
+                    contacts: bool = True) -> Snapshot:
         """The current state as a :class:`Snapshot` in input order.
 
         The cell is the physical H (``reduced=False``) or the re-mapped one. Velocities are
         the full velocities ``u + L x`` at the wrapped positions (m/s); contacts, their image
-        shifts (for the returned cell) and forces on i from j (N) are included.
+        shifts (for the returned cell) and forces on i from j (N) are included, unless
+        ``contacts=False``: then only the geometry (positions, radii, cell, thickness and the
+        metadata), all a fabric description needs, at a fraction of the cost.
         """
         mm = self._flip if reduced else np.eye(2, dtype=np.int64)
         box = self._h @ mm
         xw, ai = cell.wrap(self.positions, box)
+        if not contacts:
+            meta = {"time": self.time, "step": self.step_count, "dt": self.dt,
+                    "gamma_total": float(self._h[0, 1] / self._h[1, 1])}
+            return Snapshot(box, xw, self.radii, thickness=self.thickness, metadata=meta,
+                            source=source, wrap=False)
         pairs, sh_red, forces, _ = self.contacts()
         # branch = x_j + hr n - x_i = xw_j + cell (n_c) - xw_i with n_c = (mm^-1 M) n + a_j - a_i
         conv = _imat_inverse(mm) @ self._flip

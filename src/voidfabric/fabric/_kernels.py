@@ -22,8 +22,10 @@ for D >= rho + sqrt(rho^2 + R_max^2 - R_i^2).
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # error codes written into err[0]
 OK = 0
@@ -190,23 +192,25 @@ def _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i
 
 
 @njit(cache=True, error_model="numpy")
-def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_start, bin_items, pbin,
-                      rmax, wmin, box, rtol, first_rings, max_rings, cand_cap, poly_cap,
-                      out_xy, out_nb, out_sh, offsets, areas, err):
-    """Power cells of all particles (see the module docstring).
+def _tess_range(i0, i1, base, cap, pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_start,
+                bin_items, pbin, rmax, wmin, box, rtol, first_rings, max_rings, cand_cap,
+                poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err):
+    """Power cells of particles i0 <= i < i1 (see the module docstring); one call's state
+    never carries from one particle to the next, so any split of the particles gives the
+    same polygons, bit for bit.
 
     pos (N,2): positions wrapped into the reduced cell hr; rings step by stx, sty bins;
     kshift (N,2): integer k_i with pos_i = x_i - hr k_i, x_i the position in the user's cell;
     umat: hr = H umat.
     max_rings: rings after which the stopping test must have passed (a bug check).
-    Outputs: out_xy (cap,2) vertices relative to the particle centre (CCW), out_nb (cap,) the
-    particle across edge k -> k+1, out_sh (cap,2) its image shift in the
-    user's cell basis, offsets (N+1,), areas (N,) the cell areas (shoelace). Returns the total
-    vertex count (may exceed cap: then nothing past cap was written and the caller retries
-    with a larger buffer). err[0] != 0 flags a failure.
+    Outputs, for this range, in the buffer slots base .. base + cap - 1: out_xy vertices
+    relative to the particle centre (CCW), out_nb the particle across edge k -> k+1, out_sh
+    its image shift in the user's cell basis; vstart[i] (the slot of particle i's first
+    vertex), vcount[i] (its vertex count) and areas[i] (its cell area, shoelace). Returns the
+    range's vertex count (may exceed cap: then nothing past cap was written and the caller
+    retries with a larger buffer). err[0] != 0 flags a failure, err[1] (and err[2]) name
+    the particles.
     """
-    n = pos.shape[0]
-    cap = out_xy.shape[0]
     rmax2 = rmax * rmax
     vx = np.empty((2, poly_cap))
     vy = np.empty((2, poly_cap))
@@ -217,8 +221,8 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_star
     cw0 = np.empty(cand_cap, dtype=np.int64)
     cw1 = np.empty(cand_cap, dtype=np.int64)
     total = 0
-    for i in range(n):
-        offsets[i] = total
+    for i in range(i0, i1):
+        vstart[i] = base + total
         ri2 = radii[i] * radii[i]
         bx = pbin[i, 0]
         by = pbin[i, 1]
@@ -347,16 +351,50 @@ def tessellate_kernel(pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_star
                 kn = 0
             ar += vx[cur, k] * vy[cur, kn] - vy[cur, k] * vx[cur, kn]
         areas[i] = 0.5 * ar
+        vcount[i] = nv
         if total + nv <= cap:
+            o = base + total
             for k in range(nv):
-                out_xy[total + k, 0] = vx[cur, k]
-                out_xy[total + k, 1] = vy[cur, k]
-                out_nb[total + k] = lab[cur, k, 0]
-                out_sh[total + k, 0] = lab[cur, k, 1]
-                out_sh[total + k, 1] = lab[cur, k, 2]
+                out_xy[o + k, 0] = vx[cur, k]
+                out_xy[o + k, 1] = vy[cur, k]
+                out_nb[o + k] = lab[cur, k, 0]
+                out_sh[o + k, 0] = lab[cur, k, 1]
+                out_sh[o + k, 1] = lab[cur, k, 2]
         total += nv
-    offsets[n] = total
     return total
+
+
+
+
+def _tessellate_chunks(starts, bases, caps, pos, radii, hr, kshift, umat, nbx, nby, stx, sty,
+                       bin_start, bin_items, pbin, rmax, wmin, box, rtol, first_rings, max_rings,
+                       cand_cap, poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err,
+                       totals):
+    """:func:`_tess_range` over the chunks starts[c] <= i < starts[c + 1], chunk c writing
+    the slots bases[c] .. bases[c] + caps[c] - 1; totals[c] its vertex count, err[c] its
+    error (parallel over the chunks in the ``parallel=True`` variant)."""
+    for c in prange(starts.shape[0] - 1):
+        totals[c] = _tess_range(starts[c], starts[c + 1], bases[c], caps[c], pos, radii, hr,
+                                kshift, umat, nbx, nby, stx, sty, bin_start, bin_items, pbin,
+                                rmax, wmin, box, rtol, first_rings, max_rings, cand_cap,
+                                poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err[c])
+
+
+def _copy_function(fn, name: str):
+    """The same Python function under another name (numba caches by qualified name and line,
+    so a second compiled variant of one function needs its own name)."""
+    out = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
+                             fn.__closure__)
+    out.__qualname__ = name
+    out.__doc__ = fn.__doc__
+    return out
+
+
+# two variants of one source: several threads (chunks in prange), and one thread (no
+# threading layer at all); the same polygons either way
+tessellate_chunks = njit(cache=True, parallel=True, error_model="numpy")(_tessellate_chunks)
+tessellate_chunks_serial = njit(cache=True, error_model="numpy")(
+    _copy_function(_tessellate_chunks, "_tessellate_chunks_serial"))
 
 
 @njit(cache=True, error_model="numpy")
@@ -398,14 +436,16 @@ def gather_kernel(srt, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s):
 
 
 @njit(cache=True, error_model="numpy")
-def unsort_kernel(srt, off, xy, nb, sh, areas, x, r_off, r_xy, r_xa, r_nb, r_sh, r_areas):
+def unsort_kernel(srt, vstart, vcount, xy, nb, sh, areas, x, r_off, r_xy, r_xa, r_nb, r_sh,
+                  r_areas):
     """Permute polygons computed in the order ``srt`` (slot k holds particle srt[k], its
-    neighbours numbered by slot) back to input order, renumbering the neighbours; r_xa gets
-    the absolute vertices x[i] + xy."""
+    neighbours numbered by slot; its vertices are xy[vstart[k]:vstart[k] + vcount[k]]) back
+    to input order, contiguous, renumbering the neighbours; r_xa gets the absolute vertices
+    x[i] + xy."""
     n = srt.shape[0]
     r_off[0] = 0
     for k in range(n):  # sequential reads; the writes scatter (cheaper than scattered reads)
-        r_off[srt[k] + 1] = off[k + 1] - off[k]
+        r_off[srt[k] + 1] = vcount[k]
         r_areas[srt[k]] = areas[k]
     for i in range(n):
         r_off[i + 1] += r_off[i]
@@ -414,7 +454,7 @@ def unsort_kernel(srt, off, xy, nb, sh, areas, x, r_off, r_xy, r_xa, r_nb, r_sh,
         o = r_off[i]
         xi = x[i, 0]
         yi = x[i, 1]
-        for q in range(off[k], off[k + 1]):
+        for q in range(vstart[k], vstart[k] + vcount[k]):
             r_xy[o, 0] = xy[q, 0]
             r_xy[o, 1] = xy[q, 1]
             r_xa[o, 0] = xi + xy[q, 0]

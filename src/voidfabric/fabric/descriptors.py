@@ -277,7 +277,8 @@ def describe_tessellation(t: Tessellation) -> Description:
 
 
 def describe(positions, radii=None, cell=None, method: str = "fast", *,
-             plane: str | None = None, check: bool = True) -> Description:
+             plane: str | None = None, check: bool = True, threads: int | None = 1
+             ) -> Description:
     """Particle-void descriptors of a periodic 2D packing.
 
     Parameters
@@ -293,6 +294,8 @@ def describe(positions, radii=None, cell=None, method: str = "fast", *,
     method : "fast" (compiled kernel, default) or "qhull" (scipy reference route).
     plane : "xy", "xz" or "yz": the plane of (N, 3) positions and of a 3x3 cell to analyse.
     check : refuse implausible packings (see :mod:`voidfabric.fabric.plausibility`).
+    threads : threads of the fast tessellation (default 1; None: the CPUs this process may
+        use); the result is the same, bit for bit, for every count.
 
     Returns
     -------
@@ -307,11 +310,11 @@ def describe(positions, radii=None, cell=None, method: str = "fast", *,
         particle centre outside its own power cell (named in the message).
     """
     snap = as_snapshot(positions, radii, cell, source="describe", plane=plane)
-    return _describe_snapshot(snap, method, check)
+    return _describe_snapshot(snap, method, check, threads=threads)
 
 
-def _describe_snapshot(snap, method: str, check: bool, reuse: dict | None = None
-                       ) -> Description:
+def _describe_snapshot(snap, method: str, check: bool, reuse: dict | None = None,
+                       threads: int | None = 1) -> Description:
     """:func:`describe` of a validated Snapshot; ``reuse`` as for the tessellation (the
     result's tessellation then lives only until the next call with the same dict)."""
     from ..errors import DataError
@@ -324,7 +327,7 @@ def _describe_snapshot(snap, method: str, check: bool, reuse: dict | None = None
         P.check_before(snap.positions, snap.radii, snap.cell, src, ids)
     t0 = time.perf_counter()
     try:
-        t = _tessellate_snapshot(snap, method, reuse)
+        t = _tessellate_snapshot(snap, method, reuse, threads)
     except DataError:
         if check:  # a clearer cause (overlap, diameters given as radii) where there is one
             P.diagnose(snap.positions, snap.radii, snap.cell, src, ids)

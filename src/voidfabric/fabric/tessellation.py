@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..cell import cell_widths, reduce_basis, wrap_fractional
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..snapshot import Snapshot
 from . import _kernels as K
 
@@ -107,7 +107,8 @@ def as_snapshot(positions, radii=None, cell=None, source: str = "describe", *,
     return Snapshot(h, x, radii, source=source)
 
 
-def tessellate(positions, radii=None, cell=None, method: str = "fast") -> Tessellation:
+def tessellate(positions, radii=None, cell=None, method: str = "fast", *,
+               threads: int | None = 1) -> Tessellation:
     """Periodic radical tessellation of a packing.
 
     Parameters
@@ -117,6 +118,9 @@ def tessellate(positions, radii=None, cell=None, method: str = "fast") -> Tessel
     radii : (N,) radii (m).
     cell : (2, 2) cell matrix H, columns = lattice vectors (m), det H > 0.
     method : "fast" (numba kernel, default) or "qhull" (scipy reference).
+    threads : threads of the fast route (default 1; None: the CPUs this process may use, shared
+        with a sweep's other workers). Packings are split between threads only from 1,000
+        particles per thread on. The cells are the same, bit for bit, for every count.
 
     Raises
     ------
@@ -125,11 +129,11 @@ def tessellate(positions, radii=None, cell=None, method: str = "fast") -> Tessel
         inside a larger disk j: |P_i - P_j|^2 < R_j^2 - R_i^2); the message names the particle.
     """
     snap = as_snapshot(positions, radii, cell, source="tessellate")
-    return _tessellate_snapshot(snap, method)
+    return _tessellate_snapshot(snap, method, threads=threads)
 
 
-def _tessellate_snapshot(snap: Snapshot, method: str, reuse: dict | None = None
-                         ) -> Tessellation:
+def _tessellate_snapshot(snap: Snapshot, method: str, reuse: dict | None = None,
+                         threads: int | None = 1) -> Tessellation:
     """``reuse`` (fast route): a dict whose arrays the result is written into and kept in
     for the next call (frame after frame, no fresh pages); the result is then valid only
     until that next call."""
@@ -137,7 +141,7 @@ def _tessellate_snapshot(snap: Snapshot, method: str, reuse: dict | None = None
     r = np.ascontiguousarray(snap.radii, dtype=float)
     h = np.array(snap.cell, dtype=float)
     if method == "fast":
-        local, verts, nb, sh, off, areas = _fast(x, r, h, snap.source, reuse)
+        local, verts, nb, sh, off, areas = _fast(x, r, h, snap.source, reuse, threads)
     elif method == "qhull":
         local, nb, sh, off = _qhull(x, r, h, snap.source)
         owner = np.repeat(np.arange(x.shape[0]), np.diff(off))
@@ -205,7 +209,47 @@ def _buffers(reuse: dict | None, total: int, n: int):
     return out
 
 
-def _fast(x, r, h, source, reuse: dict | None = None):
+#: fewest particles per thread for the fast route to split a packing between threads
+MIN_PARTICLES_PER_THREAD = 1000
+#: first guess of the fast route's output buffer: vertices per particle, plus a slack per
+#: chunk (a larger buffer is taken when a chunk needs more)
+FIRST_VERTICES = 8
+FIRST_SLACK = 64
+
+
+def _thread_count(threads: int | None, n: int) -> int:
+    """Threads of the fast route for ``n`` particles: ``threads`` (None: the engine's policy,
+    :func:`voidfabric.dem.threads.max_threads`), at most numba's thread count and one per
+    MIN_PARTICLES_PER_THREAD particles."""
+    import numba
+
+    if threads is None:
+        from ..dem.threads import max_threads
+        threads = max_threads()
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ConfigError(f"threads = {threads!r} must be an integer >= 1 (or None)")
+    return int(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS,
+                          n // MIN_PARTICLES_PER_THREAD)))
+
+
+def _with_threads(nthreads: int, fn, *args):
+    """``fn(*args)`` with numba's thread count set to ``nthreads`` (at most numba's count;
+    restored after), the threading layer asked for in the engine's order of preference."""
+    import numba
+
+    from ..dem.threads import prefer_omp_layer
+
+    prefer_omp_layer()
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(nthreads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        return fn(*args)
+    finally:
+        numba.set_num_threads(old)
+
+
+
+def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
     n = x.shape[0]
     hr, u, s, pos, kshift = _reduced_frame(x, h)
     wa, wb = cell_widths(hr)
@@ -231,7 +275,6 @@ def _fast(x, r, h, source, reuse: dict | None = None):
     # rho never exceeds box sqrt(2): beyond this many rings every cell has stopped
     rho0 = box * np.sqrt(2.0)
     max_rings = int(np.ceil((rho0 + np.sqrt(rho0**2 + rmax**2)) / wmin)) + 2
-    cap = 8 * n + 64
     cand_cap = 512
     poly_cap = 128
     # process the particles in bin order (neighbours then sit close in memory); the output is
@@ -243,35 +286,56 @@ def _fast(x, r, h, source, reuse: dict | None = None):
     b_s = np.empty_like(pbin)
     K.gather_kernel(srt, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s)
     ident = np.arange(n, dtype=np.int64)
+    nthreads = _thread_count(threads, n)
+    # chunks of consecutive particles (bin order), one per thread; each has its own buffer
+    # slots, sized FIRST_VERTICES per particle first (a dense packing has about 6)
+    starts = np.linspace(0, n, nthreads + 1).astype(np.int64)
+    caps = FIRST_VERTICES * np.diff(starts) + FIRST_SLACK
+    vstart = np.empty(n, dtype=np.int64)
+    vcount = np.empty(n, dtype=np.int64)
     for _ in range(20):
-        out_xy, out_nb, out_sh = _workspace(cap)
-        off = np.empty(n + 1, dtype=np.int64)
+        bases = np.concatenate(([0], np.cumsum(caps)[:-1])).astype(np.int64)
+        out_xy, out_nb, out_sh = _workspace(int(caps.sum()))
         areas = np.empty(n)
-        err = np.zeros(3, dtype=np.int64)
-        total = K.tessellate_kernel(pos_s, r_s, hr, k_s, u, nbx, nby, stx, sty, bin_start, ident,
-                                    b_s, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
-                                    out_xy, out_nb, out_sh, off, areas, err)
-        if err[0] == K.ERR_CENTRE_OUTSIDE:
+        err = np.zeros((nthreads, 3), dtype=np.int64)
+        totals = np.zeros(nthreads, dtype=np.int64)
+        args = (starts, bases, caps, pos_s, r_s, hr, k_s, u, nbx, nby, stx, sty, bin_start,
+                ident, b_s, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
+                out_xy, out_nb, out_sh, vstart, vcount, areas, err, totals)
+        if nthreads == 1:
+            K.tessellate_chunks_serial(*args)
+        else:
+            _with_threads(nthreads, K.tessellate_chunks, *args)
+        codes = err[:, 0]
+        if (codes == K.ERR_CENTRE_OUTSIDE).any():
             # name the lowest such particle (input order) with its nearest offending disk:
-            # rerun in input order, which stops at the first one
-            err[:] = 0
-            K.tessellate_kernel(pos, r, hr, kshift, u, nbx, nby, stx, sty, bin_start, items,
-                                pbin, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
-                                out_xy, out_nb, out_sh, off, areas, err)
-            raise _outside_error(source, int(err[1]), int(err[2]), x, r)
-        if err[0] == K.ERR_CAND_BUFFER:
+            # rerun in input order, one chunk, which stops at the first one
+            e1 = np.zeros((1, 3), dtype=np.int64)
+            one = np.array([0, n], dtype=np.int64)
+            K.tessellate_chunks_serial(one, np.zeros(1, dtype=np.int64),
+                                       np.array([out_xy.shape[0]], dtype=np.int64), pos, r, hr,
+                                       kshift, u, nbx, nby, stx, sty, bin_start, items, pbin,
+                                       rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
+                                       out_xy, out_nb, out_sh, vstart, vcount, areas, e1,
+                                       np.zeros(1, dtype=np.int64))
+            raise _outside_error(source, int(e1[0, 1]), int(e1[0, 2]), x, r)
+        if (codes == K.ERR_CAND_BUFFER).any():
             cand_cap *= 4
             continue
-        if err[0] == K.ERR_POLY_BUFFER:
+        if (codes == K.ERR_POLY_BUFFER).any():
             poly_cap *= 4
             continue
-        if err[0] != K.OK:  # pragma: no cover - a bug, not a user error
-            raise RuntimeError(f"fast tessellation failed (code {err[0]}, particle {err[1]})")
-        if total > cap:
-            cap = int(total)
+        bad = np.flatnonzero(codes != K.OK)
+        if bad.size:  # pragma: no cover - a bug, not a user error
+            c = int(bad[0])
+            raise RuntimeError(f"fast tessellation failed (code {codes[c]}, particle "
+                               f"{err[c, 1]})")
+        if (totals > caps).any():
+            caps = np.maximum(caps, totals)
             continue
+        total = int(totals.sum())
         res_xy, res_abs, res_nb, res_sh, res_off, res_areas = _buffers(reuse, total, n)
-        K.unsort_kernel(srt, off, out_xy, out_nb, out_sh, areas, x,
+        K.unsort_kernel(srt, vstart, vcount, out_xy, out_nb, out_sh, areas, x,
                         res_off, res_xy, res_abs, res_nb, res_sh, res_areas)
         return res_xy, res_abs, res_nb, res_sh, res_off, res_areas
     raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover

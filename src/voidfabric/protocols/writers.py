@@ -121,7 +121,7 @@ class Frame:
     """The run's state at one segment end, computed lazily and at most once per quantity."""
 
     def __init__(self, tick: Tick, controller: ShearController, events: Sequence[dict[str, Any]],
-                 describe: Callable[[Any], Any]) -> None:
+                 describe: Callable[..., Any]) -> None:
         self.tick = tick
         self.controller = controller
         self.events = list(events)
@@ -153,11 +153,20 @@ class Frame:
         return self._snapshot
 
     @property
+    def geometry(self) -> Any:
+        """The positions, radii and cell (the full snapshot when it was built already)."""
+        if self._snapshot is not None:
+            return self._snapshot
+        return self.sim.to_snapshot(contacts=False)
+
+    @property
     def description(self) -> Any:
-        """The fabric description of the snapshot; RecordError naming the step if it fails."""
+        """The fabric description of the state; RecordError naming the step if it fails.
+        It uses as many threads as the engine does at the moment (the same bits for any)."""
         if self._description is None:
             try:
-                self._description = self._describe(self.snapshot)
+                self._description = self._describe(self.geometry,
+                                                   threads=self.sim.threads_in_use)
             except Exception as exc:  # noqa: BLE001 - any failure stops the run, with its step
                 msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
                 raise RecordError(f"record at step {self.step}: the fabric description "
