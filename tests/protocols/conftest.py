@@ -49,3 +49,12 @@ def loose_prepared(loose_cfg, private_cache):
     from voidfabric.protocols.prepare import prepare_sample
 
     return prepare_sample(loose_cfg)
+
+
+@pytest.fixture(autouse=True)
+def _limits_one_after_the_other(monkeypatch):
+    """The preparation tests follow the stages in order: e_max, then e_min (the concurrent
+    pair has tests of its own, test_prepare_together.py; its results are the same bits)."""
+    from voidfabric.protocols import prepare
+
+    monkeypatch.setattr(prepare, "CONCURRENT_LIMITS", False)

@@ -193,7 +193,8 @@ def test_interrupted_stage_continues_bit_identically(tiny_cfg, tiny_prepared, tm
         except Reached:
             break
     assert len(firsts) >= 3 and firsts == sorted(firsts) and firsts[-1] > firsts[0]
-    (part,) = tmp_path.rglob("*.partial")
+    # each compaction keeps its own progress file: e_max's holds its result
+    (part,) = tmp_path.rglob("*-e_max.partial")
     _, read_data = prep._data_io()
     data = read_data(part, kind=prep.PARTIAL_KIND, versions=(prep.PARTIAL_VERSION,))
     assert data["done"]["e_max"] == tiny_prepared.info["limits"]["emax"]

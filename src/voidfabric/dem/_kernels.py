@@ -450,9 +450,11 @@ def _copy_function(fn, name: str):
 # ``prange``) for several threads, and serial for one thread, which skips the threading
 # layer altogether (its cost per parallel region differs between numba's layers) and runs
 # fused (``run_steps_serial(..., fused=True, ...)``: net forces summed in the pair pass). Same
-# chunks, same order of every sum: the same bits.
+# chunks, same order of every sum: the same bits. The serial variants release the GIL, so two
+# simulations can run at the same time in two Python threads (the e_max and e_min compactions).
 compute_forces = njit(cache=True, parallel=True)(_compute_forces)
-compute_forces_serial = njit(cache=True)(_copy_function(_compute_forces,
-                                                        "_compute_forces_serial"))
+compute_forces_serial = njit(cache=True, nogil=True)(_copy_function(_compute_forces,
+                                                                    "_compute_forces_serial"))
 run_steps = njit(cache=True, parallel=True)(_run_steps)
-run_steps_serial = njit(cache=True)(_copy_function(_run_steps, "_run_steps_serial"))
+run_steps_serial = njit(cache=True, nogil=True)(_copy_function(_run_steps,
+                                                               "_run_steps_serial"))

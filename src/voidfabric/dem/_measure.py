@@ -17,7 +17,7 @@ def pair_branch(x, hr, psh, k, i, j):
     return lx, ly
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def contact_measures(x, rad, pairs, slot, spring, slots, hr, estar, gstar, slot_ptr):
     """Per-contact and per-particle quantities at the current state.
 
@@ -73,7 +73,7 @@ def contact_measures(x, rad, pairs, slot, spring, slots, hr, estar, gstar, slot_
     return ncont, count, en, et, mean_cf, mean_net, maxrel
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def rattler_free(x, rad, pi, pj, psh, hr, count_in, min_contacts):
     """Iteratively remove particles with fewer than ``min_contacts`` contacts.
 
@@ -114,7 +114,7 @@ def rattler_free(x, rad, pi, pj, psh, hr, count_in, min_contacts):
     return nk, ck
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def stiffness_rates(x, rad, mass, inertia, pi, pj, psh, hr, estar, gstar):
     """Largest Gershgorin bound of omega^2 (1/s^2) over particles from current contacts.
 

@@ -34,12 +34,12 @@ def bin_counts(hr: np.ndarray, rcut: float) -> tuple[int, int]:
     return int(w1 // rcut), int(w2 // rcut)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _canonical(i, j, n0, n1):
     return j > i or (j == i and (n0 > 0 or (n0 == 0 and n1 > 0)))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bin_pairs(x, rad, hr, skin, nb1, nb2, fill, pi, pj, psh):
     n = x.shape[0]
     hinv00 = hr[1, 1]
@@ -112,7 +112,7 @@ def _bin_pairs(x, rad, hr, skin, nb1, nb2, fill, pi, pj, psh):
     return cnt
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _brute_pairs(x, rad, hr, skin, kmax, fill, pi, pj, psh):
     n = x.shape[0]
     cnt = 0
@@ -200,7 +200,7 @@ def bin_index(x: np.ndarray, hr: np.ndarray, rcut: float) -> np.ndarray:
     return c2 * nb1 + c1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def transfer_springs(n, old_i, old_j, old_sh, old_ft, new_i, new_j, new_sh, new_ft):
     """Copy the springs ``old_ft`` of old pairs onto the matching new pairs.
 
@@ -238,7 +238,7 @@ def transfer_springs(n, old_i, old_j, old_sh, old_ft, new_i, new_j, new_sh, new_
     return lost
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def incidence(n, pi, pj):
     """Slots of each pair in its two particles' contiguous force lists.
 

@@ -19,6 +19,9 @@ The procedure (all of it deterministic for a given configuration; SI units):
 3. **e_max / e_min** (:func:`void_ratio_limits`): the cloud consolidated with a very high friction
    ``sample.emax_friction`` (1.0) gives the loosest state e_max; with ``sample.emin_friction``
    (0.0) the densest, e_min. Both are cached per (size distribution, N, seed, material, procedure).
+   The two compactions are independent: with the automatic thread count on two CPUs or more
+   they run at the same time, one engine thread each (:data:`CONCURRENT_LIMITS`), the same bits
+   as one after the other.
    A sample whose e_max - e_min is below ``MIN_RANGE_TOLERANCES`` x ``e_tolerance`` cannot
    resolve a relative density and is refused (too few particles).
    **Timestep of the compactions** (steps 3 and 4): ``sample.prep_dt_safety`` (0.6) x the
@@ -54,7 +57,8 @@ The procedure (all of it deterministic for a given configuration; SI units):
 ``--checkpoint-every``), at the end of every stage, and when a callback (``check``,
 ``progress``) raises, the progress is saved in the cache folder as a versioned data file
 (``<kind>/<key>.partial``: the engine state of the stage under way, its step count, the finished
-stages and the search's bracket). A later preparation of the same sample continues from there
+stages and the search's bracket; the two limits compactions keep one file each,
+``limits/<key>-e_max.partial`` and ``-e_min``, because they may run at the same time). A later preparation of the same sample continues from there
 and ends in the same state bit for bit, because every decision is taken at chunk boundaries from
 the simulation state alone, never from the wall clock.
 
@@ -442,13 +446,17 @@ def consolidate(sim: Simulation, settings: ServoSettings | RunConfig, *,
             "void_ratio": void_ratio_of(sim), "Z": float(m.Z)}
 
 
-def _fresh(cfg: RunConfig, cloud: Snapshot, friction: float, local: float) -> Simulation:
+def _fresh(cfg: RunConfig, cloud: Snapshot, friction: float, local: float,
+           threads: int | None = None) -> Simulation:
+    """A simulation of ``cloud`` with the preparation's material (``threads``: the
+    configuration's unless given)."""
     mat = cfg.material
     material = Material(young=mat.young, poisson=mat.poisson, density=mat.density,
                         friction=friction, local_damping=local,
                         viscous_damping=mat.viscous_damping)
     return Simulation(cloud, material, thickness=cfg.thickness, dt=cfg.numerics.dt,
-                      dt_safety=cfg.prep_dt_safety, threads=cfg.numerics.threads)
+                      dt_safety=cfg.prep_dt_safety,
+                      threads=cfg.numerics.threads if threads is None else threads)
 
 
 def _cloud(cfg: RunConfig) -> Snapshot:
@@ -475,7 +483,8 @@ class _Stages:
         """The cloud consolidated with ``friction`` and the preparation damping."""
         saved = self.journal.resume(stage)
         if saved is None:
-            sim = _fresh(self.cfg, self.cloud(), friction, self.cfg.sample.prep_local_damping)
+            sim = _fresh(self.cfg, self.cloud(), friction, self.cfg.sample.prep_local_damping,
+                         self.journal.threads)
             saved = (sim, 0)
         return self.run(stage, *saved)
 
@@ -494,10 +503,38 @@ def _checkpoint_every(cfg: RunConfig, value: float | None) -> float:
 # --------------------------------------------------------------------------------------------
 # e_max / e_min
 # --------------------------------------------------------------------------------------------
+#: compact e_max and e_min at the same time, in two threads of one engine thread each
+#: (results are the same bits as one after the other): None decides (:func:`_concurrent`),
+#: True or False forces it
+CONCURRENT_LIMITS: bool | None = None
+LIMIT_STAGES = ("e_max", "e_min")
+
+
+def _concurrent(cfg: RunConfig) -> bool:
+    """Whether the two limits compactions run at the same time: with the automatic thread
+    count, when this process has at least two CPUs to itself (a sweep's share, see
+    :mod:`voidfabric.dem.threads`) and the machine is not already busy. Two compactions on
+    one thread each beat one after the other on two threads, whose parallel regions are short
+    (docs/engine-performance.md); the one left alone goes back to the automatic count."""
+    if CONCURRENT_LIMITS is not None:
+        return bool(CONCURRENT_LIMITS)
+    if cfg.numerics.threads is not None:
+        return False
+    from ..dem import threads as policy
+
+    return policy.max_threads() >= 2 and not policy.machine_busy()
+
+
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
                       use_cache: bool = True, checkpoint_every: float | None = None
                       ) -> dict[str, Any]:
     """e_max and e_min of the configuration's sample (cached); see the module docstring.
+
+    The two compactions are independent: they run at the same time when :func:`_concurrent`
+    says so (progress then reports both, phase "e_max + e_min"), else one after the other;
+    the results are the same bits either way. Each keeps its own progress file
+    (``limits/<key>-e_max.partial``, ``-e_min``), so an interrupted pair continues where each
+    one was.
 
     ``checkpoint_every``: wall-clock seconds between saves of the progress inside a stage
     (default ``cfg.checkpoint_every``). Returns {"e_max", "e_min", "emax": info,
@@ -514,25 +551,118 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
             out["cache_file"] = str(_cache.entry_path("limits", h))
             return out
     s = cfg.sample
-    journal = _Journal("limits", h, _checkpoint_every(cfg, checkpoint_every),
-                       cfg.numerics.threads, enabled=use_cache)
-    stages = _Stages(cfg, journal, progress, check)
-    done = journal.data["done"]
-    for stage, friction in (("e_max", s.emax_friction), ("e_min", s.emin_friction)):
-        if stage not in done:
-            _, info = stages.compaction(stage, friction)
-            info["friction"] = friction
-            journal.finish(stage, info)
-    imax, imin = done["e_max"], done["e_min"]
+    frictions = {"e_max": s.emax_friction, "e_min": s.emin_friction}
+    every = _checkpoint_every(cfg, checkpoint_every)
+    together = _concurrent(cfg)
+    journals = {st: _Journal("limits", f"{h}-{st}", every, 1 if together else cfg.numerics.threads,
+                             enabled=use_cache) for st in LIMIT_STAGES}
+    older = _Journal("limits", h, every, None, enabled=use_cache)  # one file for both (0.x)
+    if older.resumed:
+        for st, j in journals.items():
+            cur = older.data["current"]
+            if j.resumed:
+                continue
+            if st in older.data["done"]:
+                j.data["done"][st] = older.data["done"][st]
+            elif cur is not None and cur.get("stage") == st:
+                j.data["current"] = cur
+    todo = [st for st in LIMIT_STAGES if st not in journals[st].data["done"]]
+    if together and len(todo) == 2:
+        _compact_together(cfg, todo, frictions, journals, progress, check)
+    else:
+        for st in todo:
+            journals[st].threads = cfg.numerics.threads
+            _compact(cfg, st, frictions[st], journals[st], progress, check)
+    imax, imin = journals["e_max"].data["done"]["e_max"], journals["e_min"].data["done"]["e_min"]
     e_max, e_min = imax["void_ratio"], imin["void_ratio"]
     _check_range(cfg, e_max, e_min)
     out = {"e_max": e_max, "e_min": e_min, "emax": imax, "emin": imin, "key": key}
     path = _cache_write("limits", h, out, out)
-    journal.remove()
+    for j in (*journals.values(), older):
+        j.remove()
     out = dict(out)
     out["cached"] = False
     out["cache_file"] = str(path)
     return out
+
+
+def _compact(cfg: RunConfig, stage: str, friction: float, journal: _Journal,
+             progress: Progress, check: Check) -> None:
+    """One limits compaction (continuing its saved progress); its result goes to the journal."""
+    _, info = _Stages(cfg, journal, progress, check).compaction(stage, friction)
+    info["friction"] = friction
+    journal.finish(stage, info)
+
+
+class _Halted(Exception):
+    """Stops a compaction because the other one of the pair failed or was interrupted."""
+
+
+def _compact_together(cfg: RunConfig, todo: list[str], frictions: dict[str, float],
+                      journals: dict[str, _Journal], progress: Progress, check: Check) -> None:
+    """Both compactions at the same time, one thread each (the serial kernels release the
+    GIL); the one left alone goes on with the configured thread count. ``check`` and
+    ``progress`` are called from both threads, one call at a time; when either raises, or
+    one compaction fails, or this thread is interrupted, both save their progress and stop,
+    and the first error is raised here."""
+    import threading
+
+    stop = threading.Event()
+    lock = threading.Lock()
+    latest: dict[str, dict[str, Any]] = {}
+    errors: list[BaseException] = []
+    finished: list[str] = []
+
+    def run(stage: str) -> None:
+        journal = journals[stage]
+
+        def stage_check() -> None:
+            if stop.is_set():
+                raise _Halted
+            live = journal.live
+            if finished and live is not None and live[1].threads == 1:
+                live[1].threads = cfg.numerics.threads  # alone now: the automatic count
+            if check is not None:
+                with lock:
+                    check()
+
+        def stage_progress(info: dict[str, Any]) -> None:
+            with lock:
+                latest[stage] = dict(info)
+                if progress is not None:
+                    progress(_pair_info(latest))
+
+        try:
+            _compact(cfg, stage, frictions[stage], journal, stage_progress, stage_check)
+            finished.append(stage)
+        except BaseException as exc:  # noqa: BLE001 - handed to the calling thread
+            errors.append(exc)
+            stop.set()
+
+    workers = [threading.Thread(target=run, args=(st,), name=f"voidfabric-{st}", daemon=True)
+               for st in todo]
+    for w in workers:
+        w.start()
+    interrupted: BaseException | None = None
+    while any(w.is_alive() for w in workers):
+        try:
+            for w in workers:
+                w.join(0.2)
+        except BaseException as exc:  # KeyboardInterrupt here: stop both, let them save
+            interrupted = interrupted or exc
+            stop.set()
+    if interrupted is not None:
+        raise interrupted
+    real = [e for e in errors if not isinstance(e, _Halted)]
+    if real:
+        raise real[0]
+
+
+def _pair_info(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """One progress dict for the two compactions under way: phase "e_max + e_min", the
+    steps of both together, and each one's last report under "stages"."""
+    return {"phase": " + ".join(LIMIT_STAGES), "steps": sum(i["steps"] for i in latest.values()),
+            "stages": {st: latest[st] for st in LIMIT_STAGES if st in latest}}
 
 
 def _check_range(cfg: RunConfig, e_max: float, e_min: float) -> None:

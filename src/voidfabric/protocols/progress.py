@@ -113,6 +113,11 @@ class Reporter:
             parts.append(f"sigma'v {info.get('sigma_yy', math.nan) / 1e3:8.3f} kPa")
             parts.append(f"tau {info.get('tau', math.nan) / 1e3:+8.3f} kPa")
             parts.append(f"Z {info.get('Z', math.nan):5.2f}")
+        elif "stages" in info:  # compactions under way at the same time (e_max + e_min)
+            for name, st in info["stages"].items():
+                parts.append(f"{name}: e {st.get('void_ratio', math.nan):.4f} "
+                             f"unbal {st.get('unbalanced', math.nan):.1e} "
+                             f"Z {st.get('Z', math.nan):4.2f}")
         else:
             if "sigma_yy" in info:
                 parts.append(f"sigma_xx {info.get('sigma_xx', math.nan) / 1e3:9.3f} kPa")

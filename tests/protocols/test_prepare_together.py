@@ -1,0 +1,169 @@
+"""e_max and e_min compacted at the same time (two threads, one engine thread each): the same
+bits as one after the other, through interruptions, failures and older progress files."""
+
+from __future__ import annotations
+
+import io
+import threading
+
+import pytest
+
+from voidfabric.protocols import prepare as prep
+from voidfabric.protocols.prepare import void_ratio_limits
+from voidfabric.protocols.progress import Reporter
+
+
+class Stop(Exception):
+    """Raised from a callback to interrupt the pair."""
+
+
+@pytest.fixture()
+def together(monkeypatch, tmp_path):
+    """Concurrent limits, in a cache of the test's own."""
+    monkeypatch.setenv("VOIDFABRIC_CACHE", str(tmp_path))
+    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", True)
+
+
+@pytest.fixture(scope="module")
+def apart(tiny_cfg):
+    """The limits of the tiny sample, one compaction after the other, no cache."""
+    return void_ratio_limits(tiny_cfg, use_cache=False)
+
+
+def _same_limits(a, b) -> None:
+    assert a["emax"] == b["emax"] and a["emin"] == b["emin"]
+    assert (a["e_max"], a["e_min"]) == (b["e_max"], b["e_min"])
+
+
+def test_automatic_choice(monkeypatch):
+    """Together only with the automatic thread count, two CPUs or more to this process (a
+    sweep's share) and a machine not already busy."""
+    from voidfabric.config import RunConfig
+    from voidfabric.dem import threads as policy
+
+    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", None)
+    cfg = RunConfig.from_preset(quick=True)
+    assert cfg.numerics.threads is None
+    for cpus, busy, expected in ((2, False, True), (4, False, True), (1, False, False),
+                                 (2, True, False)):
+        monkeypatch.setattr(policy, "max_threads", lambda c=cpus: c)
+        monkeypatch.setattr(policy, "machine_busy", lambda b=busy: b)
+        assert prep._concurrent(cfg) is expected, (cpus, busy)
+        for fixed in (1, 2):
+            assert prep._concurrent(cfg.with_overrides(**{"numerics.threads": fixed})) is False
+
+
+def test_together_gives_the_same_bits(tiny_cfg, apart, together, tmp_path):
+    infos = []
+    threads = set()
+
+    def progress(info):
+        infos.append(info)
+        threads.add(threading.current_thread().name)
+
+    got = void_ratio_limits(tiny_cfg, progress=progress)
+    _same_limits(got, apart)
+    assert not got["cached"] and not list(tmp_path.rglob("*.partial"))
+    # both ran, each in its own thread, reported as one phase with both stages
+    assert threads == {"voidfabric-e_max", "voidfabric-e_min"}
+    assert {i["phase"] for i in infos} == {"e_max + e_min"}
+    last = infos[-1]
+    assert set(last["stages"]) == {"e_max", "e_min"}
+    assert last["steps"] == sum(s["steps"] for s in last["stages"].values())
+    assert {s["steps"] for s in last["stages"].values()} == {apart["emax"]["steps"],
+                                                           apart["emin"]["steps"]}
+    out = io.StringIO()
+    Reporter(stream=out).update(dict(last, elapsed=3.0))
+    text = out.getvalue()
+    assert text.startswith("e_max + e_min") and "e_max: e " in text and "e_min: e " in text
+    # cached: the second call reads it
+    assert void_ratio_limits(tiny_cfg)["cached"]
+
+
+def test_interrupted_pair_continues_to_the_same_bits(tiny_cfg, apart, together, tmp_path):
+    """Interrupted every 5 progress reports (the pair takes ~60), both compactions continue
+    from their own progress files; the result is the uninterrupted one."""
+    calls = {"n": 0}
+    firsts: dict[str, list[int]] = {"e_max": [], "e_min": []}  # first report of each try
+    seen: set[str] = set()
+
+    def progress(info):
+        # the pair reports both; once one has finished, the other goes on alone
+        for st, one in info.get("stages", {info["phase"]: info}).items():
+            if st not in seen:
+                seen.add(st)
+                firsts[st].append(one["steps"])
+        calls["n"] += 1
+        if calls["n"] % 5 == 0:
+            raise Stop
+
+    stops = 0
+    for _ in range(200):
+        seen.clear()
+        try:
+            got = void_ratio_limits(tiny_cfg, progress=progress, checkpoint_every=1e9)
+            break
+        except Stop:
+            stops += 1
+            assert sorted(p.name.split("-")[-1] for p in tmp_path.rglob("*.partial")) \
+                == ["e_max.partial", "e_min.partial"]
+    else:
+        raise AssertionError("the limits never finished")
+    assert stops >= 5
+    # every restart of each compaction went on from where it had stopped
+    for st, steps in firsts.items():
+        assert len(steps) >= 3 and steps == sorted(steps) and steps[-1] > steps[0], st
+    _same_limits(got, apart)
+    assert not list(tmp_path.rglob("*.partial"))
+
+
+def test_a_failure_in_one_stops_both_and_is_raised(tiny_cfg, apart, together, tmp_path):
+    class Broken(Exception):
+        pass
+
+    seen = {"n": 0}
+
+    def check():
+        seen["n"] += 1
+        if threading.current_thread().name == "voidfabric-e_min" and seen["n"] > 6:
+            raise Broken("e_min went wrong")
+
+    with pytest.raises(Broken, match="e_min went wrong"):
+        void_ratio_limits(tiny_cfg, check=check)
+    # both saved their progress; the next call finishes from there to the same bits
+    assert len(list(tmp_path.rglob("*.partial"))) == 2
+    _same_limits(void_ratio_limits(tiny_cfg), apart)
+
+
+def test_a_single_older_progress_file_is_continued(tiny_cfg, apart, together, tmp_path,
+                                                    monkeypatch):
+    """A progress file of the layout before (one file for both: e_max done, e_min under way)
+    is taken up and then removed."""
+    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", False)
+    calls = {"n": 0}
+
+    def progress(info):  # stop in the third chunk of e_min
+        calls["n"] += info["phase"] == "e_min"
+        if calls["n"] == 3:
+            raise Stop
+
+    with pytest.raises(Stop):
+        void_ratio_limits(tiny_cfg, progress=progress, checkpoint_every=1e9)
+    h = prep._key_hash("limits", tiny_cfg.sample_key())
+    parts = {st: prep._Journal("limits", f"{h}-{st}", None, None) for st in prep.LIMIT_STAGES}
+    assert "e_max" in parts["e_max"].data["done"]
+    assert parts["e_min"].data["current"]["stage"] == "e_min"
+    old = prep._Journal("limits", h, None, None)
+    old.data["done"] = dict(parts["e_max"].data["done"])
+    old.data["current"] = parts["e_min"].data["current"]
+    old.save()
+    for j in parts.values():
+        j.remove()
+    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", True)
+    infos = []
+    got = void_ratio_limits(tiny_cfg, progress=infos.append)
+    _same_limits(got, apart)
+    # only e_min was left: it went on alone, from its saved step count
+    assert {i["phase"] for i in infos} == {"e_min"}
+    assert infos[0]["steps"] > tiny_cfg.numerics.chunk_steps
+    assert not list(tmp_path.rglob("*.partial"))
