@@ -58,9 +58,10 @@ The procedure (all of it deterministic for a given configuration; SI units):
 ``progress``) raises, the progress is saved in the cache folder as a versioned data file
 (``<kind>/<key>.partial``: the engine state of the stage under way, its step count, the finished
 stages and the search's bracket; the two limits compactions keep one file each,
-``limits/<key>-e_max.partial`` and ``-e_min``, because they may run at the same time). A later preparation of the same sample continues from there
-and ends in the same state bit for bit, because every decision is taken at chunk boundaries from
-the simulation state alone, never from the wall clock.
+``limits/<key>-e_max.partial`` and ``-e_min``, because they may run at the same time). A later
+preparation of the same sample continues from there and ends in the same state bit for bit,
+because every decision is taken at chunk boundaries from the simulation state alone, never
+from the wall clock.
 
 Cache folder: ``$VOIDFABRIC_CACHE`` if set, else ``$XDG_CACHE_HOME/voidfabric`` or
 ``~/.cache/voidfabric``. Keys include a hash of the engine's source, so an engine change never
