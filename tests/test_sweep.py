@@ -228,3 +228,34 @@ def test_one_case_table():
     assert not hasattr(sw, "TABLE1") and not hasattr(sw, "remove_case")
     assert [(c.sample, c.csr) for c in default_cases()] == [
         (s, c) for s, csrs in CASES.items() for c in csrs]
+
+
+def test_preparation_tasks_split_the_limits(tmp_path):
+    """Per seed: e_max and e_min as two tasks (two workers run them at the same time), the
+    pair completed after both, each sample after that, each case after its sample."""
+    from voidfabric import sweep
+
+    class Client:
+        def __init__(self):
+            self.calls = []
+
+        def submit(self, fn, kind, case, ov, qname, after=None, pure=False, key=""):
+            self.calls.append((kind, case["sample"], case["seed"], after))
+            return len(self.calls) - 1
+
+    cases = [Case("Dr46", 0.16, 1), Case("Dr46", 0.18, 1), Case("Dr62", 0.25, 1),
+             Case("Dr62", 0.25, 2)]
+    client = Client()
+    deps = sweep._submit_preparation(client, cases, tmp_path, {}, "q")
+    kinds = [(k, s, seed) for k, s, seed, _ in client.calls]
+    for seed in (1, 2):
+        first = [i for i, (k, _, sd) in enumerate(kinds) if sd == seed]
+        halves = [i for i in first if kinds[i][0] in ("limits/e_max", "limits/e_min")]
+        (pair,) = [i for i in first if kinds[i][0] == "limits"]
+        assert len(halves) == 2 and client.calls[pair][3] == halves
+        for i in first:
+            if kinds[i][0] == "sample":
+                assert client.calls[i][3] == pair
+    assert sum(k == "sample" for k, _, _ in kinds) == 3
+    assert client.calls[deps[cases[0]]][:3] == ("sample", "Dr46", 1)
+    assert deps[cases[0]] == deps[cases[1]] != deps[cases[2]]

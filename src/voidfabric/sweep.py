@@ -193,12 +193,15 @@ def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | N
     """Fill the preparation cache ahead of the cases that share it (runs on a worker).
 
     ``kind`` "limits": e_max / e_min of the case's cloud (shared by every sample of the same
-    size distribution, N and seed); "sample": the prepared sample (shared by the CSRs of one
-    sample and seed). Only an optimisation: errors are returned, not raised, and each case
-    prepares what is still missing itself. ``after`` is a dependency (ignored).
+    size distribution, N and seed); "limits/e_max", "limits/e_min": one of the two compactions
+    alone (two workers run them at the same time; "limits" then only completes the pair);
+    "sample": the prepared sample (shared by the CSRs of one sample and seed). Only an
+    optimisation: errors are returned, not raised, and each case prepares what is still
+    missing itself. ``after`` is a dependency (ignored).
     """
     c = Case(**case)
-    label = f"prep {c.sample if kind == 'sample' else 'e_max/e_min'} s{c.seed}"
+    what = {"sample": c.sample, "limits": "e_max/e_min"}.get(kind, kind.split("/")[-1])
+    label = f"prep {what} s{c.seed}"
     send = _publisher(queue_name, label)
     t0 = time.monotonic()
     try:
@@ -209,6 +212,8 @@ def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | N
             send({"phase": kind, "state": "running"})
         if kind == "limits":
             void_ratio_limits(cfg)
+        elif kind.startswith("limits/"):
+            void_ratio_limits(cfg, only=kind.split("/", 1)[1])
         else:
             prepare_sample(cfg)
         res = {"ok": True, "kind": kind, "label": label, "error": None}
@@ -508,8 +513,13 @@ def _submit_preparation(client: Any, cases: Sequence[Case], out: Path,
     deps: dict[Case, Any] = {}
     for c in todo:
         if c.seed not in limits:
+            # e_max and e_min in two tasks (two workers run them at the same time), then
+            # the pair completed (the cache entry written) by a third
+            halves = [client.submit(
+                prepare_stage, f"limits/{st}", asdict(c), ov, qname, pure=False,
+                key=f"vf-prep-{st}-s{c.seed}-{uuid.uuid4().hex[:6]}") for st in ("e_max", "e_min")]
             limits[c.seed] = client.submit(
-                prepare_stage, "limits", asdict(c), ov, qname, pure=False,
+                prepare_stage, "limits", asdict(c), ov, qname, after=halves, pure=False,
                 key=f"vf-prep-limits-s{c.seed}-{uuid.uuid4().hex[:6]}")
         sk = (c.sample, c.seed)
         if sk not in samples:

@@ -167,3 +167,45 @@ def test_a_single_older_progress_file_is_continued(tiny_cfg, apart, together, tm
     assert {i["phase"] for i in infos} == {"e_min"}
     assert infos[0]["steps"] > tiny_cfg.numerics.chunk_steps
     assert not list(tmp_path.rglob("*.partial"))
+
+
+def test_each_compaction_alone_then_the_pair(tiny_cfg, apart, together, tmp_path):
+    """A sweep's two workers run ``only="e_max"`` and ``only="e_min"``; the call after them
+    only completes the pair (the cache entry), with the same bits."""
+    got = {}
+    for st in ("e_min", "e_max"):
+        infos = []
+        r = void_ratio_limits(tiny_cfg, only=st, progress=infos.append)
+        assert r["stage"] == st and not r["cached"] and {i["phase"] for i in infos} == {st}
+        got[st] = r["info"]
+        assert not list(tmp_path.rglob("*.vfdata"))  # nothing cached yet
+    assert (got["e_max"], got["e_min"]) == (apart["emax"], apart["emin"])
+    infos = []
+    both = void_ratio_limits(tiny_cfg, progress=infos.append)
+    assert not infos and not both["cached"]  # no step taken: both were done
+    _same_limits(both, apart)
+    assert not list(tmp_path.rglob("*.partial"))
+    again = void_ratio_limits(tiny_cfg, only="e_max")
+    assert again["cached"] and again["info"] == apart["emax"]
+    with pytest.raises(ValueError, match="only = 'e_mid' must be one of"):
+        void_ratio_limits(tiny_cfg, only="e_mid")
+
+
+def test_sweep_preparation_stages_fill_the_cache(together, tmp_path):
+    """The sweep's tasks on one worker after the other: e_max, e_min, the pair; then the
+    cached limits are those of one call."""
+    from dataclasses import asdict
+
+    from conftest import TINY
+
+    from voidfabric.sweep import Case, case_config, prepare_stage
+
+    ov = {**{k: v for k, v in TINY.items() if k != "name"}, "quick": True}
+    case = asdict(Case("Dr62", 0.25, 3))
+    res = [prepare_stage(kind, case, ov) for kind in ("limits/e_max", "limits/e_min", "limits")]
+    assert [r["ok"] for r in res] == [True] * 3, res
+    assert [r["label"] for r in res] == ["prep e_max s3", "prep e_min s3", "prep e_max/e_min s3"]
+    cfg = case_config(Case("Dr62", 0.25, 3), ov)
+    cached = void_ratio_limits(cfg)
+    assert cached["cached"]
+    _same_limits(cached, void_ratio_limits(cfg, use_cache=False))

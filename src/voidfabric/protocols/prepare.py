@@ -527,8 +527,8 @@ def _concurrent(cfg: RunConfig) -> bool:
 
 
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
-                      use_cache: bool = True, checkpoint_every: float | None = None
-                      ) -> dict[str, Any]:
+                      use_cache: bool = True, checkpoint_every: float | None = None,
+                      only: str | None = None) -> dict[str, Any]:
     """e_max and e_min of the configuration's sample (cached); see the module docstring.
 
     The two compactions are independent: they run at the same time when :func:`_concurrent`
@@ -541,7 +541,13 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
     (default ``cfg.checkpoint_every``). Returns {"e_max", "e_min", "emax": info,
     "emin": info, "cached", "cache_file"}. Raises PreparationError when e_max - e_min is too
     small to resolve a relative density (too few particles).
+
+    ``only="e_max"`` or ``"e_min"``: run that compaction alone (unless the limits are cached)
+    and keep its result in its progress file, for the call that completes the pair: a sweep
+    runs the two in two worker processes. Returns {"stage", "info", "cached"} then.
     """
+    if only is not None and only not in LIMIT_STAGES:
+        raise ValueError(f"void_ratio_limits: only = {only!r} must be one of {LIMIT_STAGES}")
     key = cfg.sample_key()
     h = _key_hash("limits", key)
     if use_cache:
@@ -550,11 +556,13 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
             out = dict(hit)
             out["cached"] = True
             out["cache_file"] = str(_cache.entry_path("limits", h))
+            if only is not None:
+                return {"stage": only, "info": out[only.replace("_", "")], "cached": True}
             return out
     s = cfg.sample
     frictions = {"e_max": s.emax_friction, "e_min": s.emin_friction}
     every = _checkpoint_every(cfg, checkpoint_every)
-    together = _concurrent(cfg)
+    together = only is None and _concurrent(cfg)
     journals = {st: _Journal("limits", f"{h}-{st}", every, 1 if together else cfg.numerics.threads,
                              enabled=use_cache) for st in LIMIT_STAGES}
     older = _Journal("limits", h, every, None, enabled=use_cache)  # one file for both (0.x)
@@ -568,6 +576,10 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
             elif cur is not None and cur.get("stage") == st:
                 j.data["current"] = cur
     todo = [st for st in LIMIT_STAGES if st not in journals[st].data["done"]]
+    if only is not None:
+        if only in todo:
+            _compact(cfg, only, frictions[only], journals[only], progress, check)
+        return {"stage": only, "info": journals[only].data["done"][only], "cached": False}
     if together and len(todo) == 2:
         _compact_together(cfg, todo, frictions, journals, progress, check)
     else:
