@@ -32,10 +32,11 @@ chunk is computed serially and chunk partial sums are combined serially in chunk
 from __future__ import annotations
 
 import math
-import types
 
 import numpy as np
 from numba import njit, prange
+
+from .._jit import copy_function as _copy_function
 
 # indices into the parameter vector ``par``
 (PAR_DT, PAR_E_STAR, PAR_G_STAR, PAR_FRICTION, PAR_LOCAL_DAMPING, PAR_VISCOUS_DAMPING,
@@ -434,16 +435,6 @@ def _run_steps(nsteps, phase, fused, prt, mass, x_ref, net, pint, pflt, spring, 
             elif tau <= stop[1]:
                 return done, STOPPED
     return done, DONE
-
-
-def _copy_function(fn, name: str):
-    """The same Python function under another name (numba caches by qualified name and line,
-    so a second compiled variant of one function needs its own name)."""
-    out = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
-                             fn.__closure__)
-    out.__qualname__ = name
-    out.__doc__ = fn.__doc__
-    return out
 
 
 # Each entry point exists twice, compiled from the same source: ``parallel=True`` (chunks in

@@ -22,10 +22,10 @@ for D >= rho + sqrt(rho^2 + R_max^2 - R_i^2).
 
 from __future__ import annotations
 
-import types
-
 import numpy as np
 from numba import njit, prange
+
+from .._jit import copy_function as _copy_function
 
 # error codes written into err[0]
 OK = 0
@@ -378,16 +378,6 @@ def _tessellate_chunks(starts, bases, caps, pos, radii, hr, kshift, umat, nbx, n
                                 kshift, umat, nbx, nby, stx, sty, bin_start, bin_items, pbin,
                                 rmax, wmin, box, rtol, first_rings, max_rings, cand_cap,
                                 poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err[c])
-
-
-def _copy_function(fn, name: str):
-    """The same Python function under another name (numba caches by qualified name and line,
-    so a second compiled variant of one function needs its own name)."""
-    out = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__,
-                             fn.__closure__)
-    out.__qualname__ = name
-    out.__doc__ = fn.__doc__
-    return out
 
 
 # two variants of one source: several threads (chunks in prange), and one thread (no
