@@ -37,18 +37,21 @@ def _same_limits(a, b) -> None:
 
 def test_automatic_choice(monkeypatch):
     """Together only with the automatic thread count, two CPUs or more to this process (a
-    sweep's share) and a machine not already busy."""
+    sweep's share), a machine not already busy, and at most two threads for one compaction."""
     from voidfabric.config import RunConfig
     from voidfabric.dem import threads as policy
 
     monkeypatch.setattr(prep, "CONCURRENT_LIMITS", None)
-    cfg = RunConfig.from_preset(quick=True)
-    assert cfg.numerics.threads is None
-    for cpus, busy, expected in ((2, False, True), (4, False, True), (1, False, False),
-                                 (2, True, False)):
+    for n, cpus, busy, expected in ((4000, 2, False, True), (4000, 2, True, False),
+                                    (4000, 1, False, False), (4000, 4, False, False),
+                                    (2500, 4, False, True), (800, 16, False, True)):
+        # 4,000 disks on 4 CPUs: one compaction takes 4 threads (one per 1,000 disks), and
+        # more than two threads can beat the pair; 2,500 disks take at most 2
+        cfg = RunConfig.from_preset(**{"sample.n_particles": n})
+        assert cfg.numerics.threads is None
         monkeypatch.setattr(policy, "max_threads", lambda c=cpus: c)
         monkeypatch.setattr(policy, "machine_busy", lambda b=busy: b)
-        assert prep._concurrent(cfg) is expected, (cpus, busy)
+        assert prep._concurrent(cfg) is expected, (n, cpus, busy)
         for fixed in (1, 2):
             assert prep._concurrent(cfg.with_overrides(**{"numerics.threads": fixed})) is False
 

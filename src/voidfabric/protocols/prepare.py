@@ -514,16 +514,23 @@ LIMIT_STAGES = ("e_max", "e_min")
 def _concurrent(cfg: RunConfig) -> bool:
     """Whether the two limits compactions run at the same time: with the automatic thread
     count, when this process has at least two CPUs to itself (a sweep's share, see
-    :mod:`voidfabric.dem.threads`) and the machine is not already busy. Two compactions on
-    one thread each beat one after the other on two threads, whose parallel regions are short
-    (docs/engine-performance.md); the one left alone goes back to the automatic count."""
+    :mod:`voidfabric.dem.threads`), the machine is not already busy, and one compaction
+    could use at most two threads (:func:`~voidfabric.dem.threads.candidate_threads`).
+
+    Why: with e_max taking 222,000 steps and e_min 416,000 (the default case), the pair on
+    one thread each, then e_min alone on the automatic count, takes 222 + 194 / S2 units
+    against 638 / S2 one after the other (S2 = the two-thread speed-up): less whenever
+    S2 < 2, i.e. always. With more threads available (S of 3 or more threads can exceed 2)
+    the compactions keep running one after the other on all of them."""
     if CONCURRENT_LIMITS is not None:
         return bool(CONCURRENT_LIMITS)
     if cfg.numerics.threads is not None:
         return False
     from ..dem import threads as policy
 
-    return policy.max_threads() >= 2 and not policy.machine_busy()
+    if policy.max_threads() < 2 or policy.machine_busy():
+        return False
+    return max(policy.candidate_threads(cfg.sample.n_particles)) <= 2
 
 
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
