@@ -1,10 +1,63 @@
-"""Helpers for compiling numba kernels (no numba import here: only plain Python)."""
+"""Helpers for numba kernels shared by the engine and the fabric (the lowest layer: they
+import neither): a second compiled variant of a function, and this process's share of the
+CPUs with numba's threading layer (the policy built on them: :mod:`voidfabric.dem.threads`).
+"""
 
 from __future__ import annotations
 
+import os
 import types
 from collections.abc import Callable
 from typing import Any
+
+import numba
+
+from .errors import ConfigError
+
+#: environment variable: number of engine processes sharing this process's CPUs (a sweep's
+#: workers); each process then uses at most ``cpus // workers`` threads
+WORKERS_ENV = "VOIDFABRIC_WORKERS"
+
+_LAYER_ORDER = ["omp", "tbb", "workqueue"]
+
+
+def prefer_omp_layer() -> None:
+    """Ask numba for the layers in the order omp, tbb, workqueue (no effect once a parallel
+    function has run, or when the user set ``NUMBA_THREADING_LAYER`` or a priority)."""
+    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
+        return
+    if numba.config.THREADING_LAYER not in ("default", None):
+        return
+    numba.config.THREADING_LAYER_PRIORITY = list(_LAYER_ORDER)
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def workers_sharing() -> int:
+    """Engine processes sharing the CPUs, from ``VOIDFABRIC_WORKERS`` (default 1)."""
+    raw = os.environ.get(WORKERS_ENV, "").strip()
+    if not raw:
+        return 1
+    try:
+        value = int(raw)
+    except ValueError:
+        raise ConfigError(f"{WORKERS_ENV} = {raw!r} must be a whole number >= 1") from None
+    if value < 1:
+        raise ConfigError(f"{WORKERS_ENV} = {raw!r} must be a whole number >= 1")
+    return value
+
+
+def max_threads() -> int:
+    """Most threads one engine process should use: its share of the CPUs, within numba's
+    limit."""
+    share = available_cpus() // workers_sharing()
+    return max(1, min(share, numba.config.NUMBA_NUM_THREADS))
 
 
 def copy_function(fn: Callable[..., Any], name: str) -> Callable[..., Any]:

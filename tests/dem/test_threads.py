@@ -15,7 +15,9 @@ from .conftest import load_dense200
 
 
 def test_workers_share_the_cpus(monkeypatch):
-    monkeypatch.setattr(policy, "available_cpus", lambda: 8)
+    from voidfabric import _jit  # where the CPU share is computed (dem.threads re-exports it)
+
+    monkeypatch.setattr(_jit, "available_cpus", lambda: 8)
     monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 8)
     monkeypatch.delenv(policy.WORKERS_ENV, raising=False)
     assert policy.max_threads() == 8

@@ -199,7 +199,7 @@ def test_sweep_preparation_stages_fill_the_cache(together, tmp_path):
     cached limits are those of one call."""
     from dataclasses import asdict
 
-    from conftest import TINY
+    from tinycase import TINY
 
     from voidfabric.sweep import Case, case_config, prepare_stage
 

@@ -33,6 +33,13 @@ from collections.abc import Callable
 
 import numba
 
+from .._jit import (
+    WORKERS_ENV,
+    available_cpus,
+    max_threads,
+    prefer_omp_layer,
+    workers_sharing,
+)
 from ..errors import ConfigError
 
 __all__ = ["WORKERS_ENV", "MIN_PARTICLES_PER_THREAD", "RECALIBRATE_SECONDS", "CALIBRATION_STEPS",
@@ -40,9 +47,6 @@ __all__ = ["WORKERS_ENV", "MIN_PARTICLES_PER_THREAD", "RECALIBRATE_SECONDS", "CA
            "max_threads", "candidate_threads", "prefer_omp_layer", "threading_layer",
            "ThreadChooser"]
 
-#: environment variable: number of engine processes sharing this process's CPUs (a sweep's
-#: workers); each process then uses at most ``cpus // workers`` threads
-WORKERS_ENV = "VOIDFABRIC_WORKERS"
 #: below this many particles per thread, a step is too short for a parallel region to pay
 MIN_PARTICLES_PER_THREAD = 1000
 #: wall-clock seconds between two timed trials of the thread counts (the load changes)
@@ -52,33 +56,12 @@ CALIBRATION_STEPS = 40
 #: steps per timed block of a trial (a candidate that has lost stops after its block)
 TRIAL_BLOCK_STEPS = 10
 
-_LAYER_ORDER = ["omp", "tbb", "workqueue"]
-
-
-def prefer_omp_layer() -> None:
-    """Ask numba for the layers in the order omp, tbb, workqueue (no effect once a parallel
-    function has run, or when the user set ``NUMBA_THREADING_LAYER`` or a priority)."""
-    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
-        return
-    if numba.config.THREADING_LAYER not in ("default", None):
-        return
-    numba.config.THREADING_LAYER_PRIORITY = list(_LAYER_ORDER)
-
-
 def threading_layer() -> str:
     """The layer numba loaded, or ``"not loaded yet"`` before the first parallel call."""
     try:
         return str(numba.threading_layer())
     except ValueError:
         return "not loaded yet"
-
-
-def available_cpus() -> int:
-    """CPUs this process may run on (its affinity mask where the OS has one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
 
 
 def machine_busy() -> bool:
@@ -89,27 +72,6 @@ def machine_busy() -> bool:
     except (AttributeError, OSError):
         return False
     return load >= available_cpus() + 0.5
-
-
-def workers_sharing() -> int:
-    """Engine processes sharing the CPUs, from ``VOIDFABRIC_WORKERS`` (default 1)."""
-    raw = os.environ.get(WORKERS_ENV, "").strip()
-    if not raw:
-        return 1
-    try:
-        value = int(raw)
-    except ValueError:
-        raise ConfigError(f"{WORKERS_ENV} = {raw!r} must be a whole number >= 1") from None
-    if value < 1:
-        raise ConfigError(f"{WORKERS_ENV} = {raw!r} must be a whole number >= 1")
-    return value
-
-
-def max_threads() -> int:
-    """Most threads one engine process should use: its share of the CPUs, within numba's
-    limit."""
-    share = available_cpus() // workers_sharing()
-    return max(1, min(share, numba.config.NUMBA_NUM_THREADS))
 
 
 def candidate_threads(n_particles: int) -> list[int]:

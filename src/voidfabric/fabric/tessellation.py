@@ -219,12 +219,12 @@ FIRST_SLACK = 64
 
 def _thread_count(threads: int | None, n: int) -> int:
     """Threads of the fast route for ``n`` particles: ``threads`` (None: the engine's policy,
-    :func:`voidfabric.dem.threads.max_threads`), at most numba's thread count and one per
+    :func:`voidfabric._jit.max_threads`), at most numba's thread count and one per
     MIN_PARTICLES_PER_THREAD particles."""
     import numba
 
     if threads is None:
-        from ..dem.threads import max_threads
+        from .._jit import max_threads
         threads = max_threads()
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise ConfigError(f"threads = {threads!r} must be an integer >= 1 (or None)")
@@ -237,7 +237,7 @@ def _with_threads(nthreads: int, fn, *args):
     restored after), the threading layer asked for in the engine's order of preference."""
     import numba
 
-    from ..dem.threads import prefer_omp_layer
+    from .._jit import prefer_omp_layer
 
     prefer_omp_layer()
     old = numba.get_num_threads()
