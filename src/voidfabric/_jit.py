@@ -60,6 +60,20 @@ def max_threads() -> int:
     return max(1, min(share, numba.config.NUMBA_NUM_THREADS))
 
 
+def call_with_threads(threads: int, fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` with numba's thread count set to ``threads`` (at most numba's own count)
+    for the call, and restored after."""
+    threads = min(int(threads), numba.config.NUMBA_NUM_THREADS)
+    old = numba.get_num_threads()
+    if threads == old:
+        return fn(*args)
+    numba.set_num_threads(threads)
+    try:
+        return fn(*args)
+    finally:
+        numba.set_num_threads(old)
+
+
 def copy_function(fn: Callable[..., Any], name: str) -> Callable[..., Any]:
     """The same Python function under another name (numba caches by qualified name and line,
     so a second compiled variant of one function, e.g. serial beside parallel, needs its own

@@ -29,10 +29,10 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
-import numba
 import numpy as np
 
 from .. import cell
+from .._jit import call_with_threads
 from ..errors import ConfigError, DataError
 from ..snapshot import Snapshot
 from . import _kernels as K
@@ -480,14 +480,7 @@ class Simulation:
         numba's thread count set for the call."""
         if threads == 1:
             return fn(True, *args)
-        old = numba.get_num_threads()
-        if threads == old:
-            return fn(False, *args)
-        numba.set_num_threads(threads)
-        try:
-            return fn(False, *args)
-        finally:
-            numba.set_num_threads(old)
+        return call_with_threads(threads, fn, False, *args)
 
     def _with_threads(self, fn, *args):
         return self._call_with_threads(self._threads_now(), fn, *args)

@@ -23,8 +23,10 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
+from .._jit import call_with_threads, max_threads, prefer_omp_layer
 from ..cell import cell_widths, reduce_basis, wrap_fractional
 from ..errors import ConfigError, DataError
 from ..snapshot import Snapshot
@@ -221,32 +223,12 @@ def _thread_count(threads: int | None, n: int) -> int:
     """Threads of the fast route for ``n`` particles: ``threads`` (None: the engine's policy,
     :func:`voidfabric._jit.max_threads`), at most numba's thread count and one per
     MIN_PARTICLES_PER_THREAD particles."""
-    import numba
-
     if threads is None:
-        from .._jit import max_threads
         threads = max_threads()
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise ConfigError(f"threads = {threads!r} must be an integer >= 1 (or None)")
     return int(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS,
                           n // MIN_PARTICLES_PER_THREAD)))
-
-
-def _with_threads(nthreads: int, fn, *args):
-    """``fn(*args)`` with numba's thread count set to ``nthreads`` (at most numba's count;
-    restored after), the threading layer asked for in the engine's order of preference."""
-    import numba
-
-    from .._jit import prefer_omp_layer
-
-    prefer_omp_layer()
-    old = numba.get_num_threads()
-    numba.set_num_threads(min(nthreads, numba.config.NUMBA_NUM_THREADS))
-    try:
-        return fn(*args)
-    finally:
-        numba.set_num_threads(old)
-
 
 
 def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
@@ -305,7 +287,8 @@ def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
         if nthreads == 1:
             K.tessellate_chunks_serial(*args)
         else:
-            _with_threads(nthreads, K.tessellate_chunks, *args)
+            prefer_omp_layer()  # the engine's order of layers, if nothing parallel ran yet
+            call_with_threads(nthreads, K.tessellate_chunks, *args)
         codes = err[:, 0]
         if (codes == K.ERR_CENTRE_OUTSIDE).any():
             # name the lowest such particle (input order) with its nearest offending disk:
