@@ -55,6 +55,10 @@ VARIANTS: dict[str, tuple[dict[str, Any], tuple[int, ...]]] = {
                          (1, 2, 3)),
     "own-mu0.65damp0.2": ({"material.friction": 0.65, "material.local_damping": 0.2},
                           (1, 2, 3)),
+    # the protocol itself (every seed at seed 1's limits, e within 0.001), and a weaker twin
+    "published": ({"protocol": "published"}, (1, 2, 3, 4, 5)),
+    "published-damp0.02": ({"protocol": "published", "material.local_damping": 0.02},
+                           (1, 2, 3, 4, 5)),
 }
 CSRS = (0.16, 0.18, 0.20)
 
@@ -63,18 +67,21 @@ def _name(v: str, csr: float, seed: int, n: int) -> str:
     return f"{v}_Dr46_{csr:g}_s{seed}" + ("" if n == BASE["sample.n_particles"] else f"_N{n}")
 
 
-def jobs(names: list[str], n: int = 1000, seeds: tuple[int, ...] | None = None
-         ) -> list[dict[str, Any]]:
+def jobs(names: list[str], n: int = 1000, seeds: tuple[int, ...] | None = None,
+         max_cycles: int | None = None) -> list[dict[str, Any]]:
     """The runs of the variants ``names`` at ``n`` disks (``seeds``: instead of the
-    variant's own)."""
+    variant's own), the highest CSR first (the shortest runs: an interrupted screen has
+    every seed of the CSRs it reached)."""
     out = []
     for v in names:
         ov, own_seeds = VARIANTS[v]
-        for seed in seeds or own_seeds:
-            for csr in CSRS:
+        for csr in sorted(CSRS, reverse=True):
+            for seed in seeds or own_seeds:
+                job_ov = {**BASE, **ov, "sample.seed": seed, "sample.n_particles": n}
+                if max_cycles is not None:
+                    job_ov["test.max_cycles"] = max_cycles
                 out.append({"name": _name(v, csr, seed, n), "variant": v, "csr": csr,
-                            "seed": seed, "overrides": {**BASE, **ov, "sample.seed": seed,
-                                                        "sample.n_particles": n}})
+                            "seed": seed, "overrides": job_ov})
     return out
 
 
@@ -96,7 +103,9 @@ def one(job: dict[str, Any], out: str) -> dict[str, Any]:
             if folder.is_dir() and (folder / "config.json").is_file():
                 run_test(None, out=folder, resume=True)
             else:
-                cfg = RunConfig.from_preset("Dr46", job["csr"], **job["overrides"])
+                ov = dict(job["overrides"])
+                cfg = RunConfig.from_preset("Dr46", job["csr"],
+                                            protocol=ov.pop("protocol", "voidfabric"), **ov)
                 run_test(cfg, out=folder)
         return {"name": job["name"], "state": "finished", "wall_s": time.time() - t0}
     except Exception as exc:  # one failed job must not stop the screen
@@ -154,7 +163,13 @@ def table(out: Path, n: int = 1000, seeds: tuple[int, ...] | None = None
                 "N_L": [r["N_L"] if r["liquefied"] else None for r in vals],
                 "N_reached": [r["N_reached"] for r in vals], "geometric_mean": gm}
         limits = "published" if "sample.e_max" in ov else "engine"
-        mat = {k.split(".")[1]: x for k, x in ov.items() if k.startswith(("material", "test"))}
+        if "protocol" in ov:
+            from voidfabric.config import PROTOCOLS
+
+            ov = {**PROTOCOLS[ov["protocol"]], **ov}
+        mat = {k.split(".")[1]: x for k, x in ov.items()
+               if k.startswith(("material", "test", "sample.limits_seed",
+                                "sample.e_tolerance"))}
         data[v]["state"] = {"e": state["e"], "Z": state["Z"], "Z_no_rattlers": state["Z_nr"],
                             "limits": limits, "changed": mat, "seeds": list(var_seeds)}
         changed = ", ".join(f"{k} {x:g}" for k, x in mat.items()) or "defaults"
@@ -174,6 +189,8 @@ def main() -> int:
     r.add_argument("--out", required=True)
     r.add_argument("--variants", default=",".join(VARIANTS))
     r.add_argument("--workers", type=int, default=2)
+    r.add_argument("--max-cycles", type=int, default=None,
+                   help="cycle limit of each run (default 600)")
     for p in (r, t := sub.add_parser("table")):
         p.add_argument("--particles", type=int, default=1000)
         p.add_argument("--seeds", default=None, help="e.g. 1,2,3 (default: the variant's)")
@@ -183,7 +200,8 @@ def main() -> int:
     out = Path(args.out)
     seeds = tuple(int(x) for x in args.seeds.split(",")) if args.seeds else None
     if args.cmd == "run":
-        todo = jobs([v for v in args.variants.split(",") if v], args.particles, seeds)
+        todo = jobs([v for v in args.variants.split(",") if v], args.particles, seeds,
+                    args.max_cycles)
         out.mkdir(parents=True, exist_ok=True)
         with ProcessPoolExecutor(args.workers) as ex:
             for res in ex.map(one, todo, [str(out)] * len(todo)):

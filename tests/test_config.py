@@ -305,8 +305,8 @@ def test_every_field_is_classified_for_the_keys_exactly_once():
     # later (key_if_set) are in it only when set
     cfg = RunConfig.from_preset(**{"sample.e_max": 0.3, "sample.e_min": 0.2})
     n_fields = len(groups["sample"]) + len(groups["prepared"])
-    # void_ratio, preconsolidation_ratio and target_Z are None here
-    assert len(cfg.prepared_key()) == n_fields - 3
+    # void_ratio, limits_seed, preconsolidation_ratio and target_Z are None here
+    assert len(cfg.prepared_key()) == n_fields - 4
 
 
 def test_a_field_changes_exactly_the_keys_of_its_class():
@@ -318,7 +318,8 @@ def test_a_field_changes_exactly_the_keys_of_its_class():
         "material.young": 60e9, "material.poisson": 0.25, "material.density": 2600.0,
         "material.friction": 0.4, "material.local_damping": 0.05,
         "material.viscous_damping": 0.1, "sample.n_particles": 500, "sample.r_min": 0.1e-3,
-        "sample.r_max": 0.5e-3, "sample.seed": 2, "sample.thickness": 1e-3,
+        "sample.r_max": 0.5e-3, "sample.seed": 2, "sample.limits_seed": 3,
+        "sample.thickness": 1e-3,
         "sample.target_dr": 0.5, "sample.name": "other", "sample.cloud_fraction": 0.4,
         "sample.consolidation_stress": 120e3, "sample.stress_tolerance": 0.01,
         "sample.unbalanced_tolerance": 2e-3, "sample.e_tolerance": 0.003,

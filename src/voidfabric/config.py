@@ -180,6 +180,11 @@ class SampleConfig(_Section):
     r_max: float = _field(0.45e-3, "sample", "largest radius (m)", ge=1e-9, le=10.0,
                           why="grains from 1 nm to 10 m")
     seed: int = _field(1, "sample", "seed of the numpy Generator that makes the cloud", ge=0)
+    limits_seed: AutoInt = _field(
+        None, "prepared", "seed of the cloud whose e_max and e_min set the target void ratio "
+        "(-): one limits_seed prepares every seed of a study at one e, instead of each at its "
+        "own cloud's limits (which differ from seed to seed by about 0.002 in e at 4,000 "
+        "disks); auto = this sample's seed", key_if_set=True, ge=0)
     thickness: AutoFloat = _field(None, "sample",
                                   "out-of-plane thickness t (m); auto = mean diameter", gt=0)
     target_dr: AutoFloat = _field(0.62, "prepared",
@@ -428,12 +433,16 @@ QUICK: dict[str, Any] = {
 #: has the published coordination number at the start of shearing (the publication's stated
 #: limits give it 0.12 less, out of the preparation's reach), and the unstated shearing
 #: friction and local damping chosen by the calibration screen of the Dr46 resistance (the
-#: set nearest the published cycles to liquefaction among those screened).
+#: set nearest the published cycles to liquefaction among those screened). Its samples share
+#: one cloud's limits (seed 1) and meet their void ratio within 0.001, because its cycles to
+#: liquefaction change by factors within the 0.002-in-e scatter of each seed's own limits.
 PROTOCOLS: dict[str, dict[str, Any]] = {
     "voidfabric": {},
     "published": {
         "material.friction": 0.8,
         "material.local_damping": 0.05,
+        "sample.limits_seed": 1,
+        "sample.e_tolerance": 0.001,
     },
 }
 

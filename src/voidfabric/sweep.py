@@ -767,19 +767,22 @@ def _submit_preparation(client: Any, cases: Sequence[Case], out: Path,
     samples: dict[tuple[str, int], Any] = {}
     deps: dict[Case, Any] = {}
     for c in todo:
-        if c.seed not in limits:
+        # the seed whose cloud gives this case's limits (sample.limits_seed, else its own)
+        ls = case_config(c, overrides).sample.limits_seed
+        lseed = c.seed if ls is None else ls
+        if lseed not in limits:
             # e_max and e_min in two tasks (two workers run them at the same time), then
             # the pair completed (the cache entry written) by a third
             halves = [client.submit(
                 prepare_stage, f"limits/{st}", asdict(c), ov, qname, pure=False,
-                key=f"vf-prep-{st}-s{c.seed}-{uuid.uuid4().hex[:6]}") for st in ("e_max", "e_min")]
-            limits[c.seed] = client.submit(
+                key=f"vf-prep-{st}-s{lseed}-{uuid.uuid4().hex[:6]}") for st in ("e_max", "e_min")]
+            limits[lseed] = client.submit(
                 prepare_stage, "limits", asdict(c), ov, qname, after=halves, pure=False,
-                key=f"vf-prep-limits-s{c.seed}-{uuid.uuid4().hex[:6]}")
+                key=f"vf-prep-limits-s{lseed}-{uuid.uuid4().hex[:6]}")
         sk = (c.sample, c.seed)
         if sk not in samples:
             samples[sk] = client.submit(
-                prepare_stage, "sample", asdict(c), ov, qname, after=limits[c.seed],
+                prepare_stage, "sample", asdict(c), ov, qname, after=limits[lseed],
                 pure=False, key=f"vf-prep-{c.sample}-s{c.seed}-{uuid.uuid4().hex[:6]}")
         deps[c] = samples[sk]
     return deps

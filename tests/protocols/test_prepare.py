@@ -294,6 +294,28 @@ def test_sigkilled_preparation_resumes_bit_identically(tiny_cfg, tiny_prepared, 
             np.testing.assert_array_equal(z[k], tiny_prepared.state[k], err_msg=k)
 
 
+def test_limits_seed_shares_one_clouds_limits(tiny_cfg, tiny_prepared, private_cache):
+    """Another seed naming tiny_cfg's seed as its limits_seed gets that cloud's e_max and
+    e_min from the cache (no compaction runs: a progress callback would see one), so both
+    seeds aim at one void ratio; without it the other seed's own cloud gives other limits."""
+    own = tiny_cfg.sample.seed
+    other = tiny_cfg.with_overrides(**{"sample.seed": own + 1, "sample.limits_seed": own})
+    assert other.prepared_key()["limits_seed"] == own
+    assert "limits_seed" not in tiny_cfg.prepared_key()  # auto: earlier keys unchanged
+
+    def no_compaction(info):
+        raise AssertionError(f"a limits compaction ran: {info.get('phase')}")
+
+    shared = void_ratio_limits(other, progress=no_compaction)
+    assert shared["cached"]
+    assert (shared["e_max"], shared["e_min"]) == (tiny_prepared.info["e_max"],
+                                                   tiny_prepared.info["e_min"])
+    assert shared["key"]["seed"] == own
+    mine = void_ratio_limits(tiny_cfg.with_overrides(**{"sample.seed": own + 1}))
+    assert mine["key"]["seed"] == own + 1
+    assert mine["e_max"] != shared["e_max"]
+
+
 def test_limits_too_close_are_refused(tiny_cfg):
     tol = tiny_cfg.sample.e_tolerance
     prep._check_range(tiny_cfg, 0.30, 0.30 - prep.MIN_RANGE_TOLERANCES * tol)

@@ -8,7 +8,7 @@ import json
 import pytest
 import tinycase
 
-from voidfabric.config import PROTOCOLS, RunConfig
+from voidfabric.config import PROTOCOLS, QUICK, RunConfig
 from voidfabric.protocols.runner import run_test
 
 TINY = dict(tinycase.TINY, **{"name": "tiny_published", "test.max_cycles": 4})
@@ -34,7 +34,8 @@ def test_protocol_values_reach_the_run_record(published_cfg, reference):
     assert cfg["protocol"] == "published"
     for dotted, value in PROTOCOLS["published"].items():
         sec, name = dotted.split(".")
-        assert cfg[sec][name] == value, dotted
+        # a value the quick preset states is kept over the protocol's
+        assert cfg[sec][name] == QUICK.get(dotted, value), dotted
     # and the shear ran with them
     mat = reference.preparation
     assert mat["shear_friction"] == published_cfg.material.friction

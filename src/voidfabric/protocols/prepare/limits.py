@@ -18,7 +18,7 @@ from .errors import PreparationError
 from .journal import _Journal
 from .stages import _checkpoint_every, _Stages
 
-__all__ = ["LIMIT_STAGES", "MIN_RANGE_TOLERANCES", "void_ratio_limits"]
+__all__ = ["LIMIT_STAGES", "MIN_RANGE_TOLERANCES", "limits_config", "void_ratio_limits"]
 
 #: e_max - e_min must span at least this many e_tolerance (else Dr cannot be resolved)
 MIN_RANGE_TOLERANCES = 5.0
@@ -50,6 +50,16 @@ def _concurrent(cfg: RunConfig) -> bool:
     return max(policy.candidate_threads(cfg.sample.n_particles)) <= 2
 
 
+def limits_config(cfg: RunConfig) -> RunConfig:
+    """The configuration whose cloud gives ``cfg``'s limits: ``cfg`` itself, or with
+    ``sample.limits_seed`` set, the same sample with that seed (so every seed that names it
+    shares one cache entry of e_max and e_min)."""
+    ls = cfg.sample.limits_seed
+    if ls is None or ls == cfg.sample.seed:
+        return cfg
+    return cfg.with_overrides(**{"sample.seed": ls, "sample.limits_seed": "auto"})
+
+
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
                       use_cache: bool = True, checkpoint_every: float | None = None,
                       only: str | None = None) -> dict[str, Any]:
@@ -72,6 +82,7 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
     """
     if only is not None and only not in LIMIT_STAGES:
         raise ValueError(f"void_ratio_limits: only = {only!r} must be one of {LIMIT_STAGES}")
+    cfg = limits_config(cfg)
     key = cfg.sample_key()
     h = _key_hash("limits", key)
     if use_cache:
