@@ -305,7 +305,7 @@ def test_all_frames_series_matches_one_describe_per_frame(tmp_path, capsys):
 
     with h5py.File(h5) as f:
         units = json.loads(f["series"].attrs["units"])
-        assert units["E_d"] == "1" and units["time_s"] == "s"
+        assert units["E_d"] == "-" and units["time_s"] == "s" and units["Theta_d"] == "rad"
         np.testing.assert_array_equal(f["frames/00000002/ids"][()], snaps[2].metadata["ids"])
         np.testing.assert_array_equal(f["frames/00000002/e_d"][()], describe(snaps[2]).e_d)
 

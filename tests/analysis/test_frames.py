@@ -118,3 +118,35 @@ def test_hooks_run_in_order_and_subclasses_define_the_frame_work():
 def test_coordination_number():
     assert math.isnan(coordination_number(_packing(0)))
     assert coordination_number(_packing(0, contacts=9)) == pytest.approx(0.5)
+
+
+def test_a_run_series_and_a_trajectory_series_share_their_fabric_columns(tmp_path):
+    """The same frames as a run's FabricSeries and as a LAMMPS dump through
+    describe_trajectory: one column naming, one unit per column, the same values."""
+    from voidfabric.fabric.series import FABRIC_COLUMNS, FABRIC_UNITS
+    from voidfabric.io.trajectory import describe_trajectory
+
+    frames = [_packing(k, shear=0.1 * k) for k in range(3)]
+    text = []
+    for k, snap in enumerate(frames):
+        h = snap.cell.tolist()
+        rows = "\n".join(f"{i + 1} 1 {x!r} {y!r} 0 {2 * r!r}" for i, ((x, y), r)
+                         in enumerate(zip(snap.positions.tolist(), snap.radii.tolist(),
+                                          strict=True)))
+        text.append(f"ITEM: TIMESTEP\n{10 * k}\nITEM: NUMBER OF ATOMS\n{snap.n}\n"
+                    f"ITEM: BOX BOUNDS xy xz yz pp pp pp\n{min(0.0, h[0][1])!r} "
+                    f"{h[0][0] + max(0.0, h[0][1])!r} {h[0][1]!r}\n0 {h[1][1]!r} 0\n"
+                    f"-1e-3 1e-3 0\nITEM: ATOMS id type x y z diameter\n{rows}\n")
+    dump = tmp_path / "frames.lammpstrj"
+    dump.write_text("".join(text))
+    traj = describe_trajectory(dump, workers=1)
+    run = FabricSeries(frames).run().results.series
+    assert set(FABRIC_COLUMNS) <= set(traj.columns) and set(FABRIC_COLUMNS) <= set(run.columns)
+    for col in FABRIC_COLUMNS:
+        assert traj.attrs["units"][col] == run.attrs["units"][col] == FABRIC_UNITS[col][0]
+        if col == "Z":  # neither source has contacts
+            assert traj[col].isna().all() and run[col].isna().all()
+            continue
+        np.testing.assert_allclose(traj[col].to_numpy(dtype=float),
+                                   run[col].to_numpy(dtype=float), rtol=1e-9, atol=1e-12,
+                                   err_msg=col)

@@ -19,7 +19,6 @@ fs.results.series                       # one row per frame: E_d, A_d, Theta_d, 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable
 from types import SimpleNamespace
 from typing import Any
@@ -28,7 +27,8 @@ import numpy as np
 import pandas as pd
 
 from ..errors import VoidfabricError
-from ..fabric.descriptors import Description, describe
+from ..fabric.descriptors import Description, describe_snapshot
+from ..fabric.series import FABRIC_COLUMNS, FABRIC_UNITS, coordination_number, fabric_row
 from ..snapshot import Snapshot
 
 __all__ = ["FrameAnalysis", "FabricSeries", "Results", "coordination_number"]
@@ -138,21 +138,15 @@ class FrameAnalysis:
         return str(getattr(frame, "label", None) or getattr(frame, "source", "frame"))
 
 
-def coordination_number(snapshot: Snapshot) -> float:
-    """Z = 2 N_c / N_p over all particles (docs/explanation/method.md), from the snapshot's
-    contacts (-); NaN when the snapshot carries no contact list."""
-    if snapshot.contacts is None:
-        return math.nan
-    return 2.0 * snapshot.contacts.shape[0] / snapshot.n
-
-
 class FabricSeries(FrameAnalysis):
     """The packing descriptors of every frame: E_d, A_d, |A_d|, Theta_d, mean e_L, Z.
 
     ``results.series`` is a DataFrame with one row per analysed frame: ``frame`` (its index),
     what the frame's reference tells (label, step, t, gamma, reason, record), ``n_particles``,
     ``void_ratio``, ``E_d``, ``A_d``, ``abs_A_d``, ``Theta_d`` (rad), ``e_L_mean`` and ``Z``
-    (NaN without contacts). With ``keep_descriptions=True`` ``results.descriptions`` holds the
+    (NaN without contacts): the columns of :mod:`voidfabric.fabric.series`, the same as a
+    trajectory's series, with their units in ``series.attrs["units"]``. With
+    ``keep_descriptions=True`` ``results.descriptions`` holds the
     full :class:`~voidfabric.fabric.descriptors.Description` of each frame, in the same order.
     ``method`` is the tessellation route ("fast" or "qhull").
     """
@@ -169,18 +163,15 @@ class FabricSeries(FrameAnalysis):
 
     def _single_frame(self) -> None:
         snap = self.snapshot
-        d: Description = describe(snap, method=self.method)
-        self.results.rows.append({
-            "frame": self.frame_index, **self.frame_info, "n_particles": d.n,
-            "void_ratio": d.void_ratio, "E_d": d.E_d, "A_d": d.A_d, "abs_A_d": d.abs_A_d,
-            "Theta_d": d.Theta_d, "e_L_mean": d.e_L_mean, "Z": coordination_number(snap),
-        })
+        d: Description = describe_snapshot(snap, method=self.method, threads=None)
+        self.results.rows.append({"frame": self.frame_index, **self.frame_info,
+                                  **fabric_row(snap, d)})
         if self.keep_descriptions:
             self.results.descriptions.append(d)
 
     def _conclude(self) -> None:
         rows = self.results.__dict__.pop("rows")
         self.results.series = pd.DataFrame(rows) if rows else pd.DataFrame(
-            columns=["frame", "n_particles", "void_ratio", "E_d", "A_d", "abs_A_d", "Theta_d",
-                     "e_L_mean", "Z"])
+            columns=["frame", *FABRIC_COLUMNS])
+        self.results.series.attrs["units"] = {c: unit for c, (unit, _) in FABRIC_UNITS.items()}
         self.results.frames = np.asarray(self.results.frames, dtype=int)

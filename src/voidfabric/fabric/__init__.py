@@ -17,18 +17,25 @@ from .descriptors import (
     GammaFit,
     OrientationHistogram,
     describe,
+    describe_snapshot,
     describe_tessellation,
     r_theta,
 )
+from .series import FABRIC_COLUMNS, FABRIC_UNITS, coordination_number, fabric_row
 from .tessellation import Tessellation, tessellate
 
 __all__ = [
+    "FABRIC_COLUMNS",
+    "FABRIC_UNITS",
     "Description",
     "GammaFit",
     "OrientationHistogram",
     "Tessellation",
+    "coordination_number",
     "describe",
+    "describe_snapshot",
     "describe_tessellation",
+    "fabric_row",
     "r_theta",
     "reduce_basis",
     "tessellate",

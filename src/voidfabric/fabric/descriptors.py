@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,8 +24,12 @@ from ..cell import void_ratio
 from . import _kernels as K
 from .tessellation import Tessellation, _tessellate_snapshot, as_snapshot
 
-__all__ = ["Description", "GammaFit", "OrientationHistogram", "describe", "describe_tessellation",
-           "r_theta", "cell_moments", "packing_orientation", "fit_gamma", "orientation_histogram"]
+if TYPE_CHECKING:
+    from ..snapshot import Snapshot
+
+__all__ = ["Description", "GammaFit", "OrientationHistogram", "describe", "describe_snapshot",
+           "describe_tessellation", "r_theta", "cell_moments", "packing_orientation", "fit_gamma",
+           "orientation_histogram"]
 
 DEGENERATE_S2 = 1e-12  # |S2| <= DEGENERATE_S2 * S0: theta_d undefined
 ANGLE_TOL = 1e-9  # Theta_d within this (rad) of 0, pi/2 or pi counts as on it
@@ -312,13 +316,17 @@ def describe(positions, radii=None, cell=None, method: str = "fast", *,
         particle centre outside its own power cell (named in the message).
     """
     snap = as_snapshot(positions, radii, cell, source="describe", plane=plane)
-    return _describe_snapshot(snap, method, check, threads=threads)
+    return describe_snapshot(snap, method=method, check=check, threads=threads)
 
 
-def _describe_snapshot(snap, method: str, check: bool, reuse: dict | None = None,
-                       threads: int | None = 1) -> Description:
-    """:func:`describe` of a validated Snapshot; ``reuse`` as for the tessellation (the
-    result's tessellation then lives only until the next call with the same dict)."""
+def describe_snapshot(snap: Snapshot, *, method: str = "fast", check: bool = True,
+                      reuse: dict | None = None, threads: int | None = 1) -> Description:
+    """:func:`describe` of a :class:`~voidfabric.snapshot.Snapshot` (already validated: its
+    own checks ran when it was made), for callers that describe many frames.
+
+    ``reuse``: a dict the fast tessellation keeps its scratch arrays in from call to call (the
+    result's tessellation then lives only until the next call with the same dict); ``threads``
+    as for :func:`describe` (default 1: frame-level callers parallelise over frames)."""
     from ..errors import DataError
     from . import plausibility as P
 

@@ -8,14 +8,18 @@ DataFrame with one row per frame, columns (units in the names where there are an
 ``frame``          0-based frame index in the file
 ``timestep``       the dump's timestep (-1 where the file has none)
 ``time_s``         ``ITEM: TIME`` (s, with ``units si``; NaN where absent)
-``n``              particles
+``n_particles``    particles
 ``void_ratio``     (cell area - disk area) / disk area
 ``E_d``            mean e_d
 ``A_d``            signed A_d (``abs_A_d`` its modulus)
-``Theta_d_rad``    principal direction of the orientation fabric (rad, NaN if undefined)
+``Theta_d``        principal direction of the orientation fabric (rad, NaN if undefined)
 ``e_L_mean``       mean local void ratio
 ``Z``              coordination number 2 N_c / N_p where the file has contacts, else NaN
 =================  ===========================================================
+
+The descriptor columns and their units are those of a run's fabric series
+(:mod:`voidfabric.fabric.series`); ``DataFrame.attrs["units"]`` gives each column's unit
+(``"-"`` dimensionless).
 
 With ``out`` the rows are also written as they come, to ``.csv`` (one header line, then one
 line per frame, flushed) or ``.h5``/``.hdf5`` (h5py: one table ``series``, a resizable compound
@@ -51,35 +55,33 @@ import numpy as np
 
 from .._safefs import staged_file
 from ..errors import ConfigError, DataError
+from ..fabric.descriptors import Description, describe_snapshot
+from ..fabric.series import FABRIC_COLUMNS, FABRIC_UNITS, fabric_row
 from ..parallel import idle_cpus
 from ..snapshot import Snapshot
 from ._common import PathLike, check_file, compression_of
 
 __all__ = ["SERIES_COLUMNS", "SERIES_UNITS", "auto_workers", "describe_trajectory", "frame_row"]
 
-SERIES_COLUMNS = ("frame", "timestep", "time_s", "n", "void_ratio", "E_d", "A_d", "abs_A_d",
-                  "Theta_d_rad", "e_L_mean", "Z")
-SERIES_UNITS = {"frame": "1", "timestep": "1", "time_s": "s", "n": "1", "void_ratio": "1",
-                "E_d": "1", "A_d": "1", "abs_A_d": "1", "Theta_d_rad": "rad", "e_L_mean": "1",
-                "Z": "1"}
-PARTICLE_FIELDS = {"ids": "1", "x_m": "m", "y_m": "m", "radius_m": "m", "e_d": "1",
-                   "theta_d_rad": "rad", "e_L": "1", "cell_area_m2": "m^2"}
+SERIES_COLUMNS = ("frame", "timestep", "time_s", *FABRIC_COLUMNS)
+SERIES_UNITS = {"frame": "-", "timestep": "-", "time_s": "s",
+                **{c: unit for c, (unit, _) in FABRIC_UNITS.items()}}
+#: integer columns (the rest are float64)
+_INT_COLUMNS = ("frame", "timestep", "n_particles")
+#: per-particle datasets (named with their units, as the per-particle CSV of ``describe``)
+PARTICLE_FIELDS = {"ids": "-", "x_m": "m", "y_m": "m", "radius_m": "m", "e_d": "-",
+                   "theta_d_rad": "rad", "e_L": "-", "cell_area_m2": "m^2"}
 
 
-def frame_row(snap: Snapshot, d: Any, frame: int) -> dict[str, float]:
+def frame_row(snap: Snapshot, d: Description, frame: int) -> dict[str, float]:
     """The series row of one described frame (see the module docstring)."""
     meta = snap.metadata
-    z = math.nan
-    if snap.contacts is not None:
-        z = 2.0 * len(snap.contacts) / snap.n
     t = meta.get("time")
     return {"frame": frame, "timestep": int(meta.get("timestep", -1)),
-            "time_s": float(t) if t is not None else math.nan, "n": snap.n,
-            "void_ratio": d.void_ratio, "E_d": d.E_d, "A_d": d.A_d, "abs_A_d": d.abs_A_d,
-            "Theta_d_rad": d.Theta_d, "e_L_mean": d.e_L_mean, "Z": z}
+            "time_s": float(t) if t is not None else math.nan, **fabric_row(snap, d)}
 
 
-def particle_arrays(snap: Snapshot, d: Any) -> dict[str, np.ndarray]:
+def particle_arrays(snap: Snapshot, d: Description) -> dict[str, np.ndarray]:
     """Per-particle arrays of one frame, in the snapshot's particle order."""
     ids = snap.metadata.get("ids")
     ids = np.asarray(ids, dtype=np.int64) if ids is not None else np.arange(snap.n)
@@ -139,8 +141,7 @@ def _csv_resume(path: Path) -> list[int]:
     return [int(ln.split(",")[k]) for ln in lines[1:] if ln]
 
 
-_H5_DTYPE = np.dtype([(c, "i8" if c in ("frame", "timestep", "n") else "f8")
-                      for c in SERIES_COLUMNS])
+_H5_DTYPE = np.dtype([(c, "i8" if c in _INT_COLUMNS else "f8") for c in SERIES_COLUMNS])
 
 
 class _H5Out:
@@ -177,7 +178,7 @@ class _H5Out:
             for name in list(fr):
                 if int(name) >= m:  # written before a kill, its row not yet
                     del fr[name]
-        self.f.attrs["layout"] = "voidfabric trajectory series v2"
+        self.f.attrs["layout"] = "voidfabric trajectory series v3"
 
     def add(self, row: dict, particles: dict | None) -> None:
         k = self.ds.shape[0]
@@ -221,10 +222,8 @@ def _describe_one(snap: Snapshot, frame: int, method: str, check: bool, per_part
                   reuse: dict | None = None) -> tuple[dict, dict | None]:
     """Row (and per-particle arrays) of one frame; ``reuse``: scratch kept from frame to
     frame (the tessellation's arrays: nothing of it is kept in the row or the arrays)."""
-    from ..fabric.descriptors import _describe_snapshot
-
     try:
-        d = _describe_snapshot(snap, method, check, reuse)
+        d = describe_snapshot(snap, method=method, check=check, reuse=reuse)
     except DataError as exc:
         ts = snap.metadata.get("timestep")
         raise DataError(f"frame {frame}" + (f" (timestep {ts})" if ts is not None else "")
