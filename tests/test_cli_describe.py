@@ -70,13 +70,14 @@ def test_describe_prints_the_packing_descriptors(capsys, packing_file, snap):
     assert "time" in out and "ms" in out
 
 
-def test_describe_repeat(capsys, packing_file):
-    assert main(["describe", str(packing_file), "--repeat", "3"]) == 0
-    assert "fastest of 2 repeat(s)" in capsys.readouterr().out
-    assert main(["describe", str(packing_file), "--repeat", "2", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["time_s"]["describe_warm_min"] > 0
-    rc = main(["describe", str(packing_file), "--repeat", "0"])
-    _one_line_error(capsys, rc, "--repeat 0")
+def test_one_snapshot_and_a_trajectory_are_two_commands(capsys, packing_file):
+    # describe reads one frame; the series of every frame is the trajectory command's
+    for extra in (["--all-frames"], ["--out", "x.csv"], ["--repeat", "3"]):
+        rc = main(["describe", str(packing_file), *extra])
+        assert rc == 2, extra
+        assert "No such option" in capsys.readouterr().err
+    rc = main(["trajectory", str(packing_file), "--frame", "0", "--out", "x.csv"])
+    assert rc == 2 and "No such option" in capsys.readouterr().err
 
 
 def test_describe_json(capsys, packing_file, snap):
@@ -285,7 +286,7 @@ def test_all_frames_series_matches_one_describe_per_frame(tmp_path, capsys):
 
     src = FIX / "lammps_custom.lammpstrj"
     out = tmp_path / "series.csv"
-    assert main(["describe", str(src), "--all-frames", "--out", str(out), "--no-progress"]) == 0
+    assert main(["trajectory", str(src), "--out", str(out), "--no-progress"]) == 0
     series = load_series(out)
     snaps = list(iter_snapshots(src))
     assert series["timestep"].tolist() == [s.metadata["timestep"] for s in snaps]
@@ -297,8 +298,8 @@ def test_all_frames_series_matches_one_describe_per_frame(tmp_path, capsys):
     assert series["Z"].isna().all()  # a dump has no contacts
     # the same with two workers, into HDF5 with per-particle arrays
     h5 = tmp_path / "series.h5"
-    assert main(["describe", str(src), "--all-frames", "--out", str(h5), "--with-particles",
-                 "--workers", "2", "--no-progress"]) == 0
+    assert main(["trajectory", str(src), "--out", str(h5), "--with-particles",
+                 "--jobs", "2", "--no-progress"]) == 0
     s2 = load_series(h5)
     np.testing.assert_array_equal(s2["E_d"].to_numpy(), series["E_d"].to_numpy())
     import h5py
@@ -327,17 +328,16 @@ def test_all_frames_resume(tmp_path):
     # a series of another trajectory is refused
     other = tmp_path / "o.csv"
     describe_trajectory(FIX / "lammps_triclinic.lammpstrj.gz", other)
-    assert main(["describe", str(src), "--all-frames", "--out", str(other), "--resume"]) == 2
+    assert main(["trajectory", str(src), "--out", str(other), "--resume"]) == 2
 
 
 def test_all_frames_option_errors(tmp_path, capsys):
     src = FIX / "lammps_custom.lammpstrj"
-    assert main(["describe", str(src), "--all-frames"]) == 2
+    assert main(["trajectory", str(src)]) == 2
     assert "--out" in capsys.readouterr().err
-    assert main(["describe", str(src), "--out", str(tmp_path / "x.csv")]) == 2
-    assert main(["describe", str(src), "--all-frames", "--out", str(tmp_path / "x.csv"),
+    assert main(["trajectory", str(src), "--out", str(tmp_path / "x.csv"),
                  "--with-particles"]) == 2
-    assert main(["describe", str(src), "--all-frames", "--out", str(tmp_path / "x.txt")]) == 2
+    assert main(["trajectory", str(src), "--out", str(tmp_path / "x.txt")]) == 2
 
 
 def test_plane_option(tmp_path, capsys):
@@ -380,7 +380,7 @@ def test_a_failed_all_frames_leaves_no_output(tmp_path, capsys, name, workers):
     outdir = tmp_path / "out"
     outdir.mkdir()
     out = outdir / name
-    args = ["describe", str(bad), "--all-frames", "--out", str(out), "--workers", workers,
+    args = ["trajectory", str(bad), "--out", str(out), "--jobs", workers,
             "--no-progress"]
     assert main(args) == 2
     assert "bad.lammpstrj:108: column 'x' 'oops'" in capsys.readouterr().err

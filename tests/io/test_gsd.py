@@ -59,7 +59,7 @@ def test_gsd_on_the_command_line(tmp_path, capsys):
     out = capsys.readouterr()
     assert "N = 150" in out.out and "float32" in out.err
     series = tmp_path / "s.csv"
-    assert main(["describe", str(GSD), "--all-frames", "--out", str(series)]) == 0
+    assert main(["trajectory", str(GSD), "--out", str(series)]) == 0
     assert len(series.read_text().splitlines()) == 4
     assert main(["describe", str(GSD), "--frame", "3"]) == 2
     assert "out of range" in capsys.readouterr().err

@@ -101,12 +101,12 @@ def test_a_bad_frame_is_named_with_workers(tmp_path):
 def test_cli_jobs_option(tmp_path, capsys):
     src = _dump(tmp_path / "t.lammpstrj")
     out = tmp_path / "s.csv"
-    assert main(["describe", str(src), "--all-frames", "--out", str(out), "-j", "2",
+    assert main(["trajectory", str(src), "--out", str(out), "-j", "2",
                  "--no-progress"]) == 0
     np.testing.assert_array_equal(load_series(out)["E_d"].to_numpy(),
                                   describe_trajectory(src, workers=1)["E_d"].to_numpy())
-    assert main(["describe", str(src), "--all-frames", "--out", str(out), "--jobs", "0"]) == 2
-    assert main(["describe", str(src), "--jobs", "2"]) == 2  # only with --all-frames
+    assert main(["trajectory", str(src), "--out", str(out), "--jobs", "0"]) == 2
+    assert main(["describe", str(src), "--jobs", "2"]) == 2  # a trajectory option only
 
 
 def test_rows_equal_one_describe_per_frame_when_sizes_change(tmp_path):

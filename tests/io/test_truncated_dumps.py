@@ -1,6 +1,6 @@
 """A dump cut mid-frame (still being written, or killed), plain and gzip (written by LAMMPS and
 cut by tests/io/fixtures/make_lammps_data.py): every complete frame is read, the cut end is
-one warning, and --all-frames writes the complete frames."""
+one warning, and `voidfabric trajectory` writes the complete frames."""
 
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def test_every_complete_frame_is_read_and_the_cut_is_one_warning(name):
 @pytest.mark.parametrize("name", ["lammps_cut.lammpstrj", "lammps_cut.lammpstrj.gz"])
 def test_all_frames_writes_the_complete_frames(name, tmp_path, capsys):
     out = tmp_path / "series.csv"
-    assert main(["describe", str(FIX / name), "--all-frames", "--out", str(out)]) == 0
+    assert main(["trajectory", str(FIX / name), "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "truncated" in err and len(err.strip().splitlines()) == 1
     series = pd.read_csv(out)

@@ -22,6 +22,8 @@ from ..errors import VoidfabricError
 # command name -> (module, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "describe": ("voidfabric.cli.describe", "describe", "Particle-void descriptors of a packing."),
+    "trajectory": ("voidfabric.cli.describe", "trajectory",
+                   "Describe every frame of a trajectory into a series file."),
     "plot-cells": ("voidfabric.cli.describe", "plot_cells", "Draw the tessellated packing."),
     "plot-rtheta": ("voidfabric.cli.describe", "plot_rtheta", "Draw r(theta) of one cell."),
     "run": ("voidfabric.cli.runcmd", "run", "Run an undrained cyclic simple shear test."),

@@ -1,4 +1,5 @@
-"""``voidfabric describe``, ``plot-cells`` and ``plot-rtheta``: the fabric of one snapshot file.
+"""``voidfabric describe``, ``trajectory``, ``plot-cells`` and ``plot-rtheta``: the fabric of
+one snapshot file, or of every frame of a trajectory.
 
 User errors (a missing or malformed file, an unknown format or method, a particle index out of
 range, an output that cannot be written) raise :class:`voidfabric.errors.DataError` or
@@ -50,10 +51,10 @@ def _extra(name: str, default: Any = None) -> Any:
     return default if ctx is None else ctx.meta.get(f"voidfabric.{name}", default)
 
 
-def _input_options(func: Any) -> Any:
-    """The options shared by the three commands: format, cell, frame, plane, ids, method,
-    and (kept in the context, read by :func:`_load`) the LAMMPS atom style and the
-    plausibility switch."""
+def _input_options(func: Any, *, frame: bool = True) -> Any:
+    """The options shared by the commands: format, cell, frame (``frame=False``: none, the
+    command reads every frame), plane, ids, method, and (kept in the context, read by
+    :func:`_load`) the LAMMPS atom style and the plausibility switch."""
     func = click.option("--skip-checks", "skip_checks", is_flag=True, expose_value=False,
                         callback=_remember,
                         help="Skip the plausibility checks (overlaps, radii against the "
@@ -71,8 +72,10 @@ def _input_options(func: Any) -> Any:
     func = click.option("--method", default="fast", show_default=True, metavar="fast|qhull",
                         help="Tessellation route: the compiled kernel or scipy's qhull "
                              "reference.")(func)
-    func = click.option("--frame", type=int, default=None, metavar="K",
-                        help="Frame of a multi-frame LAMMPS dump (0 = first, -1 = last).")(func)
+    if frame:
+        func = click.option("--frame", type=int, default=None, metavar="K",
+                            help="Frame of a multi-frame LAMMPS dump or GSD file (0 = first, "
+                                 "-1 = last).")(func)
     func = click.option("--cell", nargs=4, type=float, default=None,
                         metavar="H11 H12 H21 H22", help=_CELL_HELP)(func)
     func = click.option("--format", "fmt", default=None, metavar="FORMAT",
@@ -201,58 +204,18 @@ def _write_per_particle_to(tmp: Path, ext: str, path: Path, snap: Any, d: Any) -
               metavar="OUT.csv|.json|.h5",
               help="Also write the per-particle descriptors with the input ids (file order "
                    "unless --sort-by-id).")
-@click.option("--all-frames", "all_frames", is_flag=True,
-              help="Describe every frame of a trajectory: one row per frame (timestep, time, "
-                   "E_d, A_d, Theta_d, mean e_L, Z) to --out.")
-@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
-              metavar="SERIES.csv|.h5", help="With --all-frames: the series file.")
-@click.option("--with-particles", "with_particles", is_flag=True,
-              help="With --all-frames and an .h5 --out: also per-particle arrays per frame.")
-@click.option("--jobs", "-j", "--workers", "workers", type=click.IntRange(min=1), default=None,
-              metavar="N", help="With --all-frames: processes describing frames (default: the "
-                                "idle CPUs, for an uncompressed dump; else 1).")
-@click.option("--resume", is_flag=True,
-              help="With --all-frames: write into --out as the frames come and continue "
-                   "an interrupted one (frames already written are skipped); without it "
-                   "--out appears only once complete.")
-@click.option("--progress/--no-progress", "show_progress", default=None,
-              help="With --all-frames: progress bar (default: on a terminal).")
-@click.option("--repeat", type=int, default=1, show_default=True, metavar="N",
-              help="Describe N times and also report the fastest warm run (the first run "
-                   "includes loading the compiled kernels).")
 def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame: int | None,
              method: str, plane: str | None, sort_by_id: bool, as_json: bool,
-             per_particle: Path | None, all_frames: bool, out: Path | None,
-             with_particles: bool, workers: int | None, resume: bool,
-             show_progress: bool | None, repeat: int) -> None:
+             per_particle: Path | None) -> None:
     """Particle-void descriptors of the packing in FILE.
 
     Prints N, the void ratio, E_d, the signed A_d, Theta_d (rad and degrees) and the time
     taken. With --json, prints one JSON object with keys n_particles, void_ratio, E_d, A_d,
-    Theta_d, e_d, theta_d, e_L, ids (and a few more). With --all-frames, describes every frame
-    of a trajectory and writes one row per frame to --out.
+    Theta_d, e_d, theta_d, e_L, ids (and a few more). Every frame of a trajectory:
+    ``voidfabric trajectory``.
     """
     one_line_warnings()
-    if repeat < 1:
-        raise ConfigError(f"--repeat {repeat} must be >= 1")
-    if all_frames:
-        _all_frames(file, fmt, cell, method, plane, sort_by_id, out, with_particles, workers,
-                    resume, show_progress, as_json, frame, per_particle)
-        return
-    for flag, given in (("--out", out is not None), ("--with-particles", with_particles),
-                        ("--resume", resume), ("--jobs", workers is not None)):
-        if given:
-            raise ConfigError(f"{flag} applies with --all-frames only")
     snap, d, timings = _load(file, fmt, cell, frame, method, plane, sort_by_id)
-    if repeat > 1:
-        from ..fabric import describe as _describe
-
-        warm = []
-        for _ in range(repeat - 1):
-            t0 = time.perf_counter()
-            _describe(snap, method=method, check=not _extra("skip_checks", False))
-            warm.append(time.perf_counter() - t0)
-        timings["describe_warm_min"] = min(warm)
     if per_particle is not None:
         _write_per_particle(per_particle, snap, d)
     if as_json:
@@ -277,9 +240,6 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
         ("time", f"read {_ms(timings['read'])}, tessellation {_ms(fabric_time)}, "
                  f"descriptors {_ms(timings.get('descriptors', 0.0))} ({method})"),
     ]
-    if "describe_warm_min" in timings:
-        rows.append(("warm", f"describe {_ms(timings['describe_warm_min'])} "
-                             f"(fastest of {repeat - 1} repeat(s))"))
     if per_particle is not None:
         rows.append(("per particle", str(per_particle)))
     width = max(len(k) for k, _ in rows)
@@ -287,30 +247,49 @@ def describe(file: Path, fmt: str | None, cell: tuple[float, ...] | None, frame:
         click.echo(f"{key:<{width}}  {value}")
 
 
-def _all_frames(file: Path, fmt: str | None, cell: tuple[float, ...] | None, method: str,
-                plane: str | None, sort_by_id: bool, out: Path | None, with_particles: bool,
-                workers: int | None, resume: bool, show_progress: bool | None, as_json: bool,
-                frame: int | None, per_particle: Path | None) -> None:
+def _trajectory_inputs(func: Any) -> Any:
+    return _input_options(func, frame=False)
+
+
+@click.command("trajectory")
+@_trajectory_inputs
+@click.option("--out", "out", type=click.Path(path_type=Path), required=True,
+              metavar="SERIES.csv|.h5", help="The series file: one row per frame.")
+@click.option("--with-particles", "with_particles", is_flag=True,
+              help="With an .h5 --out: also the per-particle arrays of every frame.")
+@click.option("--jobs", "-j", "workers", type=click.IntRange(min=1), default=None,
+              metavar="N", help="Processes describing frames (default: the idle CPUs, for "
+                                "an uncompressed LAMMPS dump; else 1).")
+@click.option("--resume", is_flag=True,
+              help="Write into --out as the frames come and continue an interrupted one "
+                   "(frames already written are skipped); without it --out appears only "
+                   "once complete.")
+@click.option("--progress/--no-progress", "show_progress", default=None,
+              help="Progress bar (default: on a terminal).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object: file, out, frames, wall_s.")
+def trajectory(file: Path, fmt: str | None, cell: tuple[float, ...] | None, method: str,
+               plane: str | None, sort_by_id: bool, out: Path, with_particles: bool,
+               workers: int | None, resume: bool, show_progress: bool | None,
+               as_json: bool) -> None:
+    """Describe every frame of the trajectory FILE (a LAMMPS dump, a GSD file or any snapshot
+    file): one row per frame (timestep, time, N, e, E_d, A_d, Theta_d, mean e_L, Z) to --out.
+    """
     import sys
 
     from ..io.trajectory import describe_trajectory
 
+    one_line_warnings()
     if method not in METHODS:
         raise ConfigError(f"--method {method!r} is unknown; choose one of: "
                           f"{', '.join(METHODS)}")
-    if frame is not None:
-        raise ConfigError("--frame and --all-frames exclude each other")
-    if per_particle is not None:
-        raise ConfigError("with --all-frames, per-particle arrays go to the .h5 --out "
-                          "(--with-particles), not --per-particle")
-    if out is None:
-        raise ConfigError("--all-frames needs --out SERIES.csv or SERIES.h5")
     if with_particles and out.suffix.lower() not in (".h5", ".hdf5"):
         raise ConfigError(f"--with-particles needs an .h5 --out, got {out}")
     show = sys.stderr.isatty() if show_progress is None else show_progress
     t0 = time.perf_counter()
     series = describe_trajectory(file, out, format=fmt, cell=list(cell) if cell else None,
                                  plane=plane, sort_by_id=sort_by_id, method=method,
+                                 check=not _extra("skip_checks", False),
                                  per_particle=with_particles, workers=workers, resume=resume,
                                  progress=show)
     wall = time.perf_counter() - t0
