@@ -14,6 +14,7 @@ and servers. Lengths are shown in m, mm or um, whichever reads best; angles in d
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -146,98 +147,180 @@ def plot_cells(
     t = d.tessellation
     h = np.asarray(t.cell, dtype=float)
     corners = np.array([[0.0, 0.0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
-    extent = float(np.ptp(corners, axis=0).max())
-    factor, unit = length_unit(extent)
-    hs = h / factor
+    factor, unit = length_unit(float(np.ptp(corners, axis=0).max()))
     corners_s = corners / factor
-
+    own_figure = ax is None
     if ax is None:
-        w = np.ptp(corners_s[:, 0])
-        hgt = np.ptp(corners_s[:, 1])
-        aspect = float(np.clip(hgt / w, 0.3, 3.0))
-        width = 5.6
-        fig = _new_figure((width + (0.9 if colorbar and color_by else 0.0), width * aspect + 0.9))
+        fig = _cells_figure(corners_s, colorbar and color_by is not None)
         ax = fig.add_subplot()
-        own_figure = True
     else:
         fig = ax.figure
-        own_figure = False
-
     values = {"e_d": d.e_d, "e_L": d.e_L}.get(color_by) if color_by else None
-    inv = np.linalg.inv(hs)
-    polys: list[np.ndarray] = []
-    poly_vals: list[float] = []
-    poly_primary: list[bool] = []
-    centres: list[np.ndarray] = []
-    disk_r: list[float] = []
-    disk_primary: list[bool] = []
-    bars: list[np.ndarray] = []
-    bar_w: list[float] = []
-    bar_primary: list[bool] = []
+    bars = _BarScale.of(d.e_d, e_d_ref, linewidth_range)
+    art = _cell_artists(d, factor, h / factor, values, periodic, show_orientation, bars)
+    ax.add_patch(Polygon(corners_s, closed=True, fill=False, edgecolor="black", linewidth=1.1,
+                         zorder=5))
+    clip = Polygon(corners_s, closed=True, transform=ax.transData, visible=False)
+    ax.add_patch(clip)
+    layer = _Layer(ax, art, values, _norm(values, color_by), colormaps[cmap], show_particles)
+    if periodic == "clip":
+        mappable = layer.draw(np.ones(len(art.polys), bool), np.ones(len(art.bars), bool),
+                              1.0, clip)
+        pad = 0.02 * float(np.ptp(corners_s, axis=0).max())
+        lo, hi = corners_s.min(axis=0) - pad, corners_s.max(axis=0) + pad
+    else:
+        prim, bar_prim = np.asarray(art.poly_primary), np.asarray(art.bar_primary, dtype=bool)
+        layer.draw(~prim, ~bar_prim, 0.3, None)
+        mappable = layer.draw(prim, bar_prim, 1.0, None)
+        allpts = np.vstack([art.polys[k] for k in np.flatnonzero(prim)] + [corners_s])
+        pad = 0.03 * float(np.ptp(allpts, axis=0).max())
+        lo, hi = allpts.min(axis=0) - pad, allpts.max(axis=0) + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"$x$ ({unit})")
+    ax.set_ylabel(f"$y$ ({unit})")
+    title = _cells_title(d) if title is None else title
+    if title:
+        ax.set_title(title)
+    if colorbar and values is not None and mappable is not None:
+        label = (r"cell shape factor $e_d$ (–)" if color_by == "e_d"
+                 else r"local void ratio $e_L$ (–)")
+        cb = fig.colorbar(mappable, ax=ax, shrink=0.85, pad=0.02, aspect=30)
+        cb.set_label(label)
+    if show_orientation and art.bars:
+        _bar_legend(fig, ax, bars, own_figure)
+    return fig
+
+
+def _cells_figure(corners_s: np.ndarray, colorbar: bool) -> Figure:
+    """A new figure shaped like the cell (aspect clipped to 0.3..3), room for a colour bar."""
+    w = np.ptp(corners_s[:, 0])
+    hgt = np.ptp(corners_s[:, 1])
+    aspect = float(np.clip(hgt / w, 0.3, 3.0))
+    width = 5.6
+    return _new_figure((width + (0.9 if colorbar else 0.0), width * aspect + 0.9))
+
+
+def _cells_title(d: Any) -> str:
+    th = d.Theta_d
+    th_txt = f"{math.degrees(th):.1f}°" if math.isfinite(th) else "undefined"
+    return (f"N = {d.tessellation.n},  e = {d.void_ratio:.3f},  $E_d$ = {d.E_d:.3f},  "
+            f"$A_d$ = {d.A_d:+.3f},  $\\Theta_d$ = {th_txt}")
+
+
+def _norm(values: np.ndarray | None, color_by: str | None) -> Normalize | None:
+    """The colour scale: e_d from 0, e_L over its range; None without colours."""
+    if values is None:
+        return None
+    fin = np.asarray(values)[np.isfinite(values)]
+    vmin = 0.0 if color_by == "e_d" else float(fin.min()) if fin.size else 0.0
+    vmax = float(fin.max()) if fin.size else 1.0
+    return Normalize(vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1.0)
+
+
+@dataclass(frozen=True)
+class _BarScale:
+    """Width (points) of a theta_d bar: w0 at e_d = 0, w1 at e_d = ref and above."""
+
+    ref: float
+    w0: float
+    w1: float
+
+    @classmethod
+    def of(cls, e_d: np.ndarray, e_d_ref: float | None,
+           linewidth_range: tuple[float, float]) -> _BarScale:
+        ed = np.asarray(e_d, dtype=float)
+        finite = ed[np.isfinite(ed)]
+        ref = e_d_ref if e_d_ref is not None else (float(finite.max()) if finite.size else 1.0)
+        return cls(ref if ref > 0 else 1.0, *linewidth_range)
+
+    def width(self, e_d: float) -> float:
+        return self.w0 + (self.w1 - self.w0) * min(e_d / self.ref, 1.0)
+
+
+@dataclass
+class _CellArtists:
+    """What :func:`plot_cells` draws, in display units: every cell polygon, disk and theta_d
+    bar with its periodic images, each flagged primary (the image in the cell itself)."""
+
+    polys: list[np.ndarray] = field(default_factory=list)
+    poly_vals: list[float] = field(default_factory=list)
+    poly_primary: list[bool] = field(default_factory=list)
+    centres: list[np.ndarray] = field(default_factory=list)
+    disk_r: list[float] = field(default_factory=list)
+    bars: list[np.ndarray] = field(default_factory=list)
+    bar_w: list[float] = field(default_factory=list)
+    bar_primary: list[bool] = field(default_factory=list)
+
+
+def _cell_artists(d: Any, factor: float, hs: np.ndarray, values: np.ndarray | None,
+                  periodic: str, show_orientation: bool, scale: _BarScale) -> _CellArtists:
+    """The polygons, disks and bars of every particle and of the images that
+    ``periodic`` draws ("clip": those that meet the cell; "images": all eight neighbours)."""
+    t = d.tessellation
     ed = np.asarray(d.e_d, dtype=float)
-    finite_ed = ed[np.isfinite(ed)]
-    ref = e_d_ref if e_d_ref is not None else (float(finite_ed.max()) if finite_ed.size else 1.0)
-    ref = ref if ref > 0 else 1.0
-    w0, w1 = linewidth_range
+    inv = np.linalg.inv(hs)
+    art = _CellArtists()
     for i in range(t.n):
         poly = t.polygon(i) / factor
         x = t.positions[i] / factor
         r = float(t.radii[i]) / factor
-        frac = poly @ inv.T
-        shifts = _image_shifts(frac) if periodic == "clip" else [
+        shifts = _image_shifts(poly @ inv.T) if periodic == "clip" else [
             (a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
         th = float(d.theta_d[i])
         bar = None
         if show_orientation and math.isfinite(th):
             u = r * np.array([math.cos(th), math.sin(th)])
             bar = np.array([x - u, x + u])
-            width = w0 + (w1 - w0) * min(float(ed[i]) / ref, 1.0)
+            width = scale.width(float(ed[i]))
         for a, b in shifts:
             off = hs @ np.array([a, b], dtype=float)
             primary = a == 0 and b == 0
-            polys.append(poly + off)
-            poly_vals.append(float(values[i]) if values is not None else 0.0)
-            poly_primary.append(primary)
-            centres.append(x + off)
-            disk_r.append(r)
-            disk_primary.append(primary)
+            art.polys.append(poly + off)
+            art.poly_vals.append(float(values[i]) if values is not None else 0.0)
+            art.poly_primary.append(primary)
+            art.centres.append(x + off)
+            art.disk_r.append(r)
             if bar is not None:
-                bars.append(bar + off)
-                bar_w.append(width)
-                bar_primary.append(primary)
+                art.bars.append(bar + off)
+                art.bar_w.append(width)
+                art.bar_primary.append(primary)
+    return art
 
-    outline = Polygon(corners_s, closed=True, fill=False, edgecolor="black", linewidth=1.1,
-                      zorder=5)
-    ax.add_patch(outline)
-    clip = Polygon(corners_s, closed=True, transform=ax.transData, visible=False)
-    ax.add_patch(clip)
 
-    cm = colormaps[cmap]
-    norm = None
-    if values is not None:
-        fin = np.asarray(values)[np.isfinite(values)]
-        vmin = 0.0 if color_by == "e_d" else float(fin.min()) if fin.size else 0.0
-        vmax = float(fin.max()) if fin.size else 1.0
-        norm = Normalize(vmin=vmin, vmax=vmax if vmax > vmin else vmin + 1.0)
+@dataclass(frozen=True)
+class _Layer:
+    """Draws a selection of the cell artists as one set of collections."""
 
-    def collections(select: np.ndarray, bar_select: np.ndarray, alpha: float,
-                    clip_it: bool) -> PolyCollection | None:
+    ax: Axes
+    art: _CellArtists
+    values: np.ndarray | None
+    norm: Normalize | None
+    cmap: Any
+    show_particles: bool
+
+    def draw(self, select: np.ndarray, bar_select: np.ndarray, alpha: float,
+             clip: Polygon | None) -> PolyCollection | None:
+        """The selected cells (and their disks and bars) at ``alpha``, clipped to ``clip``
+        where given; returns the cells' collection (the colour bar's mappable)."""
+        ax, art = self.ax, self.art
         sel = np.flatnonzero(select)
         if sel.size == 0:
             return None
-        pc = PolyCollection([polys[k] for k in sel], closed=True, linewidths=0.5,
+        pc = PolyCollection([art.polys[k] for k in sel], closed=True, linewidths=0.5,
                             edgecolors="#202020", zorder=1, alpha=alpha)
-        if values is not None:
-            pc.set_array(np.asarray(poly_vals)[sel])
-            pc.set_cmap(cm)
-            pc.set_norm(norm)
+        if self.values is not None:
+            pc.set_array(np.asarray(art.poly_vals)[sel])
+            pc.set_cmap(self.cmap)
+            pc.set_norm(self.norm)
         else:
             pc.set_facecolor("#f7f7f7")
         ax.add_collection(pc)
         made = [pc]
-        if show_particles:
-            xy = np.asarray(centres)[sel]
-            diam = 2.0 * np.asarray(disk_r)[sel]
+        if self.show_particles:
+            xy = np.asarray(art.centres)[sel]
+            diam = 2.0 * np.asarray(art.disk_r)[sel]
             ec = EllipseCollection(diam, diam, np.zeros(sel.size), units="xy", offsets=xy,
                                    offset_transform=ax.transData, facecolors=_DISK_FACE,
                                    edgecolors=_DISK_EDGE, linewidths=0.4, zorder=2,
@@ -246,56 +329,30 @@ def plot_cells(
             made.append(ec)
         bsel = np.flatnonzero(bar_select)
         if bsel.size:
-            lc = LineCollection([bars[k] for k in bsel], linewidths=np.asarray(bar_w)[bsel],
-                                colors=_BAR, capstyle="round", zorder=3, alpha=alpha)
+            lc = LineCollection([art.bars[k] for k in bsel],
+                                linewidths=np.asarray(art.bar_w)[bsel], colors=_BAR,
+                                capstyle="round", zorder=3, alpha=alpha)
             ax.add_collection(lc)
             made.append(lc)
-        if clip_it:
+        if clip is not None:
             for c in made:
                 c.set_clip_path(clip)
         return pc
 
-    bar_prim = np.asarray(bar_primary, dtype=bool)
-    if periodic == "clip":
-        mappable = collections(np.ones(len(polys), bool), np.ones(len(bars), bool), 1.0, True)
-        pad = 0.02 * float(np.ptp(corners_s, axis=0).max())
-        lo, hi = corners_s.min(axis=0) - pad, corners_s.max(axis=0) + pad
+
+def _bar_legend(fig: Figure, ax: Axes, scale: _BarScale, own_figure: bool) -> None:
+    """The key of the theta_d bars' widths (below a figure of its own, else in the axes)."""
+    levels = [0.25 * scale.ref, 0.5 * scale.ref, scale.ref]
+    handles = [Line2D([], [], color=_BAR, solid_capstyle="round",
+                      linewidth=scale.w0 + (scale.w1 - scale.w0) * lv / scale.ref,
+                      label=f"$e_d$ = {lv:.2g}")
+               for lv in levels]
+    handles.insert(0, Line2D([], [], linestyle="none", label=r"bar along $\theta_d$:"))
+    if own_figure:
+        fig.legend(handles=handles, loc="outside lower center", ncols=4, frameon=False,
+                   handlelength=1.8)
     else:
-        prim = np.asarray(poly_primary)
-        collections(~prim, ~bar_prim, 0.3, False)
-        mappable = collections(prim, bar_prim, 1.0, False)
-        allpts = np.vstack([polys[k] for k in np.flatnonzero(prim)] + [corners_s])
-        pad = 0.03 * float(np.ptp(allpts, axis=0).max())
-        lo, hi = allpts.min(axis=0) - pad, allpts.max(axis=0) + pad
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal")
-    ax.set_xlabel(f"$x$ ({unit})")
-    ax.set_ylabel(f"$y$ ({unit})")
-    if title is None:
-        th = d.Theta_d
-        th_txt = f"{math.degrees(th):.1f}°" if math.isfinite(th) else "undefined"
-        title = (f"N = {t.n},  e = {d.void_ratio:.3f},  $E_d$ = {d.E_d:.3f},  "
-                 f"$A_d$ = {d.A_d:+.3f},  $\\Theta_d$ = {th_txt}")
-    if title:
-        ax.set_title(title)
-    if colorbar and values is not None and mappable is not None:
-        label = (r"cell shape factor $e_d$ (–)" if color_by == "e_d"
-                 else r"local void ratio $e_L$ (–)")
-        cb = fig.colorbar(mappable, ax=ax, shrink=0.85, pad=0.02, aspect=30)
-        cb.set_label(label)
-    if show_orientation and bars:
-        levels = [0.25 * ref, 0.5 * ref, ref]
-        handles = [Line2D([], [], color=_BAR, solid_capstyle="round",
-                          linewidth=w0 + (w1 - w0) * lv / ref, label=f"$e_d$ = {lv:.2g}")
-                   for lv in levels]
-        handles.insert(0, Line2D([], [], linestyle="none", label=r"bar along $\theta_d$:"))
-        if own_figure:
-            fig.legend(handles=handles, loc="outside lower center", ncols=4, frameon=False,
-                       handlelength=1.8)
-        else:
-            ax.legend(handles=handles, loc="lower left", ncols=2, fontsize=7.0, framealpha=0.85)
-    return fig
+        ax.legend(handles=handles, loc="lower left", ncols=2, fontsize=7.0, framealpha=0.85)
 
 
 def _approx(d: Any, i: int, theta: np.ndarray) -> np.ndarray:
