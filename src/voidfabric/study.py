@@ -204,6 +204,8 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
               figs: dict[str, list[str]], problems: list[str], meta: dict[str, Any]) -> str:
+    """study.md: a header, then one section per part of the study (the ``_md_*`` functions,
+    each given the run table, the per-case spread and the cross-case results)."""
     cases = tables["cases"]
     sp = res["spread"]
     L: list[str] = ["# voidfabric study", ""]
@@ -213,7 +215,20 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
              "the mean and, in brackets, the 95 % t interval over the seeds; for N_L, which "
              "scatters by factors, the geometric mean and the interval of log N_L.")
     L.append("")
-    # ---- cases
+    L += _md_cases(cases, sp, res)
+    L += _md_resistance(cases, sp, res)
+    L += _md_hsl(cases, sp, res)
+    L += _md_flow_strain(cases, sp, res)
+    L += _md_descriptors(cases, sp, res)
+    L += _md_gamma(cases, sp, res)
+    L += _md_reference(cases, sp, res)
+    L += _md_notes(problems)
+    return "\n".join(L) + "\n"
+
+
+def _md_cases(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """The case table and the samples at the start of shearing."""
+    L: list[str] = []
     L += ["## Cases", ""]
     rows = []
     for r in (sp.to_dict("records") if len(sp) else []):
@@ -243,7 +258,12 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
           "particle-void descriptors.", "",
           _table(["case", "nominal Dr (%)", "achieved Dr (%)", "e", "Z", "Z without rattlers",
                   "a_c", "E_d", "A_d"], rows), ""]
-    # ---- resistance
+    return L
+
+
+def _md_resistance(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """The resistance fits per density."""
+    L: list[str] = []
     L += ["## Liquefaction resistance", "", "![resistance](resistance.png)", ""]
     rows = [[r.sample, f"{100 * r.dr:.0f}", _fmt(r.A, ".4f"),
              _interval(r.b, r.b_lo, r.b_hi, ".3f", open_bound=True),
@@ -260,7 +280,12 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
              "arrow (N_L > cycles reached) and are not fitted.")
     L += ["", _table(["sample", "Dr (%)", "A", "b", "CSRs", "runs", "R^2", "CSR_15", ""],
                      rows), ""]
-    # ---- HSL
+    return L
+
+
+def _md_hsl(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """The hardening state lines: per case, pooled per density, E_0 against Dr."""
+    L: list[str] = []
     L += ["## Hardening state lines", "", "![HSL per density](hsl.png)", "",
           "![pooled HSLs and E_0 against Dr](hsl_pooled.png)", ""]
     rows = []
@@ -306,7 +331,12 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
         L += [f"E_0 against the {what} Dr (fraction): E_0 = {e0['c0']:.4f} {sign} "
               f"{abs(e0['c1']):.4f} Dr "
               f"(slope standard error {_fmt(e0.get('c1_se'), '.3g')}, {e0['n']} densities).", ""]
-    # ---- flow strain
+    return L
+
+
+def _md_flow_strain(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """Flow strain against the fabric anisotropy, and the largest flow strains."""
+    L: list[str] = []
     L += ["## Flow strain and fabric", "", "![flow strain](flow_strain.png)", ""]
     rows = [[r["sample"], f"{100 * r['dr']:.0f}", "A_d > 0" if r["sign"] > 0 else "A_d < 0",
              _fmt(100 * r["c0"], ".3g"), _fmt(100 * r["c1"], ".3g"), _fmt(r["r2"], ".3f"),
@@ -328,11 +358,21 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
                       if len(res["largest_density"]) else [])]
     L += ["Largest flow strain per density:", "",
           _table(["sample", "Dr (%)", "largest gamma_0 (%)", "case", "seed"], rows), ""]
-    # ---- descriptors
+    return L
+
+
+def _md_descriptors(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """The figures of the fabric at liquefaction and through the test."""
+    L: list[str] = []
     L += ["## Fabric at initial liquefaction and through the test", "",
           "![E_d, A_d and Z at liquefaction](liquefaction_state.png)", "",
           "![E_d and A_d against N - N_L](descriptors.png)", ""]
-    # ---- gamma
+    return L
+
+
+def _md_gamma(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """The gamma shape and scale of e_d / E_d per stage."""
+    L: list[str] = []
     from .analysis.study import STAGES
 
     L += ["## Distribution of e_d / E_d", "", "![gamma shape per stage](gamma_stages.png)", ""]
@@ -350,7 +390,12 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
         rows.append(row)
     L.append("Gamma shape a / scale b (maximum likelihood, location 0) of e_d / E_d per stage.")
     L += ["", _table(["case", *STAGES.values()], rows), ""]
-    # ---- reference
+    return L
+
+
+def _md_reference(cases: pd.DataFrame, sp: pd.DataFrame, res: dict[str, Any]) -> list[str]:
+    """Published values beside the measured ones (when a reference was given)."""
+    L: list[str] = []
     ref = res.get("reference")
     if ref is not None:
         L += ["## Published values", ""]
@@ -363,12 +408,17 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
                          _fmt(r["ratio"], ".3f")])
         L += [_table(["case / density", "quantity", "published", "measured", "ratio"], rows),
               ""]
-    # ---- problems
+    return L
+
+
+def _md_notes(problems: list[str]) -> list[str]:
+    """The notes on problems, and the pointer to the files."""
+    L: list[str] = []
     if problems:
         L += ["## Notes", ""] + [f"- {p}" for p in problems] + [""]
     L += ["Figures as PNG and PDF next to this file; all numbers in `study.json`, the tables "
           "as CSV in `tables/`."]
-    return "\n".join(L) + "\n"
+    return L
 
 
 def _figures(tables: dict[str, pd.DataFrame], res: dict[str, Any], out: Path,
