@@ -59,6 +59,9 @@ VARIANTS: dict[str, tuple[dict[str, Any], tuple[int, ...]]] = {
     "published": ({"protocol": "published"}, (1, 2, 3, 4, 5)),
     "published-damp0.02": ({"protocol": "published", "material.local_damping": 0.02},
                            (1, 2, 3, 4, 5)),
+    # the same with the coordination fixed too (two-target preparation, Z within 0.01)
+    "published-Z3.08": ({"protocol": "published", "sample.target_Z": 3.08,
+                         "sample.Z_tolerance": 0.01}, (1, 2, 3, 4, 5)),
 }
 CSRS = (0.16, 0.18, 0.20)
 
@@ -169,7 +172,7 @@ def table(out: Path, n: int = 1000, seeds: tuple[int, ...] | None = None
             ov = {**PROTOCOLS[ov["protocol"]], **ov}
         mat = {k.split(".")[1]: x for k, x in ov.items()
                if k.startswith(("material", "test", "sample.limits_seed",
-                                "sample.e_tolerance"))}
+                                "sample.e_tolerance", "sample.target_Z", "sample.Z_tol"))}
         data[v]["state"] = {"e": state["e"], "Z": state["Z"], "Z_no_rattlers": state["Z_nr"],
                             "limits": limits, "changed": mat, "seeds": list(var_seeds)}
         changed = ", ".join(f"{k} {x:g}" for k, x in mat.items()) or "defaults"
@@ -180,6 +183,40 @@ def table(out: Path, n: int = 1000, seeds: tuple[int, ...] | None = None
             f"| published | | | | | {PUBLISHED[0.16]:g} | {PUBLISHED[0.18]:g} | "
             f"{PUBLISHED[0.20]:g} |\n")
     return head + "\n".join(rows) + "\n", data
+
+
+def per_seed(out: Path, variant: str, n: int, seeds: tuple[int, ...]) -> tuple[str, list]:
+    """One row per seed of ``variant``: its state at the start of shearing (from its first
+    finished run) and N_L per CSR; then the rank correlation of N_L with Z per CSR."""
+    from scipy import stats
+
+    rows, data = [], []
+    for seed in seeds:
+        rs = {csr: read(out / _name(variant, csr, seed, n)) for csr in CSRS}
+        st = next((r for r in rs.values() if r is not None), None)
+        if st is None:
+            continue
+        cells = [("–" if r is None else f"{r['N_L']:.3g}" if r["liquefied"]
+                  else f"> {r['N_reached']:.0f}") for r in (rs[c] for c in CSRS)]
+        rows.append(f"| {seed} | {st['e']:.4f} | {st['Z']:.3f} | {st['Z_nr']:.3f} | "
+                    + " | ".join(cells) + " |")
+        data.append({"seed": seed, "e": st["e"], "Z": st["Z"], "Z_no_rattlers": st["Z_nr"],
+                     "N_L": {f"{c:g}": (None if rs[c] is None else
+                                        rs[c]["N_L"] if rs[c]["liquefied"] else None)
+                             for c in CSRS},
+                     "N_reached": {f"{c:g}": None if rs[c] is None else rs[c]["N_reached"]
+                                   for c in CSRS}})
+    corr = []
+    for c in CSRS:
+        pts = [(d["Z"], d["N_reached"][f"{c:g}"]) for d in data
+               if d["N_reached"][f"{c:g}"] is not None]
+        if len(pts) >= 3:
+            rho, p = stats.spearmanr([z for z, _ in pts], [x for _, x in pts])
+            corr.append(f"CSR {c:g}: Spearman rho(Z, N) = {rho:.2f} (p = {p:.2g}, "
+                        f"{len(pts)} seeds)")
+    head = ("| seed | e | Z | Z without rattlers | N_L at CSR 0.16 | 0.18 | 0.20 |\n"
+            "|---|---|---|---|---|---|---|\n")
+    return head + "\n".join(rows) + "\n\n" + "\n".join(corr) + "\n", data
 
 
 def main() -> int:
@@ -196,6 +233,8 @@ def main() -> int:
         p.add_argument("--seeds", default=None, help="e.g. 1,2,3 (default: the variant's)")
     t.add_argument("--out", required=True)
     t.add_argument("--json", default=None)
+    t.add_argument("--per-seed", default=None, metavar="VARIANT",
+                   help="one row per seed of VARIANT (its state and N_L) instead")
     args = ap.parse_args()
     out = Path(args.out)
     seeds = tuple(int(x) for x in args.seeds.split(",")) if args.seeds else None
@@ -206,6 +245,13 @@ def main() -> int:
         with ProcessPoolExecutor(args.workers) as ex:
             for res in ex.map(one, todo, [str(out)] * len(todo)):
                 print(json.dumps(res), flush=True)
+        return 0
+    if args.per_seed:
+        md, rows = per_seed(out, args.per_seed, args.particles,
+                            seeds or VARIANTS[args.per_seed][1])
+        print(md)
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=1, default=str) + "\n")
         return 0
     md, data = table(out, args.particles, seeds)
     print(md)
