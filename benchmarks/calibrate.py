@@ -71,14 +71,15 @@ def _name(v: str, csr: float, seed: int, n: int) -> str:
 
 
 def jobs(names: list[str], n: int = 1000, seeds: tuple[int, ...] | None = None,
-         max_cycles: int | None = None) -> list[dict[str, Any]]:
+         max_cycles: int | None = None, csrs: tuple[float, ...] = CSRS
+         ) -> list[dict[str, Any]]:
     """The runs of the variants ``names`` at ``n`` disks (``seeds``: instead of the
     variant's own), the highest CSR first (the shortest runs: an interrupted screen has
     every seed of the CSRs it reached)."""
     out = []
     for v in names:
         ov, own_seeds = VARIANTS[v]
-        for csr in sorted(CSRS, reverse=True):
+        for csr in sorted(csrs, reverse=True):
             for seed in seeds or own_seeds:
                 job_ov = {**BASE, **ov, "sample.seed": seed, "sample.n_particles": n}
                 if max_cycles is not None:
@@ -228,6 +229,7 @@ def main() -> int:
     r.add_argument("--workers", type=int, default=2)
     r.add_argument("--max-cycles", type=int, default=None,
                    help="cycle limit of each run (default 600)")
+    r.add_argument("--csrs", default=None, help="e.g. 0.2,0.18 (default: all three)")
     for p in (r, t := sub.add_parser("table")):
         p.add_argument("--particles", type=int, default=1000)
         p.add_argument("--seeds", default=None, help="e.g. 1,2,3 (default: the variant's)")
@@ -239,8 +241,9 @@ def main() -> int:
     out = Path(args.out)
     seeds = tuple(int(x) for x in args.seeds.split(",")) if args.seeds else None
     if args.cmd == "run":
+        csrs = tuple(float(x) for x in args.csrs.split(",")) if args.csrs else CSRS
         todo = jobs([v for v in args.variants.split(",") if v], args.particles, seeds,
-                    args.max_cycles)
+                    args.max_cycles, csrs)
         out.mkdir(parents=True, exist_ok=True)
         with ProcessPoolExecutor(args.workers) as ex:
             for res in ex.map(one, todo, [str(out)] * len(todo)):
