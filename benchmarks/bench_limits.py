@@ -43,9 +43,9 @@ def one(n: int, seed: int, mode: str) -> dict[str, Any]:
         wall = time.perf_counter() - t0
     finally:
         prep.CONCURRENT_LIMITS = old
-    return {"mode": mode, "wall_s": wall, "e_max": lim["e_max"], "e_min": lim["e_min"],
-            "steps_e_max": lim["emax"]["steps"], "steps_e_min": lim["emin"]["steps"],
-            "emax": lim["emax"], "emin": lim["emin"]}
+    return {"mode": mode, "wall_s": wall, "e_max": lim.e_max, "e_min": lim.e_min,
+            "steps_e_max": lim.e_max_compaction.steps, "steps_e_min": lim.e_min_compaction.steps,
+            "emax": lim.e_max_compaction.to_dict(), "emin": lim.e_min_compaction.to_dict()}
 
 
 def main(argv: list[str] | None = None) -> int:

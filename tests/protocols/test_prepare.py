@@ -133,7 +133,7 @@ def test_limits_and_density_search(tiny_cfg, tiny_prepared, private_cache):
     assert str(cache_dir()) == str(private_cache)
     assert not list(private_cache.rglob("*.partial"))
     limits = void_ratio_limits(tiny_cfg)
-    assert limits["cached"] and limits["e_max"] == info["e_max"]
+    assert limits.cached and limits.e_max == info["e_max"]
     again = prepare_sample(tiny_cfg)
     assert again.info["cached"]
     _same_state(tiny_prepared.state, again.state)
@@ -307,13 +307,13 @@ def test_limits_seed_shares_one_clouds_limits(tiny_cfg, tiny_prepared, private_c
         raise AssertionError(f"a limits compaction ran: {info.get('phase')}")
 
     shared = void_ratio_limits(other, progress=no_compaction)
-    assert shared["cached"]
-    assert (shared["e_max"], shared["e_min"]) == (tiny_prepared.info["e_max"],
-                                                   tiny_prepared.info["e_min"])
-    assert shared["key"]["seed"] == own
+    assert shared.cached
+    assert (shared.e_max, shared.e_min) == (tiny_prepared.info["e_max"],
+                                             tiny_prepared.info["e_min"])
+    assert shared.key["seed"] == own
     mine = void_ratio_limits(tiny_cfg.with_overrides(**{"sample.seed": own + 1}))
-    assert mine["key"]["seed"] == own + 1
-    assert mine["e_max"] != shared["e_max"]
+    assert mine.key["seed"] == own + 1
+    assert mine.e_max != shared.e_max
 
 
 def test_limits_too_close_are_refused(tiny_cfg):
@@ -370,24 +370,24 @@ class _Cfg:
         self.sample = _Sample(**kw)
 
 
-LIMITS = {"e_max": 0.30, "e_min": 0.20}
+LIMITS = {"sim_max": 0.30, "sim_min": 0.20}
 
 
 def test_target_from_relative_density_stated_limits_or_void_ratio():
-    t = prep._target(_Cfg(target_dr=0.4), LIMITS)
+    t = prep._target(_Cfg(target_dr=0.4), **LIMITS)
     assert t["e_target"] == pytest.approx(0.30 - 0.4 * 0.10)
     assert (t["target_from"], t["limits_basis"]) == ("dr", "simulated")
-    t = prep._target(_Cfg(target_dr=0.5, e_max=0.32, e_min=0.18), LIMITS)
+    t = prep._target(_Cfg(target_dr=0.5, e_max=0.32, e_min=0.18), **LIMITS)
     assert t["e_target"] == pytest.approx(0.25)
     assert t["target_from"] == "stated_limits" and t["limits_basis"] == "stated"
     assert t["dr_target"] == pytest.approx(0.5)
-    t = prep._target(_Cfg(void_ratio=0.22, e_max=0.32, e_min=0.18), LIMITS)
+    t = prep._target(_Cfg(void_ratio=0.22, e_max=0.32, e_min=0.18), **LIMITS)
     assert t["e_target"] == 0.22 and t["target_from"] == "void_ratio"
     assert t["dr_target"] == pytest.approx((0.32 - 0.22) / 0.14)
     with pytest.raises(PreparationError, match=r"sample.void_ratio = 0.4: .* outside"):
-        prep._target(_Cfg(void_ratio=0.4), LIMITS)
+        prep._target(_Cfg(void_ratio=0.4), **LIMITS)
     with pytest.raises(PreparationError, match="outside"):
-        prep._target(_Cfg(target_dr=0.0, e_max=0.5, e_min=0.2), LIMITS)
+        prep._target(_Cfg(target_dr=0.0, e_max=0.5, e_min=0.2), **LIMITS)
 
 
 def test_gas_phase_rate_applies_only_without_load():

@@ -74,9 +74,9 @@ def _search(monkeypatch, curve, target_dr, shape, tol=0.002, iterations=14):
             calls.append(mu)
             return _FakeSim(), {"void_ratio": float(curve(mu)), "steps": 1}
 
-    limits = {"e_min": float(curve(0.0)), "e_max": float(curve(1.0))}
-    e_t = limits["e_max"] - target_dr * (limits["e_max"] - limits["e_min"])
-    mu, _, history, converged = prep._search(cfg, Stages(), limits, e_t)
+    e_min, e_max = float(curve(0.0)), float(curve(1.0))
+    e_t = e_max - target_dr * (e_max - e_min)
+    mu, _, history, converged = prep._search(cfg, Stages(), e_min, e_max, e_t)
     assert len(calls) == len(history) - 2
     return mu, history, converged, e_t
 
@@ -189,15 +189,17 @@ def test_limits_at_the_preparation_factor_are_deterministic_and_in_equilibrium(t
     prepared void ratio lies between them."""
     again = void_ratio_limits(tiny_cfg, use_cache=False)
     ref = tiny_prepared.info
-    assert (again["e_max"], again["e_min"]) == (ref["e_max"], ref["e_min"])
-    assert again["emax"]["steps"] == ref["steps"]["e_max"]
-    assert again["emin"]["steps"] == ref["steps"]["e_min"]
+    assert (again.e_max, again.e_min) == (ref["e_max"], ref["e_min"])
+    assert again.e_max_compaction.steps == ref["steps"]["e_max"]
+    assert again.e_min_compaction.steps == ref["steps"]["e_min"]
+    assert again.to_dict() == dict(ref["limits"], cached=False, cache_file=again.cache_file)
     p0, s = tiny_cfg.consolidation_stress, tiny_cfg.sample
-    for stage in ("emax", "emin"):
-        info = again[stage]
-        assert abs(info["sigma_xx"] / p0 - 1) < s.stress_tolerance
-        assert abs(info["sigma_yy"] / p0 - 1) < s.stress_tolerance
-        assert info["unbalanced_force"] < s.unbalanced_tolerance
+    for stage in ("e_max", "e_min"):
+        info = again.compaction(stage)
+        assert abs(info.sigma_xx / p0 - 1) < s.stress_tolerance
+        assert abs(info.sigma_yy / p0 - 1) < s.stress_tolerance
+        assert info.unbalanced_force < s.unbalanced_tolerance
+        assert info.friction == getattr(s, stage.replace("_", "") + "_friction")
     assert ref["e_max"] > ref["e_final"] > ref["e_min"]
     assert ref["e_max"] > ref["e_target"] > ref["e_min"]
 
@@ -209,7 +211,7 @@ def test_search_state_brackets_an_analytic_root_and_round_trips():
 
     root = 0.2 ** (1.0 / 3.0)
     # the "void ratio" is f + target with target 0: limits e(0) = -0.2, e(1) = 0.8
-    st = SearchState.start({"e_min": -0.2, "e_max": 0.8}, 0.0, 0.0, 1.0, tol=1e-10)
+    st = SearchState.start(-0.2, 0.8, 0.0, 0.0, 1.0, tol=1e-10)
     assert st.end is None and st.history[0]["s"] == 0.0 and st.history[1]["s"] == 1.0
     widths = [st.b - st.a]
     for _ in range(60):
@@ -224,7 +226,7 @@ def test_search_state_brackets_an_analytic_root_and_round_trips():
     assert st.converged and abs(st.best_friction - root ** 2) < 1e-8
     assert len(widths) > 3 and all(np.diff(widths) <= 0.0)
     # an end already at the target: that end is the only point, and converges at once
-    end = SearchState.start({"e_min": 0.0, "e_max": 1.0}, 1e-12, 0.0, 1.0, tol=1e-9)
+    end = SearchState.start(0.0, 1.0, 1e-12, 0.0, 1.0, tol=1e-9)
     assert end.end == 0.0 and "end" in end.to_dict()
     done = end.evaluated(0.0, 0.0, 0.0, -1e-12, tol=1e-9)
     assert done.converged and done.finished and len(done.history) == 2

@@ -31,8 +31,10 @@ def apart(tiny_cfg):
 
 
 def _same_limits(a, b) -> None:
-    assert a["emax"] == b["emax"] and a["emin"] == b["emin"]
-    assert (a["e_max"], a["e_min"]) == (b["e_max"], b["e_min"])
+    assert a.e_max_compaction == b.e_max_compaction
+    assert a.e_min_compaction == b.e_min_compaction
+    assert (a.e_max, a.e_min) == (b.e_max, b.e_min)
+    assert a.e_max == a.e_max_compaction.void_ratio and a.e_min == a.e_min_compaction.void_ratio
 
 
 def test_automatic_choice(monkeypatch):
@@ -66,21 +68,21 @@ def test_together_gives_the_same_bits(tiny_cfg, apart, together, tmp_path):
 
     got = void_ratio_limits(tiny_cfg, progress=progress)
     _same_limits(got, apart)
-    assert not got["cached"] and not list(tmp_path.rglob("*.partial"))
+    assert not got.cached and not list(tmp_path.rglob("*.partial"))
     # both ran, each in its own thread, reported as one phase with both stages
     assert threads == {"voidfabric-e_max", "voidfabric-e_min"}
     assert {i["phase"] for i in infos} == {"e_max + e_min"}
     last = infos[-1]
     assert set(last["stages"]) == {"e_max", "e_min"}
     assert last["steps"] == sum(s["steps"] for s in last["stages"].values())
-    assert {s["steps"] for s in last["stages"].values()} == {apart["emax"]["steps"],
-                                                           apart["emin"]["steps"]}
+    assert {s["steps"] for s in last["stages"].values()} == {apart.e_max_compaction.steps,
+                                                           apart.e_min_compaction.steps}
     out = io.StringIO()
     Reporter(stream=out).update(dict(last, elapsed=3.0))
     text = out.getvalue()
     assert text.startswith("e_max + e_min") and "e_max: e " in text and "e_min: e " in text
     # cached: the second call reads it
-    assert void_ratio_limits(tiny_cfg)["cached"]
+    assert void_ratio_limits(tiny_cfg).cached
 
 
 def test_interrupted_pair_continues_to_the_same_bits(tiny_cfg, apart, together, tmp_path):
@@ -179,17 +181,17 @@ def test_each_compaction_alone_then_the_pair(tiny_cfg, apart, together, tmp_path
     for st in ("e_min", "e_max"):
         infos = []
         r = void_ratio_limits(tiny_cfg, only=st, progress=infos.append)
-        assert r["stage"] == st and not r["cached"] and {i["phase"] for i in infos} == {st}
-        got[st] = r["info"]
+        assert r.stage == st and not r.cached and {i["phase"] for i in infos} == {st}
+        got[st] = r.result
         assert not list(tmp_path.rglob("*.vfdata"))  # nothing cached yet
-    assert (got["e_max"], got["e_min"]) == (apart["emax"], apart["emin"])
+    assert (got["e_max"], got["e_min"]) == (apart.e_max_compaction, apart.e_min_compaction)
     infos = []
     both = void_ratio_limits(tiny_cfg, progress=infos.append)
-    assert not infos and not both["cached"]  # no step taken: both were done
+    assert not infos and not both.cached  # no step taken: both were done
     _same_limits(both, apart)
     assert not list(tmp_path.rglob("*.partial"))
     again = void_ratio_limits(tiny_cfg, only="e_max")
-    assert again["cached"] and again["info"] == apart["emax"]
+    assert again.cached and again.result == apart.e_max_compaction
     with pytest.raises(ValueError, match="only = 'e_mid' must be one of"):
         void_ratio_limits(tiny_cfg, only="e_mid")
 
@@ -210,5 +212,5 @@ def test_sweep_preparation_stages_fill_the_cache(together, tmp_path):
     assert [r["label"] for r in res] == ["prep e_max s3", "prep e_min s3", "prep e_max/e_min s3"]
     cfg = case_config(Case("Dr62", 0.25, 3), ov)
     cached = void_ratio_limits(cfg)
-    assert cached["cached"]
+    assert cached.cached
     _same_limits(cached, void_ratio_limits(cfg, use_cache=False))

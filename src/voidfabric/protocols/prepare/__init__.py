@@ -88,7 +88,14 @@ from .consolidation import (
 )
 from .errors import PreparationError, PreparationWarning
 from .journal import PARTIAL_KIND, PARTIAL_VERSION
-from .limits import LIMIT_STAGES, MIN_RANGE_TOLERANCES, void_ratio_limits
+from .limits import (
+    LIMIT_STAGES,
+    MIN_RANGE_TOLERANCES,
+    CompactionResult,
+    Limits,
+    LimitStage,
+    void_ratio_limits,
+)
 from .sample import Prepared, prepare_sample, to_shearing_material, to_shearing_timestep
 from .search import SHAPE_RANGE, fit_shape, shape_curve, shape_inverse
 
@@ -101,7 +108,8 @@ from .limits import _check_range, _concurrent  # noqa: F401
 from .sample import _target  # noqa: F401
 from .search import _search  # noqa: F401
 
-__all__ = ["PreparationError", "PreparationWarning", "Prepared", "ServoSettings", "cache_dir",
+__all__ = ["CompactionResult", "Limits", "LimitStage", "PreparationError", "PreparationWarning",
+           "Prepared", "ServoSettings", "cache_dir",
            "consolidate", "void_ratio_limits", "prepare_sample", "void_ratio_of",
            "shape_curve", "shape_inverse", "fit_shape", "to_shearing_material",
            "to_shearing_timestep",

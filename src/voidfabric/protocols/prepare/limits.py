@@ -9,6 +9,7 @@ the same bits as one after the other. Each keeps its own progress file.
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from ...config import RunConfig
@@ -18,11 +19,99 @@ from .errors import PreparationError
 from .journal import _Journal
 from .stages import _checkpoint_every, _Stages
 
-__all__ = ["LIMIT_STAGES", "MIN_RANGE_TOLERANCES", "limits_config", "void_ratio_limits"]
+__all__ = ["LIMIT_STAGES", "MIN_RANGE_TOLERANCES", "CompactionResult", "LimitStage", "Limits",
+           "limits_config", "void_ratio_limits"]
 
 #: e_max - e_min must span at least this many e_tolerance (else Dr cannot be resolved)
 MIN_RANGE_TOLERANCES = 5.0
 LIMIT_STAGES = ("e_max", "e_min")
+
+
+@dataclass(frozen=True)
+class CompactionResult:
+    """The state at the end of one limits compaction (SI): the consolidation's end
+    (:func:`~.consolidation.consolidate`) and the friction it ran with.
+
+    steps : engine steps of the compaction. sigma_xx, sigma_yy : stresses (Pa).
+    unbalanced_force : unbalanced-force ratio (-). void_ratio : e (-). Z : coordination
+    number (-). friction : the preparation friction (-).
+    """
+
+    steps: int
+    sigma_xx: float
+    sigma_yy: float
+    unbalanced_force: float
+    void_ratio: float
+    Z: float
+    friction: float
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CompactionResult:
+        """From the plain form of a cache entry or progress file (:meth:`to_dict`)."""
+        return cls(steps=int(d["steps"]), sigma_xx=d["sigma_xx"], sigma_yy=d["sigma_yy"],
+                   unbalanced_force=d["unbalanced_force"], void_ratio=d["void_ratio"],
+                   Z=d["Z"], friction=d["friction"])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data, as the cache entry and the preparation record hold it."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """e_max and e_min of a configuration's sample, with the two compactions that gave them.
+
+    ``e_max`` / ``e_min``: the void ratios (-); ``e_max_compaction`` / ``e_min_compaction``:
+    the compactions at ``sample.emax_friction`` / ``emin_friction``; ``key``: the
+    configuration key of the cache entry; ``cached``: read from the cache; ``cache_file``:
+    the entry's path (None when the cache could not be written).
+    """
+
+    e_max: float
+    e_min: float
+    e_max_compaction: CompactionResult
+    e_min_compaction: CompactionResult
+    key: dict[str, Any]
+    cached: bool
+    cache_file: str | None
+
+    def compaction(self, stage: str) -> CompactionResult:
+        """The compaction of ``stage`` (one of :data:`LIMIT_STAGES`)."""
+        if stage not in LIMIT_STAGES:
+            raise ValueError(f"Limits.compaction: stage {stage!r} must be one of {LIMIT_STAGES}")
+        return self.e_max_compaction if stage == "e_max" else self.e_min_compaction
+
+    def entry(self) -> dict[str, Any]:
+        """The cache entry's plain form: the two void ratios, each compaction under its
+        entry name ("emax", "emin") and the key."""
+        return {"e_max": self.e_max, "e_min": self.e_min,
+                "emax": self.e_max_compaction.to_dict(),
+                "emin": self.e_min_compaction.to_dict(), "key": self.key}
+
+    @classmethod
+    def from_entry(cls, entry: dict[str, Any], cached: bool, cache_file: str | None
+                   ) -> Limits:
+        """From a cache entry (:meth:`entry`); KeyError or TypeError when it is not one."""
+        return cls(e_max=entry["e_max"], e_min=entry["e_min"],
+                   e_max_compaction=CompactionResult.from_dict(entry["emax"]),
+                   e_min_compaction=CompactionResult.from_dict(entry["emin"]),
+                   key=entry["key"], cached=cached, cache_file=cache_file)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The preparation record's form: the cache entry without its key, with ``cached``
+        and ``cache_file``."""
+        out = {k: v for k, v in self.entry().items() if k != "key"}
+        return dict(out, cached=self.cached, cache_file=self.cache_file)
+
+
+@dataclass(frozen=True)
+class LimitStage:
+    """One limits compaction run alone (``void_ratio_limits(only=...)``): its stage name
+    (one of :data:`LIMIT_STAGES`), its result, and whether the pair was cached already."""
+
+    stage: str
+    result: CompactionResult
+    cached: bool
 
 
 def _concurrent(cfg: RunConfig) -> bool:
@@ -62,7 +151,7 @@ def limits_config(cfg: RunConfig) -> RunConfig:
 
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
                       use_cache: bool = True, checkpoint_every: float | None = None,
-                      only: str | None = None) -> dict[str, Any]:
+                      only: str | None = None) -> Limits | LimitStage:
     """e_max and e_min of the configuration's sample (cached); see the package docstring.
 
     The two compactions are independent: they run at the same time when :func:`_concurrent`
@@ -72,13 +161,12 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
     one was.
 
     ``checkpoint_every``: wall-clock seconds between saves of the progress inside a stage
-    (default ``cfg.checkpoint_every``). Returns {"e_max", "e_min", "emax": info,
-    "emin": info, "cached", "cache_file"}. Raises PreparationError when e_max - e_min is too
-    small to resolve a relative density (too few particles).
+    (default ``cfg.checkpoint_every``). Returns the :class:`Limits`. Raises PreparationError
+    when e_max - e_min is too small to resolve a relative density (too few particles).
 
     ``only="e_max"`` or ``"e_min"``: run that compaction alone (unless the limits are cached)
     and keep its result in its progress file, for the call that completes the pair: a sweep
-    runs the two in two worker processes. Returns {"stage", "info", "cached"} then.
+    runs the two in two worker processes. Returns a :class:`LimitStage` then.
     """
     if only is not None and only not in LIMIT_STAGES:
         raise ValueError(f"void_ratio_limits: only = {only!r} must be one of {LIMIT_STAGES}")
@@ -86,14 +174,11 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
     key = cfg.sample_key()
     h = _key_hash("limits", key)
     if use_cache:
-        hit = _cache_read("limits", h)
+        hit = _cached(h)
         if hit is not None:
-            out = dict(hit)
-            out["cached"] = True
-            out["cache_file"] = _cache_file("limits", h)
             if only is not None:
-                return {"stage": only, "info": out[only.replace("_", "")], "cached": True}
-            return out
+                return LimitStage(stage=only, result=hit.compaction(only), cached=True)
+            return hit
     s = cfg.sample
     frictions = {"e_max": s.emax_friction, "e_min": s.emin_friction}
     every = _checkpoint_every(cfg, checkpoint_every)
@@ -114,24 +199,36 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
     if only is not None:
         if only in todo:
             _compact(cfg, only, frictions[only], journals[only], progress, check)
-        return {"stage": only, "info": journals[only].data["done"][only], "cached": False}
+        return LimitStage(stage=only, cached=False,
+                          result=CompactionResult.from_dict(journals[only].data["done"][only]))
     if together and len(todo) == 2:
         _compact_together(cfg, todo, frictions, journals, progress, check)
     else:
         for st in todo:
             journals[st].threads = cfg.numerics.threads
             _compact(cfg, st, frictions[st], journals[st], progress, check)
-    imax, imin = journals["e_max"].data["done"]["e_max"], journals["e_min"].data["done"]["e_min"]
-    e_max, e_min = imax["void_ratio"], imin["void_ratio"]
-    _check_range(cfg, e_max, e_min)
-    out = {"e_max": e_max, "e_min": e_min, "emax": imax, "emin": imin, "key": key}
-    path = _cache_write("limits", h, out, out)
+    done = {st: CompactionResult.from_dict(journals[st].data["done"][st]) for st in LIMIT_STAGES}
+    _check_range(cfg, done["e_max"].void_ratio, done["e_min"].void_ratio)
+    fresh = Limits(e_max=done["e_max"].void_ratio, e_min=done["e_min"].void_ratio,
+                   e_max_compaction=done["e_max"], e_min_compaction=done["e_min"], key=key,
+                   cached=False, cache_file=None)
+    entry = fresh.entry()
+    path = _cache_write("limits", h, entry, entry)
     for j in (*journals.values(), older):
         j.remove()
-    out = dict(out)
-    out["cached"] = False
-    out["cache_file"] = str(path)
-    return out
+    return replace(fresh, cache_file=None if path is None else str(path))
+
+
+def _cached(h: str) -> Limits | None:
+    """The cached limits of key hash ``h``, or None (missing, damaged, or not an entry of
+    limits: then they are computed again and the entry replaced)."""
+    hit = _cache_read("limits", h)
+    if hit is None:
+        return None
+    try:
+        return Limits.from_entry(hit, cached=True, cache_file=_cache_file("limits", h))
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def _compact(cfg: RunConfig, stage: str, friction: float, journal: _Journal,

@@ -13,7 +13,7 @@ from .cache import _cache_file, _cache_read, _cache_write, _key_hash
 from .consolidation import Check, Progress, void_ratio_of
 from .errors import PreparationError, PreparationWarning
 from .journal import _Journal, _plain
-from .limits import void_ratio_limits
+from .limits import Limits, void_ratio_limits
 from .search import _search
 from .stages import _checkpoint_every, _Stages
 
@@ -32,15 +32,16 @@ class Prepared:
         return Simulation.from_state(self.state, threads=threads)
 
 
-def _target(cfg: RunConfig, limits: dict[str, Any]) -> dict[str, Any]:
-    """The target void ratio and how it was stated (see the package docstring, step 4)."""
+def _target(cfg: RunConfig, sim_max: float, sim_min: float) -> dict[str, Any]:
+    """The target void ratio and how it was stated (see the package docstring, step 4),
+    given the simulated limits e_max = ``sim_max`` and e_min = ``sim_min`` (-)."""
     s = cfg.sample
     e_stated = getattr(s, "void_ratio", None)
     emax_stated, emin_stated = getattr(s, "e_max", None), getattr(s, "e_min", None)
     if emax_stated is not None and emin_stated is not None:
         e_max, e_min, basis = float(emax_stated), float(emin_stated), "stated"
     else:
-        e_max, e_min, basis = limits["e_max"], limits["e_min"], "simulated"
+        e_max, e_min, basis = sim_max, sim_min, "simulated"
     if e_stated is not None:
         e_target = float(e_stated)
         how, field_name = "void_ratio", f"sample.void_ratio = {e_stated!r}"
@@ -50,11 +51,11 @@ def _target(cfg: RunConfig, limits: dict[str, Any]) -> dict[str, Any]:
         field_name = f"sample.target_dr = {s.target_dr!r}"
         if basis == "stated":
             field_name += f" with sample.e_max/e_min = {e_max:g}/{e_min:g}"
-    lo, hi = limits["e_min"] - s.e_tolerance, limits["e_max"] + s.e_tolerance
+    lo, hi = sim_min - s.e_tolerance, sim_max + s.e_tolerance
     if not lo <= e_target <= hi:
         raise PreparationError(
             f"{field_name}: target void ratio {e_target:.4f} lies outside the range this "
-            f"preparation reaches ({limits['e_min']:.4f} .. {limits['e_max']:.4f}, frictions "
+            f"preparation reaches ({sim_min:.4f} .. {sim_max:.4f}, frictions "
             f"{s.emin_friction:g} .. {s.emax_friction:g})")
     return {"e_target": e_target, "target_from": how, "limits_basis": basis,
             "e_max_used": e_max, "e_min_used": e_min,
@@ -103,6 +104,7 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
                                   checkpoint_every=checkpoint_every)
     limits = void_ratio_limits(cfg, progress=progress, check=check, use_cache=use_cache,
                                checkpoint_every=checkpoint_every)
+    assert isinstance(limits, Limits)  # the pair (no ``only``)
     key = cfg.prepared_key()
     h = _key_hash("prepared", key)
     if use_cache:
@@ -110,16 +112,16 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
         if isinstance(hit, dict) and "state" in hit and "info" in hit:
             info = dict(hit["info"], cached=True,
                         cache_file=_cache_file("prepared", h),
-                        limits_cached=limits["cached"])
+                        limits_cached=limits.cached)
             for msg in info.get("warnings") or []:
                 warnings.warn(f"{msg} (cached sample)", PreparationWarning, stacklevel=2)
             return Prepared(state=hit["state"], info=_with_state(info, hit["state"], cfg))
-    target = _target(cfg, limits)
-    e_max, e_min, e_target = limits["e_max"], limits["e_min"], target["e_target"]
+    target = _target(cfg, limits.e_max, limits.e_min)
+    e_max, e_min, e_target = limits.e_max, limits.e_min, target["e_target"]
     journal = _Journal("prepared", h, _checkpoint_every(cfg, checkpoint_every),
                        cfg.numerics.threads, enabled=use_cache)
     stages = _Stages(cfg, journal, progress, check)
-    mu, sim, history, converged = _search(cfg, stages, limits, e_target)
+    mu, sim, history, converged = _search(cfg, stages, e_min, e_max, e_target)
     e_prep = void_ratio_of(sim)
     notes: list[str] = []
     if not converged:
@@ -155,8 +157,9 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
         "equilibrium": eq,
         "stress_tolerance": cfg.sample.stress_tolerance,
         "unbalanced_tolerance": cfg.sample.unbalanced_tolerance,
-        "limits": {k: v for k, v in limits.items() if k not in ("key",)},
-        "steps": {"e_max": limits["emax"]["steps"], "e_min": limits["emin"]["steps"],
+        "limits": limits.to_dict(),
+        "steps": {"e_max": limits.e_max_compaction.steps,
+                  "e_min": limits.e_min_compaction.steps,
                   "density search": [v["steps"] for k, v in done.items()
                                      if k.startswith("density search/")],
                   "re-equilibration": eq["steps"]},
@@ -166,7 +169,7 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
     info = _plain(info)
     path = _cache_write("prepared", h, {"state": state, "info": info}, info)
     journal.remove()
-    info = dict(info, cached=False, cache_file=str(path), limits_cached=limits["cached"])
+    info = dict(info, cached=False, cache_file=str(path), limits_cached=limits.cached)
     return Prepared(state=state, info=_with_state(info, state, cfg))
 
 

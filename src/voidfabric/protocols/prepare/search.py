@@ -53,17 +53,17 @@ class SearchState:
     end: float | None = None
 
     @classmethod
-    def start(cls, limits: dict[str, Any], e_target: float, mu_lo: float, mu_hi: float,
+    def start(cls, e_min: float, e_max: float, e_target: float, mu_lo: float, mu_hi: float,
               tol: float) -> SearchState:
         """The bracket [0, 1] of the limits e_min (friction ``mu_lo``) and e_max (``mu_hi``)."""
-        fa, fb = limits["e_min"] - e_target, limits["e_max"] - e_target
+        fa, fb = e_min - e_target, e_max - e_target
         end = None
         if abs(fa) <= tol or abs(fb) <= tol:  # an end of the bracket is the target already
             end = 0.0 if abs(fa) <= abs(fb) else 1.0
         return cls(a=0.0, fa=fa, b=1.0, fb=fb, kept=0, iteration=0, converged=False,
                    finished=False, best_error=None, best_friction=None,
-                   history=({"friction": mu_lo, "void_ratio": limits["e_min"], "s": 0.0},
-                            {"friction": mu_hi, "void_ratio": limits["e_max"], "s": 1.0}),
+                   history=({"friction": mu_lo, "void_ratio": e_min, "s": 0.0},
+                            {"friction": mu_hi, "void_ratio": e_max, "s": 1.0}),
                    end=end)
 
     def to_dict(self) -> dict[str, Any]:
@@ -181,9 +181,10 @@ def _model_point(sr: SearchState, e_min: float, e_max: float, e_target: float,
 
 
 
-def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: float
+def _search(cfg: RunConfig, stages: _Stages, e_min: float, e_max: float, e_target: float
             ) -> tuple[float, Simulation, list[dict[str, Any]], bool]:
-    """Friction search (package docstring, step 4); returns (mu, sim, history, converged)."""
+    """Friction search (package docstring, step 4) between the limits ``e_min`` and
+    ``e_max`` (-); returns (mu, sim, history, converged)."""
     s = cfg.sample
     journal = stages.journal
     mu_lo, mu_hi = s.emin_friction, s.emax_friction
@@ -194,7 +195,7 @@ def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: f
 
     saved = journal.data["search"]
     if saved is None:
-        sr = SearchState.start(limits, e_target, mu_lo, mu_hi, tol)
+        sr = SearchState.start(e_min, e_max, e_target, mu_lo, mu_hi, tol)
     else:
         sr = SearchState.from_dict(saved)
     while not sr.finished:
@@ -209,7 +210,7 @@ def _search(cfg: RunConfig, stages: _Stages, limits: dict[str, Any], e_target: f
         elif s.search_shape is None:
             x = _next_point(sr)
         else:
-            x = _model_point(sr, limits["e_min"], limits["e_max"], e_target, s.search_shape)
+            x = _model_point(sr, e_min, e_max, e_target, s.search_shape)
         mu = mu_of(x)
         stage = f"density search/{i}"
         sim, info = stages.compaction(stage, mu)
