@@ -29,6 +29,7 @@ from typing import Any
 
 from voidfabric.config import RunConfig
 from voidfabric.protocols.prepare import prepare_sample
+from voidfabric.protocols.progress import ProgressEvent
 
 SCHEDULES: dict[str, dict[str, Any]] = {
     "old": {"sample.prep_dt_safety": "auto", "sample.search_shape": "auto"},
@@ -62,9 +63,9 @@ def run(schedule: str, args: argparse.Namespace) -> dict[str, Any]:
     wall: dict[str, float] = dict.fromkeys(STAGES, 0.0)
     last = {"t": time.perf_counter()}
 
-    def progress(info: dict[str, Any]) -> None:
+    def progress(info: ProgressEvent) -> None:
         now = time.perf_counter()
-        wall[info["phase"]] = wall.get(info["phase"], 0.0) + now - last["t"]
+        wall[info.phase] = wall.get(info.phase, 0.0) + now - last["t"]
         last["t"] = now
 
     load0 = os.getloadavg()[0]

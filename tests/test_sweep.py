@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from voidfabric.errors import ConfigError
+from voidfabric.protocols.progress import ProgressEvent
 from voidfabric.sweep import Case, default_cases, parse_cases, run_case
 
 distributed = pytest.importorskip("distributed")
@@ -73,7 +74,7 @@ def stub_run_test(config=None, out=None, *, resume=False, progress=False, **kw):
         w["done"] += 1
         _write(work, w)
         if progress:
-            progress({"phase": "stub", "cycle": w["done"], "gamma": 0.01 * w["done"]})
+            progress(ProgressEvent(phase="stub", cycle=w["done"], gamma=0.01 * w["done"]))
     st = {"state": "finished", "reason": "stub done"}
     _write(folder / "status.json", st)
     return _StubRun(st)

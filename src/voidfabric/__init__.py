@@ -173,7 +173,8 @@ def run(config: "RunConfig | str | _PathLike[str] | dict | None" = None,
         existing non-empty folder is refused). With ``resume=True``, the folder to continue.
     resume : continue the run in ``out`` from its last checkpoint (bit for bit the records of
         an uninterrupted run); ``config`` and ``overrides`` must then be empty.
-    progress : True for the terminal display, or a callable receiving progress dicts.
+    progress : True for the terminal display, or a callable receiving each progress event
+        (:class:`voidfabric.protocols.progress.ProgressEvent`).
     prepared : shear this consolidated sample instead of preparing one.
     **overrides : configuration values, by short name (``csr=0.28``, ``particles=1000``,
         ``seed=2``, ``post_cycles=5``) or dotted (``**{"test.max_cycles": 100}``).

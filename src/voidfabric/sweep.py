@@ -54,6 +54,7 @@ from typing import Any
 
 from .config import CASES
 from .errors import ConfigError, SweepError
+from .protocols.progress import ProgressEvent
 
 __all__ = [
     "Case",
@@ -161,7 +162,10 @@ def _state_of(folder: Path) -> str:
 
 
 def _publisher(queue_name: str | None, case: str, period: float = 1.0
-               ) -> Callable[[dict[str, Any]], None] | None:
+               ) -> Callable[[ProgressEvent], None] | None:
+    """A progress callback that sends each event (at most one a ``period`` seconds, s, and
+    every "finished" one) to the sweep's Dask queue ``queue_name`` as ``{"case": case,
+    "event": event.to_dict()}``; None off a worker or without a queue."""
     if not queue_name:
         return None
     try:
@@ -169,17 +173,16 @@ def _publisher(queue_name: str | None, case: str, period: float = 1.0
         q = Queue(queue_name)
     except Exception:  # not on a worker (direct call) or no dask: no progress
         return None
-    last = [0.0]
+    last = [-math.inf]  # the first event is always sent
 
-    def send(info: dict[str, Any]) -> None:
+    def send(info: ProgressEvent) -> None:
         now = time.monotonic()
-        if now - last[0] < period and info.get("phase") != "finished":
+        if now - last[0] < period and info.phase != "finished":
             return
         last[0] = now
-        keep = {k: v for k, v in info.items()
-                if isinstance(v, (int, float, str, bool)) or v is None}
+        item = {"case": case, "event": info.to_dict()}
         try:
-            q.put({"case": case, **keep}, timeout=5)
+            q.put(item, timeout=5)
         except Exception:  # progress is best effort
             pass
 
@@ -227,7 +230,7 @@ def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | N
 
         cfg = case_config(c, overrides)
         if send is not None:
-            send({"phase": kind, "state": "running"})
+            send(ProgressEvent(phase=kind, state="running"))
         if kind == "limits":
             void_ratio_limits(cfg)
         elif kind.startswith("limits/"):
@@ -240,8 +243,8 @@ def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | N
                "error": f"{type(exc).__name__}: {exc}"[:300]}
     res["wall_s"] = time.monotonic() - t0
     if send is not None:
-        send({"phase": "finished" if res["ok"] else "failed",
-              "state": "finished" if res["ok"] else "failed"})
+        state = "finished" if res["ok"] else "failed"
+        send(ProgressEvent(phase=state, state=state))
     return res
 
 
@@ -308,7 +311,7 @@ def run_case(case: dict[str, Any], out: str, overrides: dict[str, Any] | None = 
                    error=traceback.format_exc(limit=8))
     res["wall_s"] = time.monotonic() - t0
     if send is not None:
-        send({"phase": "finished" if res["state"] == "finished" else res["state"]})
+        send(ProgressEvent(phase="finished" if res["state"] == "finished" else res["state"]))
     return res
 
 
@@ -641,9 +644,10 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
             except Exception:
                 items = []
             for it in items or []:
-                name = it.pop("case", None)
+                name = it.get("case")
                 if name and results.get(name) is None:
-                    display.update(name, {"state": "running", **it})
+                    event = ProgressEvent.from_dict(it["event"])
+                    display.update(name, {"state": "running", **event.to_dict()})
             try:  # workers may join later (batch jobs that start late): the most seen
                 n_workers = max(n_workers, len(client.scheduler_info().get("workers", {})))
                 display.workers = max(1, n_workers)

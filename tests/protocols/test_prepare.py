@@ -147,7 +147,7 @@ def _interrupted_until_done(cfg, every_calls: int, max_tries: int = 200):
 
     def progress(info):
         if state["fresh"]:
-            first_steps.append((info["phase"], info["steps"]))
+            first_steps.append((info.phase, info.steps))
             state["fresh"] = False
         calls["n"] += 1
         if calls["n"] % every_calls == 0:
@@ -176,10 +176,10 @@ def test_interrupted_stage_continues_bit_identically(tiny_cfg, tiny_prepared, tm
         pass
 
     def progress(info):
-        if info["phase"] != "e_max":
+        if info.phase != "e_max":
             raise Reached
         if fresh["v"]:
-            firsts.append(info["steps"])
+            firsts.append(info.steps)
             fresh["v"] = False
         calls["n"] += 1
         if calls["n"] % 4 == 0:
@@ -255,7 +255,7 @@ def test_sigkilled_preparation_resumes_bit_identically(tiny_cfg, tiny_prepared, 
         from voidfabric.protocols.prepare import prepare_sample
         cfg = RunConfig.from_preset(quick=True, **TINY)
         def progress(info):
-            print(info["phase"], info["steps"], flush=True)
+            print(info.phase, info.steps, flush=True)
         p = prepare_sample(cfg, progress=progress, checkpoint_every=0.0)
         np.savez(sys.argv[1], **{{k: v for k, v in p.state.items()
                                  if isinstance(v, np.ndarray)}})
@@ -304,7 +304,7 @@ def test_limits_seed_shares_one_clouds_limits(tiny_cfg, tiny_prepared, private_c
     assert "limits_seed" not in tiny_cfg.prepared_key()  # auto: earlier keys unchanged
 
     def no_compaction(info):
-        raise AssertionError(f"a limits compaction ran: {info.get('phase')}")
+        raise AssertionError(f"a limits compaction ran: {info.phase}")
 
     shared = void_ratio_limits(other, progress=no_compaction)
     assert shared.cached

@@ -10,7 +10,7 @@ import pytest
 
 from voidfabric.protocols import prepare as prep
 from voidfabric.protocols.prepare import void_ratio_limits
-from voidfabric.protocols.progress import Reporter
+from voidfabric.protocols.progress import ProgressEvent, Reporter
 
 
 class Stop(Exception):
@@ -71,14 +71,15 @@ def test_together_gives_the_same_bits(tiny_cfg, apart, together, tmp_path):
     assert not got.cached and not list(tmp_path.rglob("*.partial"))
     # both ran, each in its own thread, reported as one phase with both stages
     assert threads == {"voidfabric-e_max", "voidfabric-e_min"}
-    assert {i["phase"] for i in infos} == {"e_max + e_min"}
+    assert {i.phase for i in infos} == {"e_max + e_min"}
     last = infos[-1]
-    assert set(last["stages"]) == {"e_max", "e_min"}
-    assert last["steps"] == sum(s["steps"] for s in last["stages"].values())
-    assert {s["steps"] for s in last["stages"].values()} == {apart.e_max_compaction.steps,
+    assert [s.phase for s in last.stages] == ["e_max", "e_min"]
+    assert last.steps == sum(s.steps for s in last.stages)
+    assert ProgressEvent.from_dict(last.to_dict()) == last  # what a sweep's queue carries
+    assert {s.steps for s in last.stages} == {apart.e_max_compaction.steps,
                                                            apart.e_min_compaction.steps}
     out = io.StringIO()
-    Reporter(stream=out).update(dict(last, elapsed=3.0))
+    Reporter(stream=out).update(last.with_(elapsed=3.0))
     text = out.getvalue()
     assert text.startswith("e_max + e_min") and "e_max: e " in text and "e_min: e " in text
     # cached: the second call reads it
@@ -94,10 +95,10 @@ def test_interrupted_pair_continues_to_the_same_bits(tiny_cfg, apart, together, 
 
     def progress(info):
         # the pair reports both; once one has finished, the other goes on alone
-        for st, one in info.get("stages", {info["phase"]: info}).items():
-            if st not in seen:
-                seen.add(st)
-                firsts[st].append(one["steps"])
+        for one in info.stages or (info,):
+            if one.phase not in seen:
+                seen.add(one.phase)
+                firsts[one.phase].append(one.steps)
         calls["n"] += 1
         if calls["n"] % 5 == 0:
             raise Stop
@@ -148,7 +149,7 @@ def test_a_single_older_progress_file_is_continued(tiny_cfg, apart, together, tm
     calls = {"n": 0}
 
     def progress(info):  # stop in the third chunk of e_min
-        calls["n"] += info["phase"] == "e_min"
+        calls["n"] += info.phase == "e_min"
         if calls["n"] == 3:
             raise Stop
 
@@ -169,8 +170,8 @@ def test_a_single_older_progress_file_is_continued(tiny_cfg, apart, together, tm
     got = void_ratio_limits(tiny_cfg, progress=infos.append)
     _same_limits(got, apart)
     # only e_min was left: it went on alone, from its saved step count
-    assert {i["phase"] for i in infos} == {"e_min"}
-    assert infos[0]["steps"] > tiny_cfg.numerics.chunk_steps
+    assert {i.phase for i in infos} == {"e_min"}
+    assert infos[0].steps > tiny_cfg.numerics.chunk_steps
     assert not list(tmp_path.rglob("*.partial"))
 
 
@@ -181,7 +182,7 @@ def test_each_compaction_alone_then_the_pair(tiny_cfg, apart, together, tmp_path
     for st in ("e_min", "e_max"):
         infos = []
         r = void_ratio_limits(tiny_cfg, only=st, progress=infos.append)
-        assert r.stage == st and not r.cached and {i["phase"] for i in infos} == {st}
+        assert r.stage == st and not r.cached and {i.phase for i in infos} == {st}
         got[st] = r.result
         assert not list(tmp_path.rglob("*.vfdata"))  # nothing cached yet
     assert (got["e_max"], got["e_min"]) == (apart.e_max_compaction, apart.e_min_compaction)

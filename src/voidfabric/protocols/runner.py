@@ -43,6 +43,7 @@ from ..errors import ConfigError, RunStoreError
 from ..store import Run, RunWriter, load_run
 from .cyclic import RunFailed, ShearController, ShearState
 from .prepare import Prepared, prepare_sample, to_shearing_timestep
+from .progress import ProgressEvent
 from .writers import (
     SERIES_SCHEMA,
     CheckpointWriter,
@@ -154,7 +155,7 @@ class _Signals:
 
 
 def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Path | None = None,
-             *, resume: bool = False, progress: bool | Callable[[dict[str, Any]], None] = False,
+             *, resume: bool = False, progress: bool | Callable[[ProgressEvent], None] = False,
              prepared: Prepared | None = None, **overrides: Any) -> Run:
     """Run (or, with ``resume=True``, continue) the cyclic simple shear test; return the Run.
 
@@ -164,7 +165,8 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
     ``particles=1000``, ``**{"test.post_cycles": 5}``). ``out``: the run folder (default a new
     folder under ``runs/`` named after the case; an existing non-empty folder is refused). With
     ``resume=True``, ``out`` is the folder to continue and ``config``/``overrides`` must be empty.
-    ``progress``: True for the terminal display, or a callable receiving progress dicts.
+    ``progress``: True for the terminal display, or a callable receiving each
+    :class:`~.progress.ProgressEvent`.
     ``prepared``: shear this consolidated sample (a :class:`~.prepare.Prepared`, e.g. from
     :func:`~.prepare.prepare_sample` or a cache entry) instead of preparing one; it must have
     the configuration's particle count. With the automatic timestep it is sheared at the
@@ -175,7 +177,7 @@ def run_test(config: RunConfig | str | Path | dict | None = None, out: str | Pat
     run cannot go on (status "failed"), ConfigError / RunStoreError on bad input.
     """
     if callable(progress):
-        report: Callable | None = progress
+        report: Callable[[ProgressEvent], None] | None = progress
         reporter = None
     elif progress:
         from .progress import Reporter
@@ -365,9 +367,9 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None, sig: _Signals,
                                        "preparation")
             raise RunInterrupted(path, checkpoint=False, signum=sig.signum)
 
-    def prep_progress(info: dict[str, Any]) -> None:
+    def prep_progress(info: ProgressEvent) -> None:
         if report is not None:
-            report(dict(info, elapsed=sess.wall(), liquefied=False))
+            report(info.with_(elapsed=sess.wall(), liquefied=False))
 
     try:
         if checkpoint is None:
@@ -398,7 +400,7 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None, sig: _Signals,
         sess.loop(lambda: sig.signum or (signal.SIGTERM if stop_requested(path) else None))
         sess.status("finished", ctl.state.stop_reason)
         if report is not None:
-            report(dict(_progress_info(sess), phase="finished"))
+            report(_progress_info(sess).with_(phase="finished"))
     except RunInterrupted:
         sess.series.flush()
         raise
@@ -418,14 +420,14 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None, sig: _Signals,
         raise
 
 
-def _progress_info(sess: _Session) -> dict[str, Any]:
+def _progress_info(sess: _Session) -> ProgressEvent:
+    """The shear's progress: the controller's state and its last measurement."""
     ctl = sess.controller
     assert ctl is not None
     st, m = ctl.state, ctl.latest
-    return {
-        "phase": "shear" if not st.liquefied else "post-liquefaction",
-        "cycle": st.cycle, "post_cycle": st.post_cycle, "half_cycle": st.half_cycle,
-        "gamma": st.gamma, "liquefied": st.liquefied, "elapsed": sess.wall(),
-        "post_cycles": sess.cfg.test.post_cycles, "step": int(ctl.sim.step_count),
-        "sigma0": sess.cfg.test.sigma_v0, "sigma_yy": m.sigma_yy, "tau": m.tau, "Z": m.Z,
-    }
+    return ProgressEvent(
+        phase="shear" if not st.liquefied else "post-liquefaction",
+        cycle=st.cycle, post_cycle=st.post_cycle, half_cycle=st.half_cycle,
+        gamma=st.gamma, liquefied=st.liquefied, elapsed=sess.wall(),
+        post_cycles=sess.cfg.test.post_cycles, step=int(ctl.sim.step_count),
+        sigma0=sess.cfg.test.sigma_v0, sigma_yy=m.sigma_yy, tau=m.tau, Z=m.Z)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..protocols.progress import ProgressEvent
 from .synthetic import SyntheticRun, synthetic_run, write_synthetic_run
 
 __all__ = ["SyntheticCase", "resistance_half_cycles", "synthetic_case_run", "synthetic_runner",
@@ -129,7 +130,7 @@ def synthetic_runner(config: Any = None, out: Any = None, *, resume: bool = Fals
     for k in range(n_pre):
         time.sleep(delay)
         if callable(progress):
-            progress({"phase": "shear", "cycle": 1 + k // 2, "gamma": 0.0})
+            progress(ProgressEvent(phase="shear", cycle=1 + k // 2, gamma=0.0))
     case = SyntheticCase(sample, dr, csr, seed, n_pre_half=n_pre, n_post_half=6,
                          records_per_half=25)
     write_synthetic_run(folder, synthetic_case_run(case))

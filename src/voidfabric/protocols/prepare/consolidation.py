@@ -20,6 +20,7 @@ from ...config import RunConfig
 from ...dem import Material, Simulation, StressServo
 from ...snapshot import Snapshot
 from ..cloud import make_cloud
+from ..progress import ProgressEvent
 from .errors import PreparationError
 from .journal import _guarded, _Journal
 
@@ -28,8 +29,8 @@ __all__ = ["Check", "Progress", "ServoSettings", "consolidate", "void_ratio_of"]
 #: the servo's rate cap is multiplied by this while the mean stress is below GAS_STRESS x p0
 GAS_RATE_FACTOR = 1.0
 GAS_STRESS = 0.01
-#: a progress callback: called with a plain dict after every chunk (may raise to interrupt)
-Progress = Callable[[dict[str, Any]], None] | None
+#: a progress callback: called with a ProgressEvent after every chunk (may raise to interrupt)
+Progress = Callable[[ProgressEvent], None] | None
 #: a check callback: called before every chunk (may raise to interrupt)
 Check = Callable[[], None] | None
 
@@ -126,10 +127,11 @@ def consolidate(sim: Simulation, settings: ServoSettings | RunConfig, *,
             _check_physical(label, sim, m, e, steps)
             if journal is not None:
                 journal.tick(stage or label, sim, steps)
-            _guarded(progress, journal, {
-                "phase": label, "sigma_xx": float(m.stress[0, 0]),
-                "sigma_yy": float(m.stress[1, 1]), "Z": float(m.Z),
-                "unbalanced": float(m.unbalanced_force), "void_ratio": e, "steps": steps})
+            if progress is not None:
+                _guarded(progress, journal, ProgressEvent(
+                    phase=label, sigma_xx=float(m.stress[0, 0]),
+                    sigma_yy=float(m.stress[1, 1]), Z=float(m.Z),
+                    unbalanced=float(m.unbalanced_force), void_ratio=e, steps=steps))
             if ended():
                 break
             if steps >= st.max_steps:

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from ...config import RunConfig
+from ..progress import ProgressEvent
 from .cache import _cache_file, _cache_read, _cache_write, _key_hash
 from .consolidation import Check, Progress
 from .errors import PreparationError
@@ -254,7 +255,7 @@ def _compact_together(cfg: RunConfig, todo: list[str], frictions: dict[str, floa
 
     stop = threading.Event()
     lock = threading.Lock()
-    latest: dict[str, dict[str, Any]] = {}
+    latest: dict[str, ProgressEvent] = {}
     errors: list[BaseException] = []
     finished: list[str] = []
 
@@ -271,9 +272,9 @@ def _compact_together(cfg: RunConfig, todo: list[str], frictions: dict[str, floa
                 with lock:
                     check()
 
-        def stage_progress(info: dict[str, Any]) -> None:
+        def stage_progress(info: ProgressEvent) -> None:
             with lock:
-                latest[stage] = dict(info)
+                latest[stage] = info
                 if progress is not None:
                     progress(_pair_info(latest))
 
@@ -303,11 +304,12 @@ def _compact_together(cfg: RunConfig, todo: list[str], frictions: dict[str, floa
         raise real[0]
 
 
-def _pair_info(latest: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """One progress dict for the two compactions under way: phase "e_max + e_min", the
-    steps of both together, and each one's last report under "stages"."""
-    return {"phase": " + ".join(LIMIT_STAGES), "steps": sum(i["steps"] for i in latest.values()),
-            "stages": {st: latest[st] for st in LIMIT_STAGES if st in latest}}
+def _pair_info(latest: dict[str, ProgressEvent]) -> ProgressEvent:
+    """One progress event for the two compactions under way: phase "e_max + e_min", the
+    steps of both together, and each one's last report in ``stages``."""
+    return ProgressEvent(phase=" + ".join(LIMIT_STAGES),
+                         steps=sum(i.steps or 0 for i in latest.values()),
+                         stages=tuple(latest[st] for st in LIMIT_STAGES if st in latest))
 
 
 def _check_range(cfg: RunConfig, e_max: float, e_min: float) -> None:
