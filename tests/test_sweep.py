@@ -91,11 +91,11 @@ def by_value():
 
 
 def test_run_case_skip_resume_restart(tmp_path):
-    fn = functools.partial(run_case, runner=stub_run_test)
+    fn = functools.partial(run_case, runner=stub_run_test)  # the public CaseRunner hook
     c = {"sample": "Dr62", "csr": 0.25, "seed": 1}
     r = fn(c, str(tmp_path))
-    assert (r["state"], r["action"]) == ("finished", "new")
-    assert fn(c, str(tmp_path))["state"] == "skipped"
+    assert (r.state, r.action) == ("finished", "new")
+    assert fn(c, str(tmp_path)).state == "skipped"
     # a partial folder resumes where it stopped
     d = tmp_path / "Dr62_CSR0.25_s1"
     w = json.loads((d / "work.json").read_text())
@@ -103,24 +103,24 @@ def test_run_case_skip_resume_restart(tmp_path):
     (d / "work.json").write_text(json.dumps(w))
     (d / "status.json").write_text(json.dumps({"state": "running"}))
     r = fn(c, str(tmp_path))
-    assert (r["state"], r["action"]) == ("finished", "resumed")
+    assert (r.state, r.action) == ("finished", "resumed")
     assert json.loads((d / "work.json").read_text())["starts"] == [0, 4]
     # a folder without config.json is moved aside and the case restarts
     b = tmp_path / "Dr46_CSR0.18_s1"
     b.mkdir()
     (b / "junk").write_text("x")
     r = fn({"sample": "Dr46", "csr": 0.18, "seed": 1}, str(tmp_path))
-    assert r["action"] == "restarted" and r["state"] == "finished"
+    assert r.action == "restarted" and r.state == "finished"
     assert list(tmp_path.glob("Dr46_CSR0.18_s1.broken-*"))
     r = fn({"sample": "Dr74", "csr": 0.4, "seed": 1}, str(tmp_path))
-    assert r["state"] == "failed" and "stub failure" in r["reason"] and r["error"]
+    assert r.state == "failed" and "stub failure" in r.reason and r.error
+    assert set(r.to_dict()) == {"case", "path", "state", "action", "reason", "wall_s", "error"}
 
 
 def test_sweep_interrupted_then_resumed(tmp_path, by_value):
     from voidfabric.sweep import run_sweep
 
     cases = [Case("Dr46", 0.16), Case("Dr46", 0.18), Case("Dr62", 0.25), Case("Dr74", 0.4)]
-    fn = functools.partial(run_case, runner=stub_run_test)
 
     def interrupt(result):
         # Ctrl-C once the first case has completed and another has made progress (waited
@@ -135,8 +135,8 @@ def test_sweep_interrupted_then_resumed(tmp_path, by_value):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(cases, tmp_path, workers=2, progress=False, compare=False, case_fn=fn,
-                  on_result=interrupt)
+        run_sweep(cases, tmp_path, workers=2, progress=False, compare=False,
+                  runner=stub_run_test, on_result=interrupt)
     first = json.loads((tmp_path / "sweep.json").read_text())
     assert first["interrupted"] is True
 
@@ -155,8 +155,12 @@ def test_sweep_interrupted_then_resumed(tmp_path, by_value):
     assert any(st == "running" and 0 < n for st, n in before.values()), before
     assert any(st == "finished" for st, _ in before.values()), before
 
-    res = run_sweep(cases, tmp_path, workers=2, progress=False, compare=False, case_fn=fn)
-    states = {r["case"]: (r["state"], r.get("action")) for r in res.results}
+    res = run_sweep(cases, tmp_path, workers=2, progress=False, compare=False,
+                    runner=stub_run_test)
+    states = {r.case: (r.state, r.action) for r in res.results}
+    written = json.loads((tmp_path / "sweep.json").read_text())["results"]
+    assert [r["case"] for r in written] == [c.name for c in cases]
+    assert [(r["state"], r["action"]) for r in written] == [states[c.name] for c in cases]
     assert states["Dr74_CSR0.4_s1"][0] == "failed"  # reported, the others still ran
     for c in cases[:3]:
         w = json.loads((tmp_path / c.name / "work.json").read_text())
@@ -189,16 +193,15 @@ def test_sweep_on_an_existing_scheduler(tmp_path, by_value):
 
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
-        fn = functools.partial(run_case, runner=stub_run_test)
         res = run_sweep([Case("Dr46", 0.16)], tmp_path, scheduler=cluster.scheduler_address,
-                        progress=False, compare=False, case_fn=fn)
+                        progress=False, compare=False, runner=stub_run_test)
         assert res.scheduler == cluster.scheduler_address and res.workers == 1
-        assert [r["state"] for r in res.results] == ["finished"]
+        assert [r.state for r in res.results] == ["finished"]
         # the cluster is not ours: it is still up after the sweep
         assert cluster.status.name == "running"
     with pytest.raises(ConfigError, match="--scheduler"):
         run_sweep([Case("Dr46", 0.16)], tmp_path, scheduler="tcp://127.0.0.1:9",
-                  progress=False, compare=False, case_fn=fn, connect_timeout=2)
+                  progress=False, compare=False, runner=stub_run_test, connect_timeout=2)
 
 
 def test_sweep_cli_bad_cases_is_one_line(capsys):

@@ -23,7 +23,7 @@ def test_a_live_writers_folder_without_config_is_never_renamed(tmp_path):
         res = run_case(asdict(case), str(tmp_path), runner=lambda *a, **k: called.append(a))
     finally:
         lock.release()
-    assert res["state"] == "skipped" and "being written by PID" in res["reason"]
+    assert res.state == "skipped" and "being written by PID" in res.reason
     assert called == [] and folder.is_dir()
     assert [p.name for p in tmp_path.iterdir()] == [case.name]  # nothing moved aside
 
@@ -68,7 +68,7 @@ def test_a_lost_scheduler_is_one_line_and_sweep_json(tmp_path, monkeypatch):
     (tmp_path / "sweep.json").symlink_to(victim)  # planted in the study folder
     with pytest.raises(SweepError, match="scheduler was lost.*run the sweep again") as info:
         S.run_sweep([Case("Dr62", 0.25, 1)], tmp_path, workers=1, progress=False,
-                    compare=False, prepare=False, case_fn=lambda *a, **k: {})
+                    compare=False, prepare=False, runner=lambda *a, **k: None)
     assert "\n" not in str(info.value)
     assert (tmp_path / "sweep.json").is_file() and not (tmp_path / "sweep.json").is_symlink()
     assert victim.read_text() == "precious"  # replaced the link, never wrote through it

@@ -27,12 +27,15 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from .errors import ConfigError, VoidfabricError
+
+if TYPE_CHECKING:
+    from .sweep import CaseResult, CaseRunner
 
 __all__ = ["StudyReport", "StudyResult", "collect_cases", "read_reference", "run_study",
            "write_study_report"]
@@ -472,8 +475,8 @@ def run_study(cases: Sequence[Any], out: str | Path, *, workers: int | None = No
               scheduler: str | None = None, overrides: dict[str, Any] | None = None,
               reference: str | Path | dict | None = None, progress: bool = True,
               formats: Sequence[str] = ("png", "pdf"),
-              case_fn: Callable[..., dict[str, Any]] | None = None,
-              on_result: Callable[[dict[str, Any]], None] | None = None,
+              runner: CaseRunner | None = None,
+              on_result: Callable[[CaseResult], None] | None = None,
               describe: bool = True) -> StudyResult:
     """Run (or resume) ``cases`` into ``out`` on Dask, then write the study report.
 
@@ -486,7 +489,7 @@ def run_study(cases: Sequence[Any], out: str | Path, *, workers: int | None = No
 
     ref = read_reference(reference) if isinstance(reference, (str, Path)) else reference
     res = run_sweep(cases, out, workers=workers, scheduler=scheduler, overrides=overrides,
-                    progress=progress, compare=False, case_fn=case_fn, on_result=on_result,
+                    progress=progress, compare=False, runner=runner, on_result=on_result,
                     title="voidfabric study")
     try:
         rep = write_study_report(out, reference=ref, formats=formats, describe=describe)

@@ -50,7 +50,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from .config import CASES
 from .errors import ConfigError, SweepError
@@ -58,6 +58,9 @@ from .protocols.progress import ProgressEvent
 
 __all__ = [
     "Case",
+    "CaseResult",
+    "CaseRunner",
+    "StageResult",
     "SchedulerLostError",
     "SweepResult",
     "default_cases",
@@ -89,6 +92,73 @@ class Case:
     def name(self) -> str:
         """Folder name of the case, e.g. ``Dr62_CSR0.25_s1``."""
         return f"{self.sample}_CSR{self.csr:g}_s{self.seed}"
+
+
+class RunStatus(Protocol):
+    """What a :class:`CaseRunner` returns: an object with the run's ``status`` mapping
+    ("state": "finished" when the run ended as it should, and a "reason"), as
+    :class:`voidfabric.store.Run` has."""
+
+    @property
+    def status(self) -> dict[str, Any]: ...
+
+
+class CaseRunner(Protocol):
+    """The function that runs one case in its folder: :func:`voidfabric.protocols.run_test`
+    by default, or another protocol (or a stand-in) given to :func:`run_sweep` /
+    :func:`voidfabric.study.run_study` as ``runner``.
+
+    It is called as ``runner(cfg, out=folder, progress=send)`` for a new case (``cfg``: the
+    case's :class:`~voidfabric.config.RunConfig`, :func:`case_config`) and as
+    ``runner(None, out=folder, resume=True, progress=send)`` for a partial folder (one with
+    ``config.json``); ``send`` is a callback for :class:`~voidfabric.protocols.progress.
+    ProgressEvent` objects, or False. A new case's folder must get ``config.json`` and
+    ``status.json`` (state "finished" at the end) so that the next sweep skips or resumes it;
+    an exception is the case's failure. It runs on the Dask workers, so it must be picklable
+    (a module-level function; :mod:`voidfabric.testing.synthetic_study` has one).
+    """
+
+    def __call__(self, config: Any, *, out: Path, resume: bool = False,
+                 progress: Callable[[ProgressEvent], None] | bool = False) -> RunStatus: ...
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """What :func:`run_case` did with one case (a row of ``sweep.json``).
+
+    case : the case's folder name. path : its folder. state : "finished", "skipped",
+    "failed" or "interrupted". action : "new", "resumed", "restarted" or "skipped" ("?"
+    when the worker died; None when the case never ran: the sweep stopped first). reason :
+    why it ended so (the run's status reason, the error's one line). wall_s : wall-clock
+    seconds on the worker (NaN when unknown). error : the traceback of a failed case, or None.
+    """
+
+    case: str
+    path: str
+    state: str
+    action: str | None = None
+    reason: str = ""
+    wall_s: float = math.nan
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The row of ``sweep.json``; ``action`` and ``error`` only for a case that ran."""
+        d = asdict(self)
+        if self.action is None:
+            del d["action"], d["error"]
+        return d
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """What :func:`prepare_stage` did: its ``kind`` and ``label``, whether it succeeded
+    (``ok``; else ``error`` says why in one line) and its wall-clock seconds ``wall_s``."""
+
+    kind: str
+    label: str
+    ok: bool
+    error: str | None
+    wall_s: float
 
 
 def default_cases(seeds: int = 1, first_seed: int = 1) -> list[Case]:
@@ -210,7 +280,7 @@ def case_config(case: Case, overrides: dict[str, Any] | None = None) -> Any:
 
 
 def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | None = None,
-                  queue_name: str | None = None, after: Any = None) -> dict[str, Any]:
+                  queue_name: str | None = None, after: Any = None) -> StageResult:
     """Fill the preparation cache ahead of the cases that share it (runs on a worker).
 
     ``kind`` "limits": e_max / e_min of the case's cloud (shared by every sample of the same
@@ -225,6 +295,7 @@ def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | N
     label = f"prep {what} s{c.seed}"
     send = _publisher(queue_name, label)
     t0 = time.monotonic()
+    error: str | None = None
     try:
         from .protocols import prepare_sample, void_ratio_limits
 
@@ -237,81 +308,79 @@ def prepare_stage(kind: str, case: dict[str, Any], overrides: dict[str, Any] | N
             void_ratio_limits(cfg, only=kind.split("/", 1)[1])
         else:
             prepare_sample(cfg)
-        res = {"ok": True, "kind": kind, "label": label, "error": None}
     except Exception as exc:  # the cases will meet (and report) the same problem
-        res = {"ok": False, "kind": kind, "label": label,
-               "error": f"{type(exc).__name__}: {exc}"[:300]}
-    res["wall_s"] = time.monotonic() - t0
+        error = f"{type(exc).__name__}: {exc}"[:300]
+    res = StageResult(kind=kind, label=label, ok=error is None, error=error,
+                      wall_s=time.monotonic() - t0)
     if send is not None:
-        state = "finished" if res["ok"] else "failed"
+        state = "finished" if res.ok else "failed"
         send(ProgressEvent(phase=state, state=state))
     return res
 
 
 def run_case(case: dict[str, Any], out: str, overrides: dict[str, Any] | None = None,
-             queue_name: str | None = None, runner: Callable[..., Any] | None = None,
-             after: Any = None) -> dict[str, Any]:
+             queue_name: str | None = None, runner: CaseRunner | None = None,
+             after: Any = None) -> CaseResult:
     """Run, resume or skip one case in ``out/<case name>``; never raises for a failed run.
 
-    ``runner`` replaces :func:`voidfabric.protocols.run_test` (same call signature; tests);
-    ``after`` is a dependency (the preparation stage; ignored).
-    Returns ``{"case", "path", "state": finished|skipped|failed|interrupted, "action":
-    new|resumed|skipped|restarted, "reason", "wall_s", "error"}``.
+    ``runner`` runs the case (a :class:`CaseRunner`; default
+    :func:`voidfabric.protocols.run_test`); ``after`` is a dependency (the preparation stage;
+    ignored).
+    Returns the :class:`CaseResult`.
     """
     c = Case(**case)
     folder = Path(out) / c.name
     t0 = time.monotonic()
-    res: dict[str, Any] = {"case": c.name, "path": str(folder), "reason": "", "error": None}
+    base = {"case": c.name, "path": str(folder)}
     state = _state_of(folder)
+    run_test: CaseRunner
     if state == "finished":
-        res.update(state="skipped", action="skipped", reason="already finished",
-                   wall_s=0.0)
-        return res
+        return CaseResult(**base, state="skipped", action="skipped", reason="already finished",
+                          wall_s=0.0)
     if state == "busy":  # another process writes it: never renamed, never shared
         from .store import lock_holder
 
         note = lock_holder(folder) or {}
-        res.update(state="skipped", action="skipped", wall_s=0.0,
-                   reason=f"being written by PID {note.get('pid', '?')} on "
-                          f"{note.get('host', '?')}")
-        return res
+        return CaseResult(**base, state="skipped", action="skipped", wall_s=0.0,
+                          reason=f"being written by PID {note.get('pid', '?')} on "
+                                 f"{note.get('host', '?')}")
     send = _publisher(queue_name, c.name)
     from .protocols.runner import STOP_FILE, RunInterrupted
 
     stop = folder / STOP_FILE
     if stop.is_file() and not stop.is_symlink():  # a request of an earlier, stopped sweep
         stop.unlink()
+    action, reason, error = "new", "", None
     try:
         if runner is None:
             from .protocols import run_test
         else:
             run_test = runner
         if state == "partial":
-            res["action"] = "resumed"
+            action = "resumed"
             run = run_test(None, out=folder, resume=True, progress=send or False)
         else:
             if state == "broken":
                 aside = folder.with_name(f"{folder.name}.broken-{int(time.time())}")
                 folder.rename(aside)
-                res["action"] = "restarted"
-                res["reason"] = f"unusable folder moved to {aside.name}"
-            else:
-                res["action"] = "new"
+                action, reason = "restarted", f"unusable folder moved to {aside.name}"
             cfg = case_config(c, overrides)
             folder.parent.mkdir(parents=True, exist_ok=True)
             run = run_test(cfg, out=folder, progress=send or False)
         st = run.status
-        res.update(state="finished" if st.get("state") == "finished" else "failed",
-                   reason=str(st.get("reason", "")))
+        outcome = "finished" if st.get("state") == "finished" else "failed"
+        reason = str(st.get("reason", ""))
     except (KeyboardInterrupt, RunInterrupted) as exc:
-        res.update(state="interrupted", reason="interrupted" if isinstance(
-            exc, KeyboardInterrupt) else f"interrupted ({exc.signal_name}), checkpointed")
+        outcome = "interrupted"
+        reason = "interrupted" if isinstance(exc, KeyboardInterrupt) else \
+            f"interrupted ({exc.signal_name}), checkpointed"
     except Exception as exc:  # a failed case is reported, the others go on
-        res.update(state="failed", reason=f"{type(exc).__name__}: {exc}"[:300],
-                   error=traceback.format_exc(limit=8))
-    res["wall_s"] = time.monotonic() - t0
+        outcome, reason = "failed", f"{type(exc).__name__}: {exc}"[:300]
+        error = traceback.format_exc(limit=8)
+    res = CaseResult(**base, state=outcome, action=action, reason=reason,
+                     wall_s=time.monotonic() - t0, error=error)
     if send is not None:
-        send(ProgressEvent(phase="finished" if res["state"] == "finished" else res["state"]))
+        send(ProgressEvent(phase="finished" if res.state == "finished" else res.state))
     return res
 
 
@@ -320,11 +389,11 @@ def run_case(case: dict[str, Any], out: str, overrides: dict[str, Any] | None = 
 # --------------------------------------------------------------------------------------------
 @dataclass
 class SweepResult:
-    """What a sweep did: one result dict per case (see :func:`run_case`), the wall time (s),
-    the comparison folder (None if nothing could be compared) and the comparison error."""
+    """What a sweep did: one :class:`CaseResult` per case, the wall time (s), the comparison
+    folder (None if nothing could be compared) and the comparison error."""
 
     out: Path
-    results: list[dict[str, Any]]
+    results: list[CaseResult]
     wall_s: float
     comparison: Path | None = None
     comparison_error: str | None = None
@@ -334,14 +403,15 @@ class SweepResult:
     meta: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def failed(self) -> list[dict[str, Any]]:
+    def failed(self) -> list[CaseResult]:
         """The failed cases."""
-        return [r for r in self.results if r.get("state") == "failed"]
+        return [r for r in self.results if r.state == "failed"]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able summary (``sweep.json``)."""
         d = asdict(self)
         d["out"] = str(self.out)
+        d["results"] = [r.to_dict() for r in self.results]
         d["comparison"] = None if self.comparison is None else str(self.comparison)
         return d
 
@@ -521,16 +591,17 @@ def run_sweep(
     progress: bool = True,
     compare: bool = True,
     compare_formats: tuple[str, ...] = ("png", "pdf"),
-    case_fn: Callable[..., dict[str, Any]] | None = None,
-    on_result: Callable[[dict[str, Any]], None] | None = None,
+    runner: CaseRunner | None = None,
+    on_result: Callable[[CaseResult], None] | None = None,
     prepare: bool | None = None,
     connect_timeout: float = 20.0,
     title: str = "voidfabric sweep",
 ) -> SweepResult:
     """Run ``cases`` into ``out`` on Dask (see the module docstring); return a SweepResult.
 
-    ``case_fn`` replaces :func:`run_case` (same signature; for tests and custom protocols).
-    ``prepare`` (default: True with the default ``case_fn``) first fills the preparation cache
+    ``runner`` runs each case in its folder (a :class:`CaseRunner`; default
+    :func:`voidfabric.protocols.run_test`).
+    ``prepare`` (default: True with the default ``runner``) first fills the preparation cache
     once per cloud (e_max / e_min) and once per sample (the density search), so that the CSRs
     of a sample do not repeat that work in parallel; the cases then depend on it.
     ``connect_timeout`` (s) bounds the connection to ``scheduler``; ``title`` heads the table.
@@ -551,7 +622,7 @@ def run_sweep(
     old_term = _term_as_interrupt()
     try:
         return _run_sweep_locked(cases, out, workers, scheduler, overrides, progress, compare,
-                                 compare_formats, case_fn, on_result, prepare,
+                                 compare_formats, runner, on_result, prepare,
                                  connect_timeout, title, distributed)
     finally:
         if old_term is not None:
@@ -580,13 +651,12 @@ def _term_as_interrupt() -> Any:
 def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
                       scheduler: str | None, overrides: dict[str, Any] | None, progress: bool,
                       compare: bool, compare_formats: tuple[str, ...],
-                      case_fn: Callable[..., dict[str, Any]] | None,
-                      on_result: Callable[[dict[str, Any]], None] | None,
+                      runner: CaseRunner | None,
+                      on_result: Callable[[CaseResult], None] | None,
                       prepare: bool | None, connect_timeout: float, title: str,
                       distributed: Any) -> SweepResult:
-    fn = case_fn or run_case
     if prepare is None:
-        prepare = case_fn is None
+        prepare = runner is None
     t0 = time.monotonic()
     cluster = None
     if scheduler:
@@ -614,7 +684,7 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
     qname = f"voidfabric-sweep-{uuid.uuid4().hex[:8]}"
     queue = distributed.Queue(qname, client=client)
     display = _Display(cases, progress, title, workers=n_workers)
-    results: dict[str, dict[str, Any]] = {}
+    results: dict[str, CaseResult] = {}
     interrupted = False
     lost: str | None = None  # why the scheduler is lost (then the sweep stops)
     futs: dict[Any, Case] = {}
@@ -623,7 +693,8 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
         deps = _submit_preparation(client, cases, out, overrides, qname) if prepare else {}
         for c in cases:
             kw = {"after": deps[c]} if c in deps else {}
-            f = client.submit(fn, asdict(c), str(out), dict(overrides or {}), qname, **kw,
+            f = client.submit(run_case, asdict(c), str(out), dict(overrides or {}), qname,
+                              runner=runner, **kw,
                               key=f"vf-case-{c.name}-{uuid.uuid4().hex[:6]}", pure=False)
             futs[f] = c
         pending = set(futs)
@@ -662,11 +733,10 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
                     if _scheduler_lost(client, exc):
                         lost = f"{type(exc).__name__}"
                         break
-                    r = {"case": c.name, "path": str(out / c.name), "state": "failed",
-                         "action": "?", "reason": f"{type(exc).__name__}: {exc}"[:300],
-                         "wall_s": math.nan, "error": None}
+                    r = CaseResult(case=c.name, path=str(out / c.name), state="failed",
+                                   action="?", reason=f"{type(exc).__name__}: {exc}"[:300])
                 results[c.name] = r
-                display.update(c.name, {"state": r["state"], "phase": r.get("reason", "")[:40]})
+                display.update(c.name, {"state": r.state, "phase": r.reason[:40]})
                 if on_result is not None:
                     on_result(r)
             if lost is not None:
@@ -685,11 +755,9 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
         if quiet is not None:
             quiet.restore()
     stopped = interrupted or lost is not None
-    ordered = [results.get(c.name, {"case": c.name, "path": str(out / c.name),
-                                    "state": "interrupted" if stopped else "failed",
-                                    "reason": "scheduler lost" if lost else "not completed",
-                                    "wall_s": math.nan})
-               for c in cases]
+    ordered = [results.get(c.name) or CaseResult(
+        case=c.name, path=str(out / c.name), state="interrupted" if stopped else "failed",
+        reason="scheduler lost" if lost else "not completed") for c in cases]
     res = SweepResult(out=out, results=ordered, wall_s=time.monotonic() - t0,
                       interrupted=interrupted, scheduler=scheduler or "local",
                       workers=n_workers, meta={"overrides": dict(overrides or {})})
@@ -702,7 +770,7 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
     if interrupted:
         raise KeyboardInterrupt
     if lost is not None:
-        n_done = sum(r.get("state") in ("finished", "skipped") for r in ordered)
+        n_done = sum(r.state in ("finished", "skipped") for r in ordered)
         where = f"--scheduler {scheduler}" if scheduler else str(out)
         raise SchedulerLostError(
             f"{where}: the Dask scheduler was lost ({lost}) after {res.wall_s:.0f} s "

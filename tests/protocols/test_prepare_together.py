@@ -209,8 +209,8 @@ def test_sweep_preparation_stages_fill_the_cache(together, tmp_path):
     ov = {**{k: v for k, v in TINY.items() if k != "name"}, "quick": True}
     case = asdict(Case("Dr62", 0.25, 3))
     res = [prepare_stage(kind, case, ov) for kind in ("limits/e_max", "limits/e_min", "limits")]
-    assert [r["ok"] for r in res] == [True] * 3, res
-    assert [r["label"] for r in res] == ["prep e_max s3", "prep e_min s3", "prep e_max/e_min s3"]
+    assert [r.ok for r in res] == [True] * 3, res
+    assert [r.label for r in res] == ["prep e_max s3", "prep e_min s3", "prep e_max/e_min s3"]
     cfg = case_config(Case("Dr62", 0.25, 3), ov)
     cached = void_ratio_limits(cfg)
     assert cached.cached

@@ -3,22 +3,17 @@ cases are skipped, the others run, and the report covers every case (synthetic r
 
 from __future__ import annotations
 
-import functools
 import json
 
 import pytest
 
 from voidfabric.study import run_study
-from voidfabric.sweep import Case, run_case
+from voidfabric.sweep import Case
 from voidfabric.testing.synthetic_study import resistance_half_cycles, synthetic_runner
 
 distributed = pytest.importorskip("distributed")
 
 CASES = [Case("Dr46", 0.16), Case("Dr46", 0.20), Case("Dr62", 0.25), Case("Dr62", 0.28)]
-
-
-def _fn():
-    return functools.partial(run_case, runner=synthetic_runner)
 
 
 @pytest.mark.slow
@@ -27,7 +22,7 @@ def test_interrupted_study_resumes_and_reports(tmp_path):
         raise KeyboardInterrupt  # Ctrl-C as soon as the first case completes
 
     with pytest.raises(KeyboardInterrupt):
-        run_study(CASES, tmp_path, workers=2, progress=False, case_fn=_fn(),
+        run_study(CASES, tmp_path, workers=2, progress=False, runner=synthetic_runner,
                   on_result=interrupt)
     done_first = {c.name for c in CASES
                   if (tmp_path / c.name / "status.json").is_file()
@@ -36,9 +31,9 @@ def test_interrupted_study_resumes_and_reports(tmp_path):
     assert 1 <= len(done_first) < len(CASES)
     assert not (tmp_path / "report").exists()  # no report of an interrupted study
 
-    res = run_study(CASES, tmp_path, workers=2, progress=False, case_fn=_fn(),
+    res = run_study(CASES, tmp_path, workers=2, progress=False, runner=synthetic_runner,
                     formats=("png",))
-    actions = {r["case"]: r["action"] for r in res.sweep.results}
+    actions = {r.case: r.action for r in res.sweep.results}
     for c in CASES:  # a folder killed while being created is set aside and restarted
         want = {"skipped"} if c.name in done_first else {"new", "restarted", "resumed"}
         assert actions[c.name] in want, actions

@@ -8,9 +8,12 @@ others still ran), 2 for a user error (bad --cases, dask missing, unreachable sc
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
+
+if TYPE_CHECKING:
+    from ..sweep import CaseResult
 
 __all__ = ["sweep", "case_options", "case_overrides", "echo_outcome", "result_printer"]
 
@@ -60,13 +63,12 @@ def case_overrides(particles: int | None, post_cycles: int | None, quick: bool,
     return overrides
 
 
-def result_printer(no_progress: bool) -> Callable[[dict], None]:
+def result_printer(no_progress: bool) -> Callable[[CaseResult], None]:
     """A per-case callback: one line per finished case when there is no live table."""
 
-    def line(r: dict) -> None:
+    def line(r: CaseResult) -> None:
         if no_progress:
-            click.echo(f"{r['case']}: {r['state']} ({r.get('action', '?')}) {r.get('reason', '')}"
-                       f" [{r.get('wall_s', float('nan')):.0f} s]")
+            click.echo(f"{r.case}: {r.state} ({r.action or '?'}) {r.reason} [{r.wall_s:.0f} s]")
 
     return line
 
@@ -75,11 +77,11 @@ def echo_outcome(command: str, res: Any) -> None:
     """Print a sweep result's state counts, wall-clock and failed cases (``res``: SweepResult)."""
     counts: dict[str, int] = {}
     for r in res.results:
-        counts[r["state"]] = counts.get(r["state"], 0) + 1
+        counts[r.state] = counts.get(r.state, 0) + 1
     click.echo(f"{command}: {', '.join(f'{v} {k}' for k, v in sorted(counts.items()))} in "
                f"{res.wall_s:.1f} s on {res.workers} worker(s)")
     for r in res.failed:
-        click.echo(f"  failed: {r['case']}: {r.get('reason', '')}", err=True)
+        click.echo(f"  failed: {r.case}: {r.reason}", err=True)
 
 
 @click.command("sweep")

@@ -51,7 +51,7 @@ def measure(out: str | Path, *, workers: int | None = None, progress: bool = Fal
                     compare=False, title="science regression")
     if res.failed:
         raise RuntimeError(f"science regression: {len(res.failed)} case(s) failed: "
-                           + "; ".join(f"{r['case']}: {r['reason']}" for r in res.failed))
+                           + "; ".join(f"{r.case}: {r.reason}" for r in res.failed))
     names = {c.name for c in cases}
     tables, problems = collect_cases(out, only=sorted(names))
     found = set(tables["cases"]["run"]) if len(tables["cases"]) else set()
