@@ -248,7 +248,9 @@ def test_checkpoint_is_data_and_exact(tmp_path):
         w.write_checkpoint({"series": []})
 
 
-def test_legacy_pickle_checkpoint_is_refused_unopened(tmp_path):
+def test_a_planted_pickle_checkpoint_is_never_opened(tmp_path):
+    """Only the data-file checkpoint is read: a pickle beside it (whose unpickling would
+    create MARKER) is not a checkpoint and is never opened."""
     import pickle
 
     marker = tmp_path / "MARKER"
@@ -259,9 +261,8 @@ def test_legacy_pickle_checkpoint_is_refused_unopened(tmp_path):
 
     w = _make(tmp_path)
     (w.path / "checkpoint.pkl").write_bytes(pickle.dumps(Planted()))
-    with pytest.raises(RunStoreError, match="checkpoint.pkl.*not opened") as e:
-        _reopen(w).read_checkpoint()
-    assert "\n" not in str(e.value) and not marker.exists()
+    assert _reopen(w).read_checkpoint() is None
+    assert not marker.exists()
 
 
 def test_interleaved_records_are_refused(tmp_path):

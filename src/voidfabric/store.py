@@ -640,19 +640,10 @@ class RunWriter:
                    version=CHECKPOINT_VERSION)
 
     def read_checkpoint(self) -> dict[str, Any] | None:
-        """The last checkpoint, or None when there is none (RunStoreError when damaged).
-
-        Only the data format is read; a pickle checkpoint of an older voidfabric
-        (``checkpoint.pkl``) is refused without being opened, since unpickling can run code.
-        """
+        """The last checkpoint (:data:`CHECKPOINT_FILE`, a data file: nothing in it can run
+        code), or None when there is none (RunStoreError when damaged)."""
         path = self.path / CHECKPOINT_FILE
         if not path.exists():
-            legacy = self.path / "checkpoint.pkl"
-            if legacy.exists():
-                raise RunStoreError(
-                    f"{legacy}: a pickle checkpoint of an older voidfabric; it is not opened "
-                    f"(unpickling can run code): start the run again"
-                )
             return None
         try:
             data = read_data(path, kind="checkpoint", versions=CHECKPOINT_VERSION)

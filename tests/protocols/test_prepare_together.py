@@ -1,5 +1,5 @@
 """e_max and e_min compacted at the same time (two threads, one engine thread each): the same
-bits as one after the other, through interruptions, failures and older progress files."""
+bits as one after the other, through interruptions and failures."""
 
 from __future__ import annotations
 
@@ -139,40 +139,6 @@ def test_a_failure_in_one_stops_both_and_is_raised(tiny_cfg, apart, together, tm
     # both saved their progress; the next call finishes from there to the same bits
     assert len(list(tmp_path.rglob("*.partial"))) == 2
     _same_limits(void_ratio_limits(tiny_cfg), apart)
-
-
-def test_a_single_older_progress_file_is_continued(tiny_cfg, apart, together, tmp_path,
-                                                    monkeypatch):
-    """A progress file of the layout before (one file for both: e_max done, e_min under way)
-    is taken up and then removed."""
-    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", False)
-    calls = {"n": 0}
-
-    def progress(info):  # stop in the third chunk of e_min
-        calls["n"] += info.phase == "e_min"
-        if calls["n"] == 3:
-            raise Stop
-
-    with pytest.raises(Stop):
-        void_ratio_limits(tiny_cfg, progress=progress, checkpoint_every=1e9)
-    h = prep._key_hash("limits", tiny_cfg.sample_key())
-    parts = {st: prep._Journal("limits", f"{h}-{st}", None, None) for st in prep.LIMIT_STAGES}
-    assert "e_max" in parts["e_max"].data["done"]
-    assert parts["e_min"].data["current"]["stage"] == "e_min"
-    old = prep._Journal("limits", h, None, None)
-    old.data["done"] = dict(parts["e_max"].data["done"])
-    old.data["current"] = parts["e_min"].data["current"]
-    old.save()
-    for j in parts.values():
-        j.remove()
-    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", True)
-    infos = []
-    got = void_ratio_limits(tiny_cfg, progress=infos.append)
-    _same_limits(got, apart)
-    # only e_min was left: it went on alone, from its saved step count
-    assert {i.phase for i in infos} == {"e_min"}
-    assert infos[0].steps > tiny_cfg.numerics.chunk_steps
-    assert not list(tmp_path.rglob("*.partial"))
 
 
 def test_each_compaction_alone_then_the_pair(tiny_cfg, apart, together, tmp_path):

@@ -186,16 +186,6 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
     together = only is None and _concurrent(cfg)
     journals = {st: _Journal("limits", f"{h}-{st}", every, 1 if together else cfg.numerics.threads,
                              enabled=use_cache) for st in LIMIT_STAGES}
-    older = _Journal("limits", h, every, None, enabled=use_cache)  # one file for both (0.x)
-    if older.resumed:
-        for st, j in journals.items():
-            cur = older.data["current"]
-            if j.resumed:
-                continue
-            if st in older.data["done"]:
-                j.data["done"][st] = older.data["done"][st]
-            elif cur is not None and cur.get("stage") == st:
-                j.data["current"] = cur
     todo = [st for st in LIMIT_STAGES if st not in journals[st].data["done"]]
     if only is not None:
         if only in todo:
@@ -215,7 +205,7 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
                    cached=False, cache_file=None)
     entry = fresh.entry()
     path = _cache_write("limits", h, entry, entry)
-    for j in (*journals.values(), older):
+    for j in journals.values():
         j.remove()
     return replace(fresh, cache_file=None if path is None else str(path))
 
