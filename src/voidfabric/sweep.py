@@ -111,11 +111,12 @@ class CaseRunner(Protocol):
     It is called as ``runner(cfg, out=folder, progress=send)`` for a new case (``cfg``: the
     case's :class:`~voidfabric.config.RunConfig`, :func:`case_config`) and as
     ``runner(None, out=folder, resume=True, progress=send)`` for a partial folder (one with
-    ``config.json``); ``send`` is a callback for :class:`~voidfabric.protocols.progress.
-    ProgressEvent` objects, or False. A new case's folder must get ``config.json`` and
-    ``status.json`` (state "finished" at the end) so that the next sweep skips or resumes it;
-    an exception is the case's failure. It runs on the Dask workers, so it must be picklable
-    (a module-level function; :mod:`voidfabric.testing.synthetic_study` has one).
+    ``config.json``); ``send`` is a callback for
+    :class:`~voidfabric.protocols.progress.ProgressEvent` objects, or False. A new case's
+    folder must get ``config.json`` and ``status.json`` (state "finished" at the end) so
+    that the next sweep skips or resumes it; an exception is the case's failure. It runs on
+    the Dask workers, so it must be picklable (a module-level function;
+    :mod:`voidfabric.testing.synthetic_study` has one).
     """
 
     def __call__(self, config: Any, *, out: Path, resume: bool = False,

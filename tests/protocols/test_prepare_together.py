@@ -181,3 +181,25 @@ def test_sweep_preparation_stages_fill_the_cache(together, tmp_path):
     cached = void_ratio_limits(cfg)
     assert cached.cached
     _same_limits(cached, void_ratio_limits(cfg, use_cache=False))
+
+
+def test_the_cache_entry_is_the_plain_form_of_the_limits(tiny_cfg, apart, together, tmp_path):
+    """The entry on disk is :meth:`Limits.entry` (its two compactions under "emax" and
+    "emin"), read back to the same Limits; an entry that is not one of limits is a miss
+    (computed again and replaced), not an error."""
+    from voidfabric import cache as vcache
+
+    h = prep._key_hash("limits", tiny_cfg.sample_key())
+    vcache.write_entry("limits", h, {"e_max": 0.3})  # planted: no compactions
+    got = void_ratio_limits(tiny_cfg)
+    assert not got.cached
+    _same_limits(got, apart)
+    raw = prep._cache_read("limits", h)
+    assert raw == got.entry() and set(raw) == {"e_max", "e_min", "emax", "emin", "key"}
+    assert raw["emax"]["friction"] == tiny_cfg.sample.emax_friction
+    again = void_ratio_limits(tiny_cfg)
+    assert again.cached and again.cache_file == got.cache_file
+    assert again == prep.Limits.from_entry(raw, cached=True, cache_file=got.cache_file)
+    assert again.compaction("e_min") == apart.e_min_compaction
+    with pytest.raises(ValueError, match="must be one of"):
+        again.compaction("emin")

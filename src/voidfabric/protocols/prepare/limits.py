@@ -10,7 +10,7 @@ the same bits as one after the other. Each keeps its own progress file.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import Any, overload
 
 from ...config import RunConfig
 from ..progress import ProgressEvent
@@ -148,6 +148,18 @@ def limits_config(cfg: RunConfig) -> RunConfig:
     if ls is None or ls == cfg.sample.seed:
         return cfg
     return cfg.with_overrides(**{"sample.seed": ls, "sample.limits_seed": "auto"})
+
+
+@overload
+def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
+                      use_cache: bool = True, checkpoint_every: float | None = None,
+                      only: None = None) -> Limits: ...
+
+
+@overload
+def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
+                      use_cache: bool = True, checkpoint_every: float | None = None,
+                      only: str) -> LimitStage: ...
 
 
 def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check = None,

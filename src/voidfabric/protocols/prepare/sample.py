@@ -13,7 +13,7 @@ from .cache import _cache_file, _cache_read, _cache_write, _key_hash
 from .consolidation import Check, Progress, void_ratio_of
 from .errors import PreparationError, PreparationWarning
 from .journal import _Journal, _plain
-from .limits import Limits, void_ratio_limits
+from .limits import void_ratio_limits
 from .search import _search
 from .stages import _checkpoint_every, _Stages
 
@@ -104,7 +104,6 @@ def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = 
                                   checkpoint_every=checkpoint_every)
     limits = void_ratio_limits(cfg, progress=progress, check=check, use_cache=use_cache,
                                checkpoint_every=checkpoint_every)
-    assert isinstance(limits, Limits)  # the pair (no ``only``)
     key = cfg.prepared_key()
     h = _key_hash("prepared", key)
     if use_cache:
