@@ -1,5 +1,5 @@
 """e_max and e_min compacted at the same time (two threads, one engine thread each): the same
-bits as one after the other, through interruptions, failures and older progress files."""
+bits as one after the other, through interruptions and failures."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from voidfabric.protocols import prepare as prep
 from voidfabric.protocols.prepare import void_ratio_limits
-from voidfabric.protocols.progress import Reporter
+from voidfabric.protocols.progress import ProgressEvent, Reporter
 
 
 class Stop(Exception):
@@ -31,8 +31,10 @@ def apart(tiny_cfg):
 
 
 def _same_limits(a, b) -> None:
-    assert a["emax"] == b["emax"] and a["emin"] == b["emin"]
-    assert (a["e_max"], a["e_min"]) == (b["e_max"], b["e_min"])
+    assert a.e_max_compaction == b.e_max_compaction
+    assert a.e_min_compaction == b.e_min_compaction
+    assert (a.e_max, a.e_min) == (b.e_max, b.e_min)
+    assert a.e_max == a.e_max_compaction.void_ratio and a.e_min == a.e_min_compaction.void_ratio
 
 
 def test_automatic_choice(monkeypatch):
@@ -66,21 +68,22 @@ def test_together_gives_the_same_bits(tiny_cfg, apart, together, tmp_path):
 
     got = void_ratio_limits(tiny_cfg, progress=progress)
     _same_limits(got, apart)
-    assert not got["cached"] and not list(tmp_path.rglob("*.partial"))
+    assert not got.cached and not list(tmp_path.rglob("*.partial"))
     # both ran, each in its own thread, reported as one phase with both stages
     assert threads == {"voidfabric-e_max", "voidfabric-e_min"}
-    assert {i["phase"] for i in infos} == {"e_max + e_min"}
+    assert {i.phase for i in infos} == {"e_max + e_min"}
     last = infos[-1]
-    assert set(last["stages"]) == {"e_max", "e_min"}
-    assert last["steps"] == sum(s["steps"] for s in last["stages"].values())
-    assert {s["steps"] for s in last["stages"].values()} == {apart["emax"]["steps"],
-                                                           apart["emin"]["steps"]}
+    assert [s.phase for s in last.stages] == ["e_max", "e_min"]
+    assert last.steps == sum(s.steps for s in last.stages)
+    assert ProgressEvent.from_dict(last.to_dict()) == last  # what a sweep's queue carries
+    assert {s.steps for s in last.stages} == {apart.e_max_compaction.steps,
+                                                           apart.e_min_compaction.steps}
     out = io.StringIO()
-    Reporter(stream=out).update(dict(last, elapsed=3.0))
+    Reporter(stream=out).update(last.with_(elapsed=3.0))
     text = out.getvalue()
     assert text.startswith("e_max + e_min") and "e_max: e " in text and "e_min: e " in text
     # cached: the second call reads it
-    assert void_ratio_limits(tiny_cfg)["cached"]
+    assert void_ratio_limits(tiny_cfg).cached
 
 
 def test_interrupted_pair_continues_to_the_same_bits(tiny_cfg, apart, together, tmp_path):
@@ -92,10 +95,10 @@ def test_interrupted_pair_continues_to_the_same_bits(tiny_cfg, apart, together, 
 
     def progress(info):
         # the pair reports both; once one has finished, the other goes on alone
-        for st, one in info.get("stages", {info["phase"]: info}).items():
-            if st not in seen:
-                seen.add(st)
-                firsts[st].append(one["steps"])
+        for one in info.stages or (info,):
+            if one.phase not in seen:
+                seen.add(one.phase)
+                firsts[one.phase].append(one.steps)
         calls["n"] += 1
         if calls["n"] % 5 == 0:
             raise Stop
@@ -138,40 +141,6 @@ def test_a_failure_in_one_stops_both_and_is_raised(tiny_cfg, apart, together, tm
     _same_limits(void_ratio_limits(tiny_cfg), apart)
 
 
-def test_a_single_older_progress_file_is_continued(tiny_cfg, apart, together, tmp_path,
-                                                    monkeypatch):
-    """A progress file of the layout before (one file for both: e_max done, e_min under way)
-    is taken up and then removed."""
-    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", False)
-    calls = {"n": 0}
-
-    def progress(info):  # stop in the third chunk of e_min
-        calls["n"] += info["phase"] == "e_min"
-        if calls["n"] == 3:
-            raise Stop
-
-    with pytest.raises(Stop):
-        void_ratio_limits(tiny_cfg, progress=progress, checkpoint_every=1e9)
-    h = prep._key_hash("limits", tiny_cfg.sample_key())
-    parts = {st: prep._Journal("limits", f"{h}-{st}", None, None) for st in prep.LIMIT_STAGES}
-    assert "e_max" in parts["e_max"].data["done"]
-    assert parts["e_min"].data["current"]["stage"] == "e_min"
-    old = prep._Journal("limits", h, None, None)
-    old.data["done"] = dict(parts["e_max"].data["done"])
-    old.data["current"] = parts["e_min"].data["current"]
-    old.save()
-    for j in parts.values():
-        j.remove()
-    monkeypatch.setattr(prep, "CONCURRENT_LIMITS", True)
-    infos = []
-    got = void_ratio_limits(tiny_cfg, progress=infos.append)
-    _same_limits(got, apart)
-    # only e_min was left: it went on alone, from its saved step count
-    assert {i["phase"] for i in infos} == {"e_min"}
-    assert infos[0]["steps"] > tiny_cfg.numerics.chunk_steps
-    assert not list(tmp_path.rglob("*.partial"))
-
-
 def test_each_compaction_alone_then_the_pair(tiny_cfg, apart, together, tmp_path):
     """A sweep's two workers run ``only="e_max"`` and ``only="e_min"``; the call after them
     only completes the pair (the cache entry), with the same bits."""
@@ -179,17 +148,17 @@ def test_each_compaction_alone_then_the_pair(tiny_cfg, apart, together, tmp_path
     for st in ("e_min", "e_max"):
         infos = []
         r = void_ratio_limits(tiny_cfg, only=st, progress=infos.append)
-        assert r["stage"] == st and not r["cached"] and {i["phase"] for i in infos} == {st}
-        got[st] = r["info"]
+        assert r.stage == st and not r.cached and {i.phase for i in infos} == {st}
+        got[st] = r.result
         assert not list(tmp_path.rglob("*.vfdata"))  # nothing cached yet
-    assert (got["e_max"], got["e_min"]) == (apart["emax"], apart["emin"])
+    assert (got["e_max"], got["e_min"]) == (apart.e_max_compaction, apart.e_min_compaction)
     infos = []
     both = void_ratio_limits(tiny_cfg, progress=infos.append)
-    assert not infos and not both["cached"]  # no step taken: both were done
+    assert not infos and not both.cached  # no step taken: both were done
     _same_limits(both, apart)
     assert not list(tmp_path.rglob("*.partial"))
     again = void_ratio_limits(tiny_cfg, only="e_max")
-    assert again["cached"] and again["info"] == apart["emax"]
+    assert again.cached and again.result == apart.e_max_compaction
     with pytest.raises(ValueError, match="only = 'e_mid' must be one of"):
         void_ratio_limits(tiny_cfg, only="e_mid")
 
@@ -206,9 +175,31 @@ def test_sweep_preparation_stages_fill_the_cache(together, tmp_path):
     ov = {**{k: v for k, v in TINY.items() if k != "name"}, "quick": True}
     case = asdict(Case("Dr62", 0.25, 3))
     res = [prepare_stage(kind, case, ov) for kind in ("limits/e_max", "limits/e_min", "limits")]
-    assert [r["ok"] for r in res] == [True] * 3, res
-    assert [r["label"] for r in res] == ["prep e_max s3", "prep e_min s3", "prep e_max/e_min s3"]
+    assert [r.ok for r in res] == [True] * 3, res
+    assert [r.label for r in res] == ["prep e_max s3", "prep e_min s3", "prep e_max/e_min s3"]
     cfg = case_config(Case("Dr62", 0.25, 3), ov)
     cached = void_ratio_limits(cfg)
-    assert cached["cached"]
+    assert cached.cached
     _same_limits(cached, void_ratio_limits(cfg, use_cache=False))
+
+
+def test_the_cache_entry_is_the_plain_form_of_the_limits(tiny_cfg, apart, together, tmp_path):
+    """The entry on disk is :meth:`Limits.entry` (its two compactions under "emax" and
+    "emin"), read back to the same Limits; an entry that is not one of limits is a miss
+    (computed again and replaced), not an error."""
+    from voidfabric import cache as vcache
+
+    h = prep._key_hash("limits", tiny_cfg.sample_key())
+    vcache.write_entry("limits", h, {"e_max": 0.3})  # planted: no compactions
+    got = void_ratio_limits(tiny_cfg)
+    assert not got.cached
+    _same_limits(got, apart)
+    raw = prep._cache_read("limits", h)
+    assert raw == got.entry() and set(raw) == {"e_max", "e_min", "emax", "emin", "key"}
+    assert raw["emax"]["friction"] == tiny_cfg.sample.emax_friction
+    again = void_ratio_limits(tiny_cfg)
+    assert again.cached and again.cache_file == got.cache_file
+    assert again == prep.Limits.from_entry(raw, cached=True, cache_file=got.cache_file)
+    assert again.compaction("e_min") == apart.e_min_compaction
+    with pytest.raises(ValueError, match="must be one of"):
+        again.compaction("emin")
