@@ -3,7 +3,7 @@
     python benchmarks/reachable_states.py --n 1000 --out DIR   # DIR/reachable_states.{json,png}
 
 Each point: the cloud of the Dr62 preset compacted with friction mu to OCR x 100 kPa, back to
-100 kPa, re-equilibrated at the shearing friction (voidfabric.protocols.fabric_target.
+100 kPa, re-equilibrated at the shearing friction (voidfabric.protocols.prepare.targets.
 reachable_states). Minutes of CPU at 1,000 disks; the JSON is written after every point, and
 points already in it are not run again.
 """
@@ -20,7 +20,7 @@ import pandas as pd
 from voidfabric.config import RunConfig
 from voidfabric.plots.study import reachable_states_figure
 from voidfabric.plots.style import save_figure
-from voidfabric.protocols.fabric_target import reachable_states
+from voidfabric.protocols.prepare.targets import reachable_states
 
 FRICTIONS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
 RATIOS = (1.0, 10.0, 100.0)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from voidfabric.config import RunConfig
-from voidfabric.protocols.fabric_target import LOG_RANGE, OCREvaluation, search_ratio
 from voidfabric.protocols.prepare import PreparationError, prepare_sample
+from voidfabric.protocols.prepare.targets import LOG_RANGE, OCREvaluation, search_ratio
 
 
 def _curve(z0=3.40, drop=0.25, noise=0.0, seed=0, converged=True):

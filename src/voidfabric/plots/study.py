@@ -503,7 +503,7 @@ def reachable_states_figure(points: pd.DataFrame,
     """The (e, Z) region the two-target preparation reaches: Z after consolidation against e,
     one line per preconsolidation ratio OCR (points along it: compaction frictions, labelled),
     and ``targets`` as (label, e, Z) stars. ``points`` has columns ``e``, ``Z``, ``ocr``,
-    ``friction`` (:func:`voidfabric.protocols.fabric_target.reachable_states`)."""
+    ``friction`` (:func:`voidfabric.protocols.prepare.targets.reachable_states`)."""
     fig, ax = new_figure(DOUBLE * 0.62, 3.2)
     with styled():
         for i, (ocr, g) in enumerate(points.groupby("ocr", sort=True)):

@@ -70,8 +70,10 @@ reuses stale samples.
 The package's modules, one job each: :mod:`.consolidation` (the servo loop, the cloud and the
 fresh simulation), :mod:`.stages` (the consolidations of one product, continuing saved
 progress), :mod:`.journal` (the progress files), :mod:`.cache` (cache keys and entries),
-:mod:`.limits` (e_max and e_min), :mod:`.search` (the density search) and :mod:`.sample` (the
-sample at the target density).
+:mod:`.limits` (e_max and e_min), :mod:`.search` (the density search), :mod:`.sample` (the
+sample at the target density), :mod:`.targets` (the sample at a target density and
+coordination number, by preconsolidation) and :mod:`.entry` (:func:`prepare_sample`, which of
+the two a configuration asks for).
 """
 
 from __future__ import annotations
@@ -86,6 +88,7 @@ from .consolidation import (
     consolidate,
     void_ratio_of,
 )
+from .entry import prepare_sample
 from .errors import PreparationError, PreparationWarning
 from .journal import PARTIAL_KIND, PARTIAL_VERSION
 from .limits import (
@@ -96,11 +99,12 @@ from .limits import (
     LimitStage,
     void_ratio_limits,
 )
-from .sample import Prepared, prepare_sample, to_shearing_material, to_shearing_timestep
+from .sample import Prepared, prepare_at_density, to_shearing_material, to_shearing_timestep
 from .search import SHAPE_RANGE, fit_shape, shape_curve, shape_inverse
+from .targets import prepare_to_targets, reachable_states
 
 # isort: split
-# private names used by fabric_target (the cloud and a fresh simulation of it) and by tests
+# private names used by tests
 from .cache import _cache_read, _key_hash  # noqa: F401
 from .consolidation import _cloud, _fresh  # noqa: F401
 from .journal import _Journal  # noqa: F401
@@ -110,7 +114,8 @@ from .search import _search  # noqa: F401
 
 __all__ = ["CompactionResult", "Limits", "LimitStage", "PreparationError", "PreparationWarning",
            "Prepared", "ServoSettings", "cache_dir",
-           "consolidate", "void_ratio_limits", "prepare_sample", "void_ratio_of",
+           "consolidate", "void_ratio_limits", "prepare_sample", "prepare_at_density",
+           "prepare_to_targets", "reachable_states", "void_ratio_of",
            "shape_curve", "shape_inverse", "fit_shape", "to_shearing_material",
            "to_shearing_timestep",
            "Check", "Progress", "CONCURRENT_LIMITS", "GAS_RATE_FACTOR", "GAS_STRESS",

@@ -17,7 +17,7 @@ from .limits import void_ratio_limits
 from .search import _search
 from .stages import _checkpoint_every, _Stages
 
-__all__ = ["Prepared", "prepare_sample", "to_shearing_timestep"]
+__all__ = ["Prepared", "prepare_at_density", "to_shearing_material", "to_shearing_timestep"]
 
 
 @dataclass
@@ -84,24 +84,20 @@ def to_shearing_material(sim: Simulation, cfg: RunConfig) -> None:
 
 
 
-def prepare_sample(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
-                   use_cache: bool = True, checkpoint_every: float | None = None) -> Prepared:
-    """The consolidated, re-equilibrated sample at the target density (cached).
+def prepare_at_density(cfg: RunConfig, *, progress: Progress = None, check: Check = None,
+                       use_cache: bool = True, checkpoint_every: float | None = None
+                       ) -> Prepared:
+    """The consolidated, re-equilibrated sample at the target density (cached); its
+    coordination is what the density search gives (``sample.target_Z`` is not looked at:
+    :func:`~voidfabric.protocols.prepare.prepare_sample` dispatches on it).
 
     The target is ``sample.void_ratio``, or ``sample.target_dr`` relative to the stated
     ``sample.e_max``/``e_min`` or to the simulated limits. ``info`` holds e_max, e_min
     (simulated), the target and how it was stated, the friction found and its search history
     (``search_converged``; ``warnings`` lists what fell short), the void ratio and stresses
     after re-equilibration at the shearing friction, the steps of each stage and the cache
-    files. ``checkpoint_every`` as in :func:`void_ratio_limits`. With ``sample.target_Z`` the
-    coordination number is a second target, reached by
-    :func:`~voidfabric.protocols.fabric_target.prepare_to_targets`.
+    files. ``checkpoint_every`` as in :func:`void_ratio_limits`.
     """
-    if cfg.sample.target_Z is not None:
-        from ..fabric_target import prepare_to_targets
-
-        return prepare_to_targets(cfg, progress=progress, check=check, use_cache=use_cache,
-                                  checkpoint_every=checkpoint_every)
     limits = void_ratio_limits(cfg, progress=progress, check=check, use_cache=use_cache,
                                checkpoint_every=checkpoint_every)
     key = cfg.prepared_key()

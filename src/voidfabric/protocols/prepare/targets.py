@@ -1,7 +1,7 @@
 """A sample at a target void ratio and a target coordination number.
 
-The friction search of :func:`~voidfabric.protocols.prepare.prepare_sample` sets the void ratio
-e of the consolidated sample with the compaction friction; on its own it leaves the
+The friction search of :func:`~voidfabric.protocols.prepare.sample.prepare_at_density` sets
+the void ratio e of the consolidated sample with the compaction friction; on its own it leaves the
 coordination number Z to follow: normally consolidated samples of one cloud lie on one curve
 Z(e), Z falling as the friction rises and the packing loosens (the compaction rate moves a
 sample along that curve, not off it). A second control moves Z off it: overconsolidation.
@@ -31,8 +31,10 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-from ..config import RunConfig
-from .prepare import Check, PreparationError, Prepared, Progress, prepare_sample
+from ...config import RunConfig
+from .consolidation import Check, Progress, ServoSettings, _cloud, _fresh, consolidate
+from .errors import PreparationError
+from .sample import Prepared, prepare_at_density, to_shearing_material
 
 __all__ = ["OCREvaluation", "ZSearch", "prepare_to_targets", "reachable_states", "search_ratio"]
 
@@ -66,7 +68,7 @@ def _inner(cfg: RunConfig, ocr: float | None) -> RunConfig:
 
 def _evaluate(cfg: RunConfig, x: float, **kw: Any) -> tuple[OCREvaluation, Prepared]:
     r = 10.0 ** x
-    p = prepare_sample(_inner(cfg, None if x == 0.0 else r), **kw)
+    p = prepare_at_density(_inner(cfg, None if x == 0.0 else r), **kw)
     cs = p.info["consolidated"]
     return OCREvaluation(r, float(cs["e"]), float(cs["Z"]), bool(p.info["search_converged"]),
                           float(p.info["prep_friction"])), p
@@ -134,7 +136,7 @@ def prepare_to_targets(cfg: RunConfig, *, progress: Progress = None, check: Chec
     kw = {"progress": progress, "check": check, "use_cache": use_cache,
           "checkpoint_every": checkpoint_every}
     if target is None:
-        return prepare_sample(cfg, **kw)
+        return prepare_at_density(cfg, **kw)
     samples: dict[float, Prepared] = {}
 
     def evaluate(x: float) -> OCREvaluation:
@@ -171,8 +173,6 @@ def reachable_states(cfg: RunConfig, frictions: list[float], ratios: list[float]
     for every compaction friction and preconsolidation ratio: one dict per pair
     (``friction``, ``ocr``, ``e``, ``Z``, ``Z_no_rattlers``, ``steps``). The map of the region
     the two-target preparation can reach."""
-    from .prepare import ServoSettings, _cloud, _fresh, consolidate, to_shearing_material
-
     base = ServoSettings.from_config(cfg)
     cloud = _cloud(cfg)
     out = []
