@@ -111,10 +111,10 @@ def _field(default: Any, key: str, doc: str, *, key_name: str | None = None,
            key_if_set: bool = False, why: str | None = None, **constraints: Any) -> Any:
     """A model field with its documentation, its cache-key class and its range.
 
-    ``key`` is one of :data:`KEY_CLASSES`; ``key_name`` renames it in the key (kept from the
-    keys of earlier versions); ``key_if_set`` leaves it out of the key while it is None (a
-    field added later, so that the keys of earlier configurations stay as they were); ``why``
-    is appended to a range error.
+    ``key`` is one of :data:`KEY_CLASSES`; ``key_name`` is its name in the key where that
+    differs from the field's; ``key_if_set`` leaves it out of the key while it is None (an
+    optional control: a configuration that does not use it keeps the key it has without
+    it); ``why`` is appended to a range error.
     """
     if key not in KEY_CLASSES:  # pragma: no cover - a programming error
         raise ValueError(f"key class {key!r} not in {KEY_CLASSES}")
@@ -245,11 +245,11 @@ class SampleConfig(_Section):
                                        "fraction of the critical timestep used by the "
                                        "preparation's compactions when the timestep is "
                                        "automatic (-); auto = numerics.dt_safety (the "
-                                       "schedule before)", key_if_set=True, gt=0, le=1)
+                                       "shear's factor)", key_if_set=True, gt=0, le=1)
     search_shape: AutoFloat = _field(SEARCH_SHAPE, "prepared",
                                      "prior c of the e(friction) model that places the density "
-                                     "search's evaluations (-); auto = the secant in "
-                                     "sqrt(friction) (the search before)", key_if_set=True,
+                                     "search's evaluations (-); auto = no model: the "
+                                     "secant in sqrt(friction)", key_if_set=True,
                                      gt=0)
 
     @model_validator(mode="before")

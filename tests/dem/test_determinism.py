@@ -131,42 +131,16 @@ def test_serial_and_parallel_kernels_mix_bit_for_bit():
     assert np.array_equal(ref.net_forces(), mixed.net_forces())
 
 
-def _old_layout_slots(ptr, pi, pj):
-    """The previous engine's slot numbers, written as a plain loop: each particle's range
-    holds first its pairs as i, then its pairs as j, each in pair order."""
-    n = ptr.shape[0] - 1
-    first = [[k for k in range(pi.shape[0]) if pi[k] == p] for p in range(n)]
-    second = [[k for k in range(pi.shape[0]) if pj[k] == p] for p in range(n)]
-    out = np.empty((pi.shape[0], 2), dtype=np.int64)
-    for p in range(n):
-        for r, k in enumerate(first[p]):
-            out[k, 0] = ptr[p] + r
-        for r, k in enumerate(second[p]):
-            out[k, 1] = ptr[p] + len(first[p]) + r
-    return out
-
-
-def test_a_state_of_the_previous_slot_layout_is_converted_on_load():
-    """States written before the slots were listed in pair order (no ``slot_order`` key:
-    checkpoints and cached preparations) load with every slot value moved to its new place,
-    and continue exactly as the state they were made from."""
+def test_a_state_of_another_slot_layout_is_refused():
+    """A state whose force slots are not in pair order (no ``slot_order`` key, or another
+    one) is refused in one line, never loaded with its slot values misplaced."""
     a = _sim(1)
-    a.run(1500)
+    a.run(300)
     state = a.get_state()
     assert state["slot_order"] == "pair"
-    ptr, slot = a._slot_ptr, a._slot
-    old_slot = _old_layout_slots(ptr, a._pairs[:, 0], a._pairs[:, 1])
-    old = dict(state)
-    del old["slot_order"]
-    old_slots = np.empty_like(state["slots"])
-    old_slots[old_slot] = state["slots"][slot]
-    old["slots"] = old_slots
-    assert not np.array_equal(old_slots, state["slots"])  # the layouts differ here
-    b = Simulation.from_state(old, threads=1)
-    assert np.array_equal(b._slots, a._slots)
-    a.run(800)
-    b.run(800)
-    _same(_fingerprint(a), _fingerprint(b))
-    bad = dict(state, slot_order="by-colour")
-    with pytest.raises(DataError, match="slot_order"):
-        Simulation.from_state(bad)
+    for bad in ({k: v for k, v in state.items() if k != "slot_order"},
+                dict(state, slot_order="by-colour"),
+                {k: v for k, v in state.items() if k != "dt_floor_overlap"}):
+        with pytest.raises(DataError, match="slot_order .* prepare the sample again"):
+            Simulation.from_state(bad)
+    Simulation.from_state(state)  # the engine's own state loads

@@ -44,9 +44,7 @@ from .neighbors import bin_index, build_pairs, incidence, transfer_springs
 __all__ = ["Simulation", "StressServo", "Measurement", "STATE_VERSION"]
 
 STATE_VERSION = 2
-#: order of each particle's force slots in a state: "pair" (increasing pair order, this
-#: engine); a state without the key lists first the pairs where the particle is i, then those
-#: where it is j (the engine before; converted on load)
+#: order of each particle's force slots in a state: increasing pair order
 SLOT_ORDER = "pair"
 PAIR_CHUNK = 256
 PARTICLE_CHUNK = 128
@@ -161,25 +159,6 @@ def _flip_offdiag(a: np.ndarray) -> np.ndarray:
     b[0, 1] = -b[0, 1]
     b[1, 0] = -b[1, 0]
     return b
-
-
-def _slots_i_then_j(ptr: np.ndarray, pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
-    """Slot numbers ``(P, 2)`` of the previous engine's layout: particle p's range
-    ``ptr[p] .. ptr[p+1]`` lists first the pairs with p as i, then those with p as j, each in
-    increasing pair order (read old states)."""
-    pi = np.asarray(pi, dtype=np.int64)
-    pj = np.asarray(pj, dtype=np.int64)
-    p = pi.shape[0]
-    n = ptr.shape[0] - 1
-    out = np.empty((p, 2), dtype=np.int64)
-    nfirst = np.bincount(pi, minlength=n)
-    for col, who, base in ((0, pi, ptr[:-1]), (1, pj, ptr[:-1] + nfirst)):
-        order = np.argsort(who, kind="stable")
-        start = np.searchsorted(who[order], np.arange(n))
-        rank = np.empty(p, dtype=np.int64)
-        rank[order] = np.arange(p) - start[who[order]]
-        out[:, col] = base[who] + rank
-    return out
 
 
 class _Column:
@@ -927,6 +906,10 @@ class Simulation:
         if int(state.get("version", -1)) != STATE_VERSION:
             raise DataError(f"Simulation.from_state: state version {state.get('version')!r} "
                             f"is not {STATE_VERSION}")
+        if state.get("slot_order") != SLOT_ORDER or "dt_floor_overlap" not in state:
+            raise DataError(f"Simulation.from_state: slot_order {state.get('slot_order')!r} "
+                            f"is not {SLOT_ORDER!r} (a state of another engine layout): "
+                            "prepare the sample again")
         self = cls.__new__(cls)
         self.material = Material(**state["material"])
         self.threads = threads
@@ -935,8 +918,7 @@ class Simulation:
             setattr(self, name, np.array(state[name.lstrip("_")]).copy())
         self._auto_dt = bool(state["auto_dt"])
         self.dt_safety = float(state["dt_safety"])
-        # states written before the floor was a parameter had the default
-        self.dt_floor_overlap = float(state.get("dt_floor_overlap", REFERENCE_OVERLAP))
+        self.dt_floor_overlap = float(state["dt_floor_overlap"])
         self.flip_threshold = float(state["flip_threshold"])
         self.n_rebuilds = int(state["n_rebuilds"])
         self.n_flips = int(state["n_flips"])
@@ -946,15 +928,5 @@ class Simulation:
         slots = self._slots
         pairs = self._pairs
         self._set_pairs(pairs[:, 0], pairs[:, 1], pairs[:, 2:], self._spring)
-        order = state.get("slot_order", "i-then-j")
-        if order == "i-then-j":
-            # a state of the engine before: move each slot value to its place in pair order
-            new = np.empty_like(slots)
-            old_slot = _slots_i_then_j(self._slot_ptr, self._pairs[:, 0], self._pairs[:, 1])
-            new[self._slot] = slots[old_slot]
-            slots = new
-        elif order != SLOT_ORDER:
-            raise DataError(f"Simulation.from_state: slot_order {order!r} is not "
-                            f"{SLOT_ORDER!r}")
         self._slots = slots
         return self

@@ -26,7 +26,7 @@ The procedure (all of it deterministic for a given configuration; SI units):
    resolve a relative density and is refused (too few particles).
    **Timestep of the compactions** (steps 3 and 4): ``sample.prep_dt_safety`` (0.6) x the
    critical estimate when the timestep is automatic, whatever the shear uses
-   (``numerics.dt_safety``); ``"auto"`` takes ``numerics.dt_safety``, the schedule before.
+   (``numerics.dt_safety``); ``"auto"`` takes ``numerics.dt_safety``, the shear's factor.
    docs/explanation/validation.md gives the measurements behind the factor (0.9 makes
    e_max and e_min scatter several times more from seed to seed; 0.6 does not).
 4. **Density search** (:func:`prepare_sample`): the target void ratio is ``sample.void_ratio``
@@ -41,7 +41,8 @@ The procedure (all of it deterministic for a given configuration; SI units):
    ``sample.search_shape`` (0.22, fitted to the study's earlier searches) before the first
    evaluation, then the least-squares fit to the evaluations so far (:func:`fit_shape`), and
    the point is the model's friction at the target. A point closer than 5 % of the bracket to
-   its ends (or outside it) is replaced by the search before (``search_shape = "auto"``): the
+   its ends (or outside it) is replaced by the model-free search (``search_shape = "auto"``
+   uses it throughout): the
    Illinois variant of regula falsi (a secant through the bracket ends, with the retained
    end's residual halved when the same end is kept twice), safeguarded the same way (else
    bisection). Every evaluation narrows the bracket. It stops when |e - e_target| <=
