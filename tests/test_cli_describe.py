@@ -242,7 +242,7 @@ def test_subprocess_error_and_normal_run(tmp_path, packing_file):
     assert json.loads(good.stdout)["n_particles"] == 30
 
 
-# ------------------------------------------------------------------ ids, trajectories (issue 11)
+# ------------------------------------------------------------------ ids, trajectories
 FIX = __import__("pathlib").Path(__file__).parent / "io" / "fixtures"
 
 

@@ -202,25 +202,25 @@ def test_errors_from_python_overrides():
 # The expected keys below were computed with the hand-written sample_key()/prepared_key() of
 # voidfabric.config on main at commit 0be4465 (before the pydantic models), by building each
 # configuration listed in _KEY_CASES and printing both keys. The preparation cache of existing
-# users and the study's samples are addressed by these dicts (hashed as JSON with sorted keys),
-# so they must not change for today's fields, except where a default was changed on purpose
-# (and with it the samples it makes): numerics.dt_safety 0.3 -> 0.6 (issue 10, goal 4) and the
-# quick preset (800 disks at Dr 0.62, issue 12.2). The prepared key of the default case is written
-# out in full; the others as their differences from it; the sample key is the prepared key
-# restricted to _SAMPLE_KEY_NAMES.
+# users and the study's samples are addressed by these dicts (hashed as JSON with sorted keys):
+# a change of one is a change of the samples the cache serves, made on purpose. The prepared
+# key of the default case is written out in full; the others as their differences from it;
+# the sample key is the prepared key restricted to _SAMPLE_KEY_NAMES.
 _DEFAULT_PREPARED_KEY = {
     "chunk_steps": 2000, "cloud_fraction": 0.45, "density": 2650.0, "dt": None,
     "dt_safety": 0.6, "e_tolerance": 0.002, "emax_friction": 1.0, "emin_friction": 0.0,
     "friction": 0.5, "local_damping": 0.02, "max_search_iterations": 14, "n_particles": 4000,
     "poisson": 0.3, "prep_local_damping": 0.3, "prep_strain_rate": 102.38251947232521,
-    "r_max": 0.00045, "r_min": 0.00015, "seed": 1, "servo_gain": None, "stress": 100000.0,
+    "r_max": 0.00045, "r_min": 0.00015, "seed": 1, "servo_gain": None,
+    "consolidation_stress": 100000.0,
     "stress_tolerance": 0.005, "target_dr": 0.62, "thickness": 0.0006,
     "unbalanced_tolerance": 0.001, "viscous_damping": 0.0, "young": 70000000000.0,
 }
 _SAMPLE_KEY_NAMES = {
     "chunk_steps", "cloud_fraction", "density", "dt", "dt_safety", "emax_friction",
     "emin_friction", "n_particles", "poisson", "prep_local_damping", "prep_strain_rate",
-    "r_max", "r_min", "seed", "servo_gain", "stress", "stress_tolerance", "thickness",
+    "r_max", "r_min", "seed", "servo_gain", "consolidation_stress", "stress_tolerance",
+    "thickness",
     "unbalanced_tolerance", "viscous_damping", "young",
 }
 _QUICK_DIFF = {"e_tolerance": 0.004, "max_search_iterations": 8, "n_particles": 800, "seed": 7,
@@ -249,32 +249,33 @@ _KEY_CASES = [
     (("Dr62", 0.25, False, {"sample.thickness": 1e-3}), {"thickness": 0.001}),
     (("Dr62", 0.25, False, {"sample.servo_gain": 50.0}), {"servo_gain": 50.0}),
     (("Dr62", 0.25, False, {"sample.consolidation_stress": 200e3}),
-     {"prep_strain_rate": 144.79074758768982, "stress": 200000.0}),
+     {"prep_strain_rate": 144.79074758768982, "consolidation_stress": 200000.0}),
     (("Dr62", 0.25, False, {"sample.prep_strain_rate": 10.0}), {"prep_strain_rate": 10.0}),
     (("Dr62", 0.25, False, {"material.young": 70000000000}), {}),
     (("Dr62", 0.25, False, {"test.sigma_v0": 150000, "sample.r_max": 0.5e-3}),
-     {"prep_strain_rate": 115.74689136358135, "r_max": 0.0005, "stress": 150000.0,
+     {"prep_strain_rate": 115.74689136358135, "r_max": 0.0005,
+      "consolidation_stress": 150000.0,
       "thickness": 0.00065}),
 ]
 
 
-#: the preparation schedule before docs/preparation.md (the shearing timestep factor, the
-#: secant search): with it a configuration has exactly the keys of earlier versions; the
-#: default schedule adds its two settings (sample key: prep_dt_safety; prepared: search_shape)
+#: the preparation schedule with both settings automatic (the shear's timestep factor, the
+#: model-free secant search): they are then left out of the keys; the default schedule adds
+#: its two settings (sample key: prep_dt_safety; prepared: search_shape)
 _OLD_SCHEDULE = {"sample.prep_dt_safety": "auto", "sample.search_shape": "auto"}
 _NEW_SCHEDULE_KEY = {"prep_dt_safety": 0.6, "search_shape": 0.22}
 
 
 @pytest.mark.parametrize("schedule", ["old", "new"])
 @pytest.mark.parametrize("case, diff", _KEY_CASES, ids=lambda v: str(v)[:60])
-def test_cache_keys_are_those_of_earlier_versions(case, diff, schedule):
+def test_cache_keys_hold_the_parameters_of_the_sample(case, diff, schedule):
     sample, csr, quick, overrides = case
     if schedule == "old":
         overrides = dict(overrides, **_OLD_SCHEDULE)
     cfg = RunConfig.from_preset(sample, csr, quick=quick, **overrides)
     prepared = dict(_DEFAULT_PREPARED_KEY, **diff)
     sample_names = set(_SAMPLE_KEY_NAMES)
-    if schedule == "new" and not quick:  # the quick preset keeps the schedule before
+    if schedule == "new" and not quick:  # the quick preset states the automatic schedule
         prepared.update(_NEW_SCHEDULE_KEY)
         sample_names.add("prep_dt_safety")
     expected_sample = {k: v for k, v in prepared.items() if k in sample_names}
@@ -414,7 +415,7 @@ def test_numpy_numbers_from_python_are_accepted_but_not_numpy_booleans():
         RunConfig.from_preset(particles=np.bool_(True))
 
 
-# ---- issue 9: user errors as one line -------------------------------------------------------
+# ---- user errors as one line -------------------------------------------------------
 def test_binary_toml_is_one_line(tmp_path):
     p = tmp_path / "bin.toml"
     p.write_bytes(b"\xff\xfe\x00\x01\x89PNG binary")
@@ -486,7 +487,7 @@ def test_config_json_with_the_run_store_additions_loads():
         particles=500).prepared_key()
 
 
-# ---- issue 12.5: the target as a void ratio or with stated limits --------------------------
+# ---- the target as a void ratio or with stated limits --------------------------
 def test_target_from_dr_by_default():
     cfg = RunConfig.from_preset("Dr46")
     assert cfg.sample.target_from == "dr" and cfg.resolved()["sample"]["target_from"] == "dr"

@@ -101,8 +101,8 @@ def layer_violations() -> list[str]:
     return problems
 
 
-#: known upward imports being removed by open work (issue 8.4: the snapshot HDF5 format moves
-#: into io); an entry that no longer occurs fails the test below, so this list only shrinks
+#: known upward imports being removed by open work; an entry that no longer occurs fails the
+#: test below, so this list only shrinks
 PENDING: set[tuple[str, str]] = set()
 
 

@@ -211,7 +211,7 @@ def test_snapshot_file_roundtrip(tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-# ---- checkpoints are data (issue 9.3) ------------------------------------------------------
+# ---- checkpoints are data ------------------------------------------------------
 def test_checkpoint_is_data_and_exact(tmp_path):
     from voidfabric.dem import Material, Simulation
 

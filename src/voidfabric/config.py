@@ -107,20 +107,17 @@ AutoFloat = Annotated[float | None, BeforeValidator(_auto)]
 AutoInt = Annotated[int | None, BeforeValidator(_auto)]
 
 
-def _field(default: Any, key: str, doc: str, *, key_name: str | None = None,
+def _field(default: Any, key: str, doc: str, *,
            key_if_set: bool = False, why: str | None = None, **constraints: Any) -> Any:
     """A model field with its documentation, its cache-key class and its range.
 
-    ``key`` is one of :data:`KEY_CLASSES`; ``key_name`` is its name in the key where that
-    differs from the field's; ``key_if_set`` leaves it out of the key while it is None (an
-    optional control: a configuration that does not use it keeps the key it has without
-    it); ``why`` is appended to a range error.
+    ``key`` is one of :data:`KEY_CLASSES`; ``key_if_set`` leaves it out of the key while it
+    is None (an optional control: a configuration that does not use it keeps the key it has
+    without it); ``why`` is appended to a range error.
     """
     if key not in KEY_CLASSES:  # pragma: no cover - a programming error
         raise ValueError(f"key class {key!r} not in {KEY_CLASSES}")
     extra: dict[str, Any] = {"key": key}
-    if key_name is not None:
-        extra["key_name"] = key_name
     if key_if_set:
         extra["key_if_set"] = True
     if why is not None:
@@ -207,7 +204,7 @@ class SampleConfig(_Section):
                                    gt=0, le=0.5)
     consolidation_stress: AutoFloat = _field(None, "sample",
                                              "isotropic stress (Pa); auto = test.sigma_v0",
-                                             key_name="stress", gt=0)
+                                             gt=0)
     stress_tolerance: float = _field(0.005, "sample",
                                      "|sigma_ii/target - 1| allowed at consolidation (-)",
                                      gt=0, le=0.05)
@@ -923,7 +920,7 @@ class RunConfig(BaseModel):
                 value = res[sec][name] if sec else res[name]
                 if value is None and extra.get("key_if_set"):
                     continue
-                key[extra.get("key_name", name)] = value
+                key[name] = value
         return key
 
     def sample_key(self) -> dict[str, Any]:

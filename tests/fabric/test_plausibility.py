@@ -1,4 +1,4 @@
-"""describe refuses implausible packings with one line naming the pair (issue 9.6)."""
+"""describe refuses implausible packings with one line naming the pair."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Every writer keeps the input ids (issue 11.2); JSON booleans are not numbers (issue 9.6)."""
+"""Every writer keeps the input ids; JSON booleans are not numbers."""
 
 from __future__ import annotations
 

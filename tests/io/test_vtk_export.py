@@ -96,7 +96,7 @@ def test_run_folder_export_has_fabric(tmp_path):
     w.append_records([{"t": 0.0, "step": 0}])
     w.add_snapshot(snap, step=0, t=0.0, gamma=0.0, reason="consolidated", record=0)
     w.set_status("finished", "test")
-    if hasattr(w, "close"):  # the run folder lock (store, issue 9) releases on close
+    if hasattr(w, "close"):  # the run folder lock (store) releases on close
         w.close()
     assert main(["export-vtk", str(tmp_path / "run")]) == 0
     dest = tmp_path / "run" / "vtk"

@@ -31,7 +31,7 @@ def _rows(fmt: str, z: np.ndarray, ids=(4, 9, 2)) -> list[str]:
 @pytest.mark.parametrize("fmt", ["x_y_z_r", "x_y_z_r_matId", "id_x_y_z_r_matId",
                                  "x_y_z_r_clumpId", "x_y_z_r_attrs"])
 def test_every_textext_format(tmp_path, fmt):
-    z = np.full(3, 2.5e-3)  # the layer at z = Lz/2: the bug of issue 11 read r from z
+    z = np.full(3, 2.5e-3)  # the layer at z = Lz/2: a reader that took r from z would fail here
     head = [f"#format {fmt}", "# hSize 0.004 0 0 0 0.003 0 0 0 0.005"]
     if fmt == "x_y_z_r_attrs":
         head.append("# x y z r mass volume")

@@ -1,6 +1,6 @@
 """The quick demonstration (``voidfabric run --quick``) shows cyclic mobility in miniature:
 post-liquefaction cycles with flow strains and a hardening state line from enough jamming
-points that the flow/jammed classifier works (issue 12.2). Slow: it runs the preset."""
+points that the flow/jammed classifier works. Slow: it runs the preset."""
 
 from __future__ import annotations
 

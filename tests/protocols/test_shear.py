@@ -89,7 +89,7 @@ def test_records_and_counters(cycled, tiny_cfg):
     assert len(ends) == tiny_cfg.test.max_cycles
     assert list(ends.half_cycle) == [2 * k for k in range(1, len(ends) + 1)]
     assert (ends.tau >= 0).all() and (ends.tau < 0.05 * tiny_cfg.tau_cyc).all()
-    # records per full loading cycle before liquefaction (issue 12.3: >= 50)
+    # records per full loading cycle before liquefaction (at least 50)
     per_cycle = s[s.cycle.between(2, tiny_cfg.test.max_cycles)].groupby("cycle").size()
     assert (per_cycle >= 50).all(), per_cycle.to_dict()
     # snapshots: consolidated, every reversal, each cycle end before liquefaction; each points

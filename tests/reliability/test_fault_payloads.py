@@ -1,4 +1,4 @@
-"""Data, not code, on disk (issue 9.3): a code-executing payload planted in every file of a run
+"""Data, not code, on disk: a code-executing payload planted in every file of a run
 folder and of the cache never runs; every loader refuses it with one line or ignores it.
 
 Before the fix ``resume`` unpickled ``checkpoint.pkl`` and the preparation cache unpickled its

@@ -1,4 +1,4 @@
-"""A live run beside a reader polling in a tight loop and rival writers (issue 9.1, 9.2).
+"""A live run beside a reader polling in a tight loop and rival writers.
 
 Before the fix, a ``load_run`` loop held series.h5's HDF5 lock and the run died in
 ``append_records`` (BlockingIOError), and a resume beside a live run ran too, interleaving

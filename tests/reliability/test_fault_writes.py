@@ -1,4 +1,4 @@
-"""Write failures (issue 9.5): read-only and permission-denied folders, a full disk, injected
+"""Write failures: read-only and permission-denied folders, a full disk, injected
 ENOSPC / EACCES in the store's write path. Each is one line naming the path and a non-zero exit,
 and what is already on disk stays consistent and resumable.
 
