@@ -141,6 +141,6 @@ def test_a_state_of_another_slot_layout_is_refused():
     for bad in ({k: v for k, v in state.items() if k != "slot_order"},
                 dict(state, slot_order="by-colour"),
                 {k: v for k, v in state.items() if k != "dt_floor_overlap"}):
-        with pytest.raises(DataError, match="slot_order .* prepare the sample again"):
+        with pytest.raises(DataError, match="another engine layout.*prepare the sample again"):
             Simulation.from_state(bad)
     Simulation.from_state(state)  # the engine's own state loads

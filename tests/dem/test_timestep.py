@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from voidfabric.dem import Material, Simulation
-from voidfabric.errors import ConfigError
+from voidfabric.errors import ConfigError, DataError
 from voidfabric.snapshot import Snapshot
 
 from .conftest import load_dense200
@@ -86,7 +86,7 @@ def test_an_impossible_floor_is_refused_with_one_line(bad):
     assert sim.dt_floor_overlap == 1e-3
 
 
-def test_the_floor_travels_with_the_state_and_old_states_keep_the_default():
+def test_the_floor_travels_with_the_state():
     snap = _cloud()
     sim = Simulation(snap, Material(), dt=None)
     dt = sim.use_auto_dt(floor_overlap=1e-4)
@@ -94,5 +94,6 @@ def test_the_floor_travels_with_the_state_and_old_states_keep_the_default():
     st = sim.get_state()
     again = Simulation.from_state(st)
     assert again.dt_floor_overlap == 1e-4 and again.dt == sim.dt
-    del st["dt_floor_overlap"]  # a state written before the floor was a parameter
-    assert Simulation.from_state(st).dt_floor_overlap == 1e-3
+    del st["dt_floor_overlap"]  # a state without its floor is another engine's
+    with pytest.raises(DataError, match="dt_floor_overlap"):
+        Simulation.from_state(st)

@@ -906,10 +906,13 @@ class Simulation:
         if int(state.get("version", -1)) != STATE_VERSION:
             raise DataError(f"Simulation.from_state: state version {state.get('version')!r} "
                             f"is not {STATE_VERSION}")
-        if state.get("slot_order") != SLOT_ORDER or "dt_floor_overlap" not in state:
+        if state.get("slot_order") != SLOT_ORDER:
             raise DataError(f"Simulation.from_state: slot_order {state.get('slot_order')!r} "
                             f"is not {SLOT_ORDER!r} (a state of another engine layout): "
                             "prepare the sample again")
+        if "dt_floor_overlap" not in state:
+            raise DataError("Simulation.from_state: no dt_floor_overlap (a state of another "
+                            "engine layout): prepare the sample again")
         self = cls.__new__(cls)
         self.material = Material(**state["material"])
         self.threads = threads
