@@ -217,6 +217,10 @@ def _markdown(tables: dict[str, pd.DataFrame], res: dict[str, Any],
              f" (report written {meta.get('written', '')}). Numbers with several seeds are "
              "the mean and, in brackets, the 95 % t interval over the seeds; for N_L, which "
              "scatters by factors, the geometric mean and the interval of log N_L.")
+    made_by = meta.get("software") or []
+    if made_by:
+        L.append("")
+        L.append("Runs made by " + "; ".join(made_by) + ".")
     L.append("")
     L += _md_cases(cases, sp, res)
     L += _md_resistance(cases, sp, res)
@@ -487,7 +491,10 @@ def write_study_report(out: str | Path, *, reference: str | Path | dict | None =
         tdir.mkdir(exist_ok=True)
         for name, df in tables.items():
             df.to_csv(tdir / f"{name}.csv", index=False)
-        meta = {"out": str(out), "written": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
+        made_by = sorted({str(v) for v in tables["cases"].get("software", pd.Series([]))
+                          if isinstance(v, str)})
+        meta = {"out": str(out), "written": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+                "software": made_by}
         (stage / "study.md").write_text(_markdown(tables, res, figs, problems, meta))
         doc = {
             "meta": {**meta, "confidence": confidence,

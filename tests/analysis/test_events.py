@@ -183,3 +183,13 @@ def test_continuous_cycles_at_reversals_and_capped_after_the_last():
     cut = s.iloc[: revs[-1].index].reset_index(drop=True)
     N2 = continuous_cycles(cut, revs[:-1])
     assert N2[-1] <= N2[last] + 0.5 + 1e-12
+
+
+def test_a_runs_software_record_reads_as_one_line():
+    from voidfabric.analysis.study import _software_text
+
+    assert _software_text({}) is None
+    sw = {"voidfabric": "0.1.0", "engine": "ab12", "commit": "0123456789ab", "dirty": False}
+    assert _software_text(sw) == "voidfabric 0.1.0, engine ab12, commit 0123456789ab"
+    assert _software_text(dict(sw, dirty=True)).endswith("commit 0123456789ab+changes")
+    assert _software_text(dict(sw, commit=None)) == "voidfabric 0.1.0, engine ab12"

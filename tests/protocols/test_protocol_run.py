@@ -4,6 +4,7 @@ and a SIGKILLed run resumes bit for bit."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 import tinycase
@@ -36,6 +37,13 @@ def test_protocol_values_reach_the_run_record(published_cfg, reference):
         sec, name = dotted.split(".")
         # a value the quick preset states is kept over the protocol's
         assert cfg[sec][name] == QUICK.get(dotted, value), dotted
+    # what made the run is recorded with it: the package and the engine's source
+    from voidfabric._version import __version__
+    from voidfabric.protocols.prepare.cache import _engine_fingerprint
+
+    sw = reference.preparation["software"]
+    assert sw["voidfabric"] == __version__ and sw["engine"] == _engine_fingerprint()
+    assert sw["commit"] is None or re.fullmatch(r"[0-9a-f]{12}", sw["commit"])
     # and the shear ran with them
     mat = reference.preparation
     assert mat["shear_friction"] == published_cfg.material.friction

@@ -148,6 +148,17 @@ def _num(v: Any) -> float:
 # ------------------------------------------------------------------------------------------
 # one run -> tables
 # ------------------------------------------------------------------------------------------
+def _software_text(sw: dict[str, Any]) -> str | None:
+    """``voidfabric 0.1.0, engine <fingerprint>, commit <hash>`` (``+changes`` where the
+    checkout had uncommitted ones) from a run's software record; None without one."""
+    if not sw:
+        return None
+    text = f"voidfabric {sw.get('voidfabric', '?')}, engine {sw.get('engine', '?')}"
+    if sw.get("commit"):
+        text += f", commit {sw['commit']}" + ("+changes" if sw.get("dirty") else "")
+    return text
+
+
 def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: float = math.nan,
                 max_points: int = 600, preparation: dict[str, Any] | None = None
                 ) -> dict[str, pd.DataFrame]:
@@ -213,6 +224,8 @@ def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: 
         "e_max_engine": _num(prep.get("e_max")),
         "e_min_engine": _num(prep.get("e_min")),
     })
+    sw = prep.get("software") if isinstance(prep.get("software"), dict) else {}
+    row["software"] = _software_text(sw)
     cases = pd.DataFrame([row])
     jf = ev.jamming_frame()
     jam = pd.DataFrame({

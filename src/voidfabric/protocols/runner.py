@@ -357,6 +357,33 @@ def _recorded_state(path: Path) -> str | None:
         return None
 
 
+def software() -> dict[str, Any]:
+    """What made a run, for its records: the package version, the fingerprint of the engine's
+    source (the one in every preparation cache key) and, where the package runs from a git
+    checkout, its commit and whether the checkout had uncommitted changes (else None)."""
+    import subprocess
+
+    from .._version import __version__
+    from .prepare.cache import _engine_fingerprint
+
+    here = Path(__file__).resolve().parent
+    commit: str | None = None
+    dirty: bool | None = None
+    try:
+        out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
+                             capture_output=True, text=True, timeout=5, check=False)
+        if out.returncode == 0 and out.stdout.strip():
+            commit = out.stdout.strip()
+            st = subprocess.run(["git", "-C", str(here), "status", "--porcelain",
+                                 "--untracked-files=no", "--", str(here.parent)],
+                                capture_output=True, text=True, timeout=5, check=False)
+            dirty = bool(st.stdout.strip()) if st.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"voidfabric": __version__, "engine": _engine_fingerprint(), "commit": commit,
+            "dirty": dirty}
+
+
 def _shear(sess: _Session, checkpoint: dict[str, Any] | None, sig: _Signals,
            given: Prepared | None = None) -> None:
     cfg, store, report = sess.cfg, sess.store, sess.report
@@ -384,7 +411,8 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None, sig: _Signals,
             to_shearing_timestep(sim, cfg)
             # the timestep the shear starts with (s): with the automatic timestep it
             # follows the contact stiffness at each neighbour-list rebuild
-            sess.prep_info = dict(prepared.info, shear_dt_start=float(sim.dt))
+            sess.prep_info = dict(prepared.info, shear_dt_start=float(sim.dt),
+                                  software=software())
             store.write_preparation(sess.prep_info)
             sess.controller = ShearController(cfg, sim)
         else:
