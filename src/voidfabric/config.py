@@ -430,9 +430,11 @@ QUICK: dict[str, Any] = {
 #: has the published coordination number at the start of shearing (the publication's stated
 #: limits give it 0.12 less, out of the preparation's reach), and the unstated shearing
 #: friction and local damping chosen by the calibration screen of the Dr46 resistance (the
-#: set nearest the published cycles to liquefaction among those screened). Its samples share
-#: one cloud's limits (seed 1) and meet their void ratio within 0.001, because its cycles to
-#: liquefaction change by factors within the 0.002-in-e scatter of each seed's own limits.
+#: nearest set found: at 4,000 disks it meets the published cycles at CSR 0.16 and liquefies
+#: three to four times later at 0.18 and 0.20; no defensible set meets all three). Its samples
+#: share one cloud's limits (seed 1) and meet their void ratio within 0.001, because its
+#: cycles to liquefaction change by factors within the 0.002-in-e scatter of each seed's own
+#: limits.
 PROTOCOLS: dict[str, dict[str, Any]] = {
     "voidfabric": {},
     "published": {
