@@ -207,6 +207,16 @@ def test_layout_check_finds_each_kind_of_overlap():
     ax.legend(loc="center")
     assert any("legend covers" in p for p in layout_problems(fig))
 
+    # side-by-side panels whose long x labels run into each other
+    fig, axes = new_figure(4.0, 2.0, 1, 3)
+    for ax in axes:
+        ax.plot(x, x)
+        ax.set_xlabel("a label far longer than the width of one small panel")
+    assert any("x label" in p and "overlaps" in p for p in layout_problems(fig))
+    for ax in axes:
+        ax.set_xlabel("short")
+    assert layout_problems(fig) == []
+
 
 def test_place_labels_keeps_labels_apart_and_off_the_data():
     """Ten labels at points close together: no two overlap, none covers the curve."""

@@ -432,7 +432,7 @@ def descriptor_evolution_figure(trajectory: pd.DataFrame,
                 ax.axvline(0.0, color="0.5", lw=0.6, ls=":")
                 if q == "A_d":
                     ax.axhline(0.0, color="0.8", lw=0.5, zorder=0)
-                    ax.set_xlabel(r"Cycles after initial liquefaction, $N - N_L$ (–)")
+                    ax.set_xlabel(r"$N - N_L$ (cycles after liquefaction)")
                 if j == 0:
                     ax.set_ylabel(LABELS[q])
                 if row == 0:

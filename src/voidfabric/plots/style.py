@@ -354,7 +354,8 @@ def layout_problems(fig: Figure, *, data: bool = True) -> list[str]:
     other; a legend or text inside an axes against the axes' frame (it must lie wholly inside
     or wholly outside, never across a spine); and, with ``data``, a legend or text inside an
     axes against the data drawn there (no line vertex, marker or segment end under it).
-    Axis labels and tick labels are matplotlib's to place and are not checked.
+    Axis labels are checked against the axis labels of the other axes (side by side, long
+    labels run into each other); tick labels are matplotlib's to place and are not checked.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -368,6 +369,14 @@ def layout_problems(fig: Figure, *, data: bool = True) -> list[str]:
         for j in range(i + 1, len(boxes)):
             (na, a, _), (nb, b, _) = boxes[i], boxes[j]
             if a.width > 0 and b.width > 0 and a.overlaps(b):
+                problems.append(f"{na} overlaps {nb}")
+    labels = [(f"{axis} label {lab.get_text()!r}", lab.get_window_extent(renderer), ax)
+              for ax in fig.axes for axis, lab in (("x", ax.xaxis.label), ("y", ax.yaxis.label))
+              if lab.get_visible() and lab.get_text()]
+    for i in range(len(labels)):
+        for j in range(i + 1, len(labels)):
+            (na, a, axa), (nb, b, axb) = labels[i], labels[j]
+            if axa is not axb and a.width > 0 and b.width > 0 and a.overlaps(b):
                 problems.append(f"{na} overlaps {nb}")
     for name, bb, ax in boxes:
         if ax is None:
