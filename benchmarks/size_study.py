@@ -9,7 +9,7 @@ writes it) and prints, per size, for N_L, HSL E_0 and k, and the largest flow st
 number of samples, the mean (N_L: geometric), the coefficient of variation between samples
 (N_L: of ln N_L, i.e. the geometric standard deviation minus one), the half-width of the 95 %
 interval of the mean relative to the mean, and the number of samples that interval would
-need to reach +-10 % (+-25 % for N_L); and the CPU time of one run.
+need to reach +-10 % (+-25 % for N_L); and the mean wall-clock of one run.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def main() -> int:
     out: dict[str, Any] = {"case": args.case, "sizes": {}}
     print(f"case {args.case}")
     print(f"{'N':>7} {'quantity':<12} {'n':>3} {'mean':>9} {'CV':>7} {'95% +-':>8} "
-          f"{'n for':>6}  CPU s/run")
+          f"{'n for':>6} wall s/run")
     for folder in args.folders:
         runs = _runs(folder, args.case)
         if not runs:
