@@ -71,3 +71,23 @@ def test_cache_folder_that_cannot_be_made(tmp_path, monkeypatch):
     monkeypatch.setenv("VOIDFABRIC_CACHE", str(blocker / "sub"))
     with pytest.warns(cache.CacheWarning, match="without caching"):
         assert cache.write_entry("limits", "h", {"a": 1}) is None
+
+
+def test_the_engine_fingerprint_keys_code_not_comments():
+    """Comments, docstrings and layout leave a module's fingerprint alone; a change of what it
+    computes (a constant, an operator, a name) changes it."""
+    from voidfabric.protocols.prepare.cache import _engine_fingerprint, code_fingerprint
+
+    base = 'def f(x):\n    """Twice x."""\n    return 2 * x  # doubled\n'
+    same = [
+        'def f(x):\n    return 2 * x\n',
+        '# a header comment\ndef f(x):\n    """Another docstring, longer."""\n\n    return 2*x\n',
+        '"""Module docstring."""\ndef f(x):\n    return (2 * x)\n',
+    ]
+    other = ['def f(x):\n    return 3 * x\n', 'def f(x):\n    return 2 + x\n',
+             'def g(x):\n    return 2 * x\n', 'def f(x):\n    return 2 * x\nF = 1\n']
+    ref = code_fingerprint(base)
+    assert all(code_fingerprint(s) == ref for s in same)
+    assert len({code_fingerprint(s) for s in other} | {ref}) == len(other) + 1
+    fp = _engine_fingerprint()
+    assert len(fp) == 16 and int(fp, 16) >= 0

@@ -1,13 +1,14 @@
 """Cache keys of the preparation's products and their entries in the cache folder.
 
 A key hashes the product's kind, its configuration key, :data:`PROTOCOL_VERSION`, the package
-version and a hash of the engine's source (:func:`_engine_fingerprint`), so an engine change
-never reuses stale samples. The entries themselves are read and written by
-:mod:`voidfabric.cache`.
+version and a hash of the engine's code (:func:`_engine_fingerprint`: its syntax trees without
+docstrings), so an engine change never reuses stale samples and a comment edit keeps them.
+The entries themselves are read and written by :mod:`voidfabric.cache`.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
 from pathlib import Path
@@ -25,15 +26,31 @@ def cache_dir() -> Path:
     return _cache.cache_dir()
 
 
+def code_fingerprint(source: str) -> str:
+    """SHA-256 (hex) of what ``source`` computes: its syntax tree without docstrings, so that
+    comments, docstrings and layout do not change it and any change of code does."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+                and body and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree, include_attributes=False).encode()).hexdigest()
+
+
 def _engine_fingerprint() -> str:
-    """The first 16 hex digits of the SHA-256 of the engine's source files (names and bytes)."""
+    """The first 16 hex digits of the SHA-256 of the engine's modules (names and
+    :func:`code_fingerprint` of each): what a cached sample depends on, not how the source is
+    commented."""
     import voidfabric.dem as dem
 
     h = hashlib.sha256()
     root = Path(dem.__file__).parent
     for f in sorted(root.glob("*.py")):
         h.update(f.name.encode())
-        h.update(f.read_bytes())
+        h.update(code_fingerprint(f.read_text(encoding="utf-8")).encode())
     return h.hexdigest()[:16]
 
 
