@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import re
 import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,21 @@ def _hsize(rest: str, path: PathLike, k: int, plane: str | None) -> np.ndarray:
     return cell_from_3x3(m, plane, f"{path}:{k}: hSize")
 
 
+@dataclass
+class _YadeText:
+    """What one pass over a Yade text export found: the data rows (line numbers and tokens),
+    the format its ``#format`` line names, the columns, the last free comment, and the cell
+    its header gives (with the SpherePack header's line, whose cell has no shear)."""
+
+    rows: list[int] = field(default_factory=list)
+    toks: list[list[str]] = field(default_factory=list)
+    fmt: str | None = None
+    names: tuple[str, ...] | None = None
+    last_comment: str | None = None
+    header: np.ndarray | None = None
+    periodic_header: tuple[int, list[float]] | None = None
+
+
 def read_yade(path: PathLike, cell: Any = None, *, plane: str | None = None,
               sort_by_id: bool = False, **opts: Any) -> Snapshot:
     """Read a Yade textExt / textClumps / SpherePack.save file (layouts in the module
@@ -111,114 +127,23 @@ def read_yade(path: PathLike, cell: Any = None, *, plane: str | None = None,
         raise located(path, None, f"unknown option(s) for the yade format: {sorted(opts)}")
     a, b, c = plane_axes(plane, str(path))
     lines = read_lines(path)
-    header = None
-    fmt: str | None = None
-    names: tuple[str, ...] | None = None
-    last_comment: str | None = None
-    rows: list[int] = []
-    toks_all: list[list[str]] = []
-    periodic_header = None
-    for k, raw in enumerate(lines, start=1):
-        s = raw.strip()
-        if not s:
-            continue
-        if s.startswith("##PERIODIC::"):
-            nums = s.split()[1:]
-            if len(nums) != 3:
-                raise located(path, k, "'##PERIODIC::' needs the 3 cell sizes Lx Ly Lz, found "
-                                       f"{len(nums)}")
-            size = [to_float(t, path, k, "cell size") for t in nums]
-            header = cell_from_3x3(np.diag(size), plane, f"{path}:{k}: ##PERIODIC::")
-            periodic_header = (k, size)
-            fmt = fmt or "SpherePack"
-            continue
-        # Yade joins the lines of a several-line comment= without their '#' and newlines
-        # ("hSize ...# x y z r id" for x_y_z_r_attrs): every '#' starts a comment
-        data, *comments = s.split("#")
-        data = data.strip()
-        if data and not _is_number(split_row(data)[0]):
-            comments.insert(0, data)  # a comment line Yade wrote without its '#'
-            data = ""
-        for comment in comments:
-            if not comment.strip():
-                continue
-            words = comment.split(None, 1)
-            key = words[0].rstrip(":") if words else ""
-            rest = words[1] if len(words) > 1 else ""
-            if key == "format" and not rows:
-                fmt = rest.strip()
-                if fmt in _REFUSED:
-                    raise located(path, k, f"Yade format {fmt!r} {_REFUSED[fmt]}")
-                if fmt not in YADE_FORMATS:
-                    raise located(path, k, f"unknown Yade #format {fmt!r}; known: "
-                                           f"{', '.join(YADE_FORMATS)}")
-                names = YADE_FORMATS[fmt]
-            elif key.lower() == "cell":
-                t = split_row(rest)
-                if len(t) != 4:
-                    raise located(path, k, f"'# cell' needs 4 numbers h11 h12 h21 h22, found "
-                                           f"{len(t)}")
-                header = check_cell([to_float(v, path, k, "cell entry") for v in t], path, k)
-            elif key.lower() in ("hsize", "periodic"):
-                header = _hsize(rest, path, k, plane)
-                periodic_header = None
-            else:
-                last_comment = comment.strip()
-        if data:
-            rows.append(k)
-            toks_all.append(split_row(data))
-    if fmt == "x_y_z_r_attrs":
-        got = (last_comment or "").split()
-        if got[:4] != ["x", "y", "z", "r"]:
-            raise located(path, rows[0] if rows else None, "#format x_y_z_r_attrs needs the "
-                          "comment line '# x y z r NAME ...' Yade writes with comment=")
-        names = tuple(got)
-    if names is None:  # no #format line (SpherePack.save, or a plain table): x y z r [...]
-        ncol = len(toks_all[0]) if toks_all else 4
-        names = ("x", "y", "z", "r") + tuple(f"col{j}" for j in range(4, ncol))
-        if fmt == "SpherePack" and ncol == 5:
-            names = ("x", "y", "z", "r", "clumpId")
-    if cell is not None:
-        h = cell_argument(cell, plane=plane, path=path)
-    elif header is not None:
-        h = header
-        if periodic_header is not None:
-            k, size = periodic_header
-            warnings.warn(f"{path}:{k}: a SpherePack file keeps the periodic cell's lengths "
-                          f"only ('##PERIODIC:: {' '.join(f'{v:g}' for v in size)}'), not its "
-                          "shear; read with the orthogonal cell. If the cell was sheared "
-                          "(O.cell.hSize with off-diagonal terms), give it with --cell H11 H12 "
-                          "H21 H22 (API: cell=)", CellWarning, stacklevel=3)
-    else:
-        raise located(path, None, "no periodic cell: a Yade text export does not store it; "
-                                  "pass cell=[h11, h12, h21, h22] (CLI: --cell), or add a "
-                                  "'# hSize ...' line with O.cell.hSize")
-    if not rows:
+    scan = _scan_text(lines, path, plane)
+    names = _column_names(scan, path)
+    h = _text_cell(scan, cell, plane, path)
+    if not scan.rows:
         raise located(path, len(lines) or 1, "no data rows (the packing has no particles)")
-    ncol = len(names)
-    for k, t in zip(rows, toks_all, strict=True):
-        if len(t) != ncol:
-            what = (f"missing column {names[len(t)]!r}" if len(t) < ncol
-                    else "extra column(s)")
-            raise located(path, k, f"{len(t)} values, expected {ncol} ({' '.join(names)}, "
-                                   f"#format {fmt or 'x_y_z_r'}); {what}")
-    data = fast_table(toks_all, list(range(ncol)))
-    if data is None:
-        data = np.empty((len(rows), ncol))
-        for i, (k, t) in enumerate(zip(rows, toks_all, strict=True)):
-            for j, v in enumerate(t):
-                data[i, j] = to_float(v, path, k, f"column {names[j]!r}")
+    data = _text_table(scan, names, path)
     col = {n: j for j, n in enumerate(names)}
     xyz = data[:, [col["x"], col["y"], col["z"]]]
-    _precision(path, toks_all, [col["x"], col["y"], col["r"]])
+    _precision(path, scan.toks, [col["x"], col["y"], col["r"]])
     radii = data[:, col["r"]]
     if not np.all(radii > 0):
         i = int(np.argmax(~(radii > 0)))
-        raise located(path, rows[i], f"radius {radii[i]:g} must be > 0")
+        raise located(path, scan.rows[i], f"radius {radii[i]:g} must be > 0")
     if plane is None:
         check_constant(xyz[:, c], xyz[:, [a, b]], str(path), "xyz"[c])
-    meta: dict[str, Any] = {"format": "yade", "yade_format": fmt or "x_y_z_r"}
-    order = np.arange(len(rows))
+    meta: dict[str, Any] = {"format": "yade", "yade_format": scan.fmt or "x_y_z_r"}
+    order = np.arange(len(scan.rows))
     if "id" in col:
         ids = data[:, col["id"]].astype(np.int64)
         if sort_by_id:
@@ -229,6 +154,124 @@ def read_yade(path: PathLike, cell: Any = None, *, plane: str | None = None,
     if extra:
         meta["extra_columns"] = extra
     return make_snapshot(path, h, xyz[order][:, [a, b]], radii[order], metadata=meta)
+
+
+def _scan_text(lines: list[str], path: PathLike, plane: str | None) -> _YadeText:
+    """One pass over the lines: header lines (``##PERIODIC::``, ``# format``, ``# cell``,
+    ``# hSize``), free comments and data rows."""
+    scan = _YadeText()
+    for k, raw in enumerate(lines, start=1):
+        s = raw.strip()
+        if not s:
+            continue
+        if s.startswith("##PERIODIC::"):
+            nums = s.split()[1:]
+            if len(nums) != 3:
+                raise located(path, k, "'##PERIODIC::' needs the 3 cell sizes Lx Ly Lz, found "
+                                       f"{len(nums)}")
+            size = [to_float(t, path, k, "cell size") for t in nums]
+            scan.header = cell_from_3x3(np.diag(size), plane, f"{path}:{k}: ##PERIODIC::")
+            scan.periodic_header = (k, size)
+            scan.fmt = scan.fmt or "SpherePack"
+            continue
+        # Yade joins the lines of a several-line comment= without their '#' and newlines
+        # ("hSize ...# x y z r id" for x_y_z_r_attrs): every '#' starts a comment
+        data, *comments = s.split("#")
+        data = data.strip()
+        if data and not _is_number(split_row(data)[0]):
+            comments.insert(0, data)  # a comment line Yade wrote without its '#'
+            data = ""
+        for comment in comments:
+            _header_comment(scan, comment, path, k, plane)
+        if data:
+            scan.rows.append(k)
+            scan.toks.append(split_row(data))
+    return scan
+
+
+def _header_comment(scan: _YadeText, comment: str, path: PathLike, k: int,
+                    plane: str | None) -> None:
+    """Take in one comment of line ``k``: a format, a cell, an hSize, or a free comment."""
+    if not comment.strip():
+        return
+    words = comment.split(None, 1)
+    key = words[0].rstrip(":") if words else ""
+    rest = words[1] if len(words) > 1 else ""
+    if key == "format" and not scan.rows:
+        fmt = rest.strip()
+        if fmt in _REFUSED:
+            raise located(path, k, f"Yade format {fmt!r} {_REFUSED[fmt]}")
+        if fmt not in YADE_FORMATS:
+            raise located(path, k, f"unknown Yade #format {fmt!r}; known: "
+                                   f"{', '.join(YADE_FORMATS)}")
+        scan.fmt, scan.names = fmt, YADE_FORMATS[fmt]
+    elif key.lower() == "cell":
+        t = split_row(rest)
+        if len(t) != 4:
+            raise located(path, k, f"'# cell' needs 4 numbers h11 h12 h21 h22, found "
+                                   f"{len(t)}")
+        scan.header = check_cell([to_float(v, path, k, "cell entry") for v in t], path, k)
+    elif key.lower() in ("hsize", "periodic"):
+        scan.header = _hsize(rest, path, k, plane)
+        scan.periodic_header = None
+    else:
+        scan.last_comment = comment.strip()
+
+
+def _column_names(scan: _YadeText, path: PathLike) -> tuple[str, ...]:
+    """The columns: the ``#format``'s, the ``x y z r NAME ...`` comment of ``x_y_z_r_attrs``,
+    or (no format line: SpherePack.save, a plain table) x y z r and numbered extras."""
+    if scan.fmt == "x_y_z_r_attrs":
+        got = (scan.last_comment or "").split()
+        if got[:4] != ["x", "y", "z", "r"]:
+            raise located(path, scan.rows[0] if scan.rows else None, "#format x_y_z_r_attrs "
+                          "needs the comment line '# x y z r NAME ...' Yade writes with "
+                          "comment=")
+        return tuple(got)
+    if scan.names is not None:
+        return scan.names
+    ncol = len(scan.toks[0]) if scan.toks else 4
+    if scan.fmt == "SpherePack" and ncol == 5:
+        return ("x", "y", "z", "r", "clumpId")
+    return ("x", "y", "z", "r") + tuple(f"col{j}" for j in range(4, ncol))
+
+
+def _text_cell(scan: _YadeText, cell: Any, plane: str | None, path: PathLike) -> np.ndarray:
+    """The cell: the one given, else the file's (a SpherePack header's has no shear: warned),
+    else one line saying how to give it."""
+    if cell is not None:
+        return cell_argument(cell, plane=plane, path=path)
+    if scan.header is None:
+        raise located(path, None, "no periodic cell: a Yade text export does not store it; "
+                                  "pass cell=[h11, h12, h21, h22] (CLI: --cell), or add a "
+                                  "'# hSize ...' line with O.cell.hSize")
+    if scan.periodic_header is not None:
+        k, size = scan.periodic_header
+        warnings.warn(f"{path}:{k}: a SpherePack file keeps the periodic cell's lengths "
+                      f"only ('##PERIODIC:: {' '.join(f'{v:g}' for v in size)}'), not its "
+                      "shear; read with the orthogonal cell. If the cell was sheared "
+                      "(O.cell.hSize with off-diagonal terms), give it with --cell H11 H12 "
+                      "H21 H22 (API: cell=)", CellWarning, stacklevel=4)
+    return scan.header
+
+
+def _text_table(scan: _YadeText, names: tuple[str, ...], path: PathLike) -> np.ndarray:
+    """The data rows as an (N, columns) float array; a row of the wrong width or a value that
+    is not a number is refused with its line."""
+    ncol = len(names)
+    for k, t in zip(scan.rows, scan.toks, strict=True):
+        if len(t) != ncol:
+            what = (f"missing column {names[len(t)]!r}" if len(t) < ncol
+                    else "extra column(s)")
+            raise located(path, k, f"{len(t)} values, expected {ncol} ({' '.join(names)}, "
+                                   f"#format {scan.fmt or 'x_y_z_r'}); {what}")
+    data = fast_table(scan.toks, list(range(ncol)))
+    if data is None:
+        data = np.empty((len(scan.rows), ncol))
+        for i, (k, t) in enumerate(zip(scan.rows, scan.toks, strict=True)):
+            for j, v in enumerate(t):
+                data[i, j] = to_float(v, path, k, f"column {names[j]!r}")
+    return data
 
 
 def _numbered(folder: Path, base: str, kind: str) -> dict[int, Path]:
