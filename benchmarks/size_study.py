@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from scipy import stats
+from voidfabric.analysis.study import log_t_interval, t_interval
 
 #: quantity -> (column of study.json's cases, geometric, target relative half-width)
 QUANTITIES = {"N_L": ("N_L", True, 0.25), "E_0": ("E_0", False, 0.10),
@@ -42,25 +42,22 @@ def _runs(folder: Path, case: str) -> list[dict[str, Any]]:
 def summarise(values: list[float], geometric: bool, target: float) -> dict[str, float]:
     """Mean, between-sample CV, relative 95 % half-width of the mean, samples for ``target``.
 
-    Geometric quantities are summarised on ln x: the mean is exp(mean ln x), the CV the
-    geometric standard deviation minus one, the half-width exp(t s / sqrt n) - 1."""
-    x = [math.log(v) if geometric else v for v in values if v is not None and v > 0]
-    n = len(x)
-    if n < 2:
-        return {"n": n, "mean": math.exp(x[0]) if geometric and x else (x[0] if x else math.nan),
-                "cv": math.nan, "half_width": math.nan, "n_for_target": math.nan}
-    m = sum(x) / n
-    s = math.sqrt(sum((v - m) ** 2 for v in x) / (n - 1))
-    t = stats.t.ppf(0.975, n - 1)
-    if geometric:
-        mean, cv, hw = math.exp(m), math.exp(s) - 1.0, math.exp(t * s / math.sqrt(n)) - 1.0
-        sd_rel = s  # ln-scale sd: the relative sd of the geometric mean's estimate
-        need = (1.96 * sd_rel / math.log1p(target)) ** 2
+    Geometric quantities are summarised on ln x (the study's :func:`log_t_interval`): the
+    mean is exp(mean ln x), the CV the geometric standard deviation minus one, the half-width
+    exp(t s / sqrt n) - 1; the others by :func:`t_interval`."""
+    x = [v for v in values if v is not None and v > 0]
+    iv = (log_t_interval if geometric else t_interval)(x, 0.95)
+    if iv.n < 2:
+        return {"n": iv.n, "mean": iv.mean, "cv": math.nan, "half_width": math.nan,
+                "n_for_target": math.nan}
+    if geometric:  # iv.sd is the sd of ln x: the relative sd of the geometric mean
+        cv, hw = math.exp(iv.sd) - 1.0, iv.hi / iv.mean - 1.0
+        need = (1.96 * iv.sd / math.log1p(target)) ** 2
     else:
-        mean, cv = m, s / abs(m)
-        hw = t * s / math.sqrt(n) / abs(m)
+        cv, hw = iv.sd / abs(iv.mean), (iv.hi - iv.mean) / abs(iv.mean)
         need = (1.96 * cv / target) ** 2
-    return {"n": n, "mean": mean, "cv": cv, "half_width": hw, "n_for_target": math.ceil(need)}
+    return {"n": iv.n, "mean": iv.mean, "cv": cv, "half_width": hw,
+            "n_for_target": math.ceil(need)}
 
 
 def main() -> int:
