@@ -836,26 +836,30 @@ def _submit_preparation(client: Any, cases: Sequence[Case], out: Path,
     """Submit the preparation stages of the cases not finished yet; {case: future}."""
     todo = [c for c in cases if _state_of(out / c.name) in ("new", "broken")]
     ov = dict(overrides or {})
-    limits: dict[int, Any] = {}
+    from .protocols.prepare.limits import limits_config
+
+    limits: dict[str, Any] = {}
     samples: dict[tuple[str, int], Any] = {}
     deps: dict[Case, Any] = {}
     for c in todo:
-        # the seed whose cloud gives this case's limits (sample.limits_seed, else its own)
-        ls = case_config(c, overrides).sample.limits_seed
-        lseed = c.seed if ls is None else ls
-        if lseed not in limits:
+        # the cases whose limits are one cache entry (the same cloud: sample.limits_seed or
+        # their own seed, the same size distribution) share one pair of compactions
+        lcfg = limits_config(case_config(c, overrides))
+        lkey = json.dumps(lcfg.sample_key(), sort_keys=True)
+        lseed = lcfg.sample.seed
+        if lkey not in limits:
             # e_max and e_min in two tasks (two workers run them at the same time), then
             # the pair completed (the cache entry written) by a third
             halves = [client.submit(
                 prepare_stage, f"limits/{st}", asdict(c), ov, qname, pure=False,
                 key=f"vf-prep-{st}-s{lseed}-{uuid.uuid4().hex[:6]}") for st in ("e_max", "e_min")]
-            limits[lseed] = client.submit(
+            limits[lkey] = client.submit(
                 prepare_stage, "limits", asdict(c), ov, qname, after=halves, pure=False,
                 key=f"vf-prep-limits-s{lseed}-{uuid.uuid4().hex[:6]}")
         sk = (c.sample, c.seed)
         if sk not in samples:
             samples[sk] = client.submit(
-                prepare_stage, "sample", asdict(c), ov, qname, after=limits[lseed],
+                prepare_stage, "sample", asdict(c), ov, qname, after=limits[lkey],
                 pure=False, key=f"vf-prep-{c.sample}-s{c.seed}-{uuid.uuid4().hex[:6]}")
         deps[c] = samples[sk]
     return deps
