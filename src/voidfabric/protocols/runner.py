@@ -359,7 +359,7 @@ def _recorded_state(path: Path) -> str | None:
 
 def software() -> dict[str, Any]:
     """What made a run, for its records: the package version, the fingerprint of the engine's
-    source (the one in every preparation cache key) and, where the package runs from a git
+    code (the one in every preparation cache key) and, where the package runs from a git
     checkout, its commit and whether the checkout had uncommitted changes (else None)."""
     import subprocess
 

@@ -9,6 +9,7 @@ The entries themselves are read and written by :mod:`voidfabric.cache`.
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import json
 from pathlib import Path
@@ -40,10 +41,11 @@ def code_fingerprint(source: str) -> str:
     return hashlib.sha256(ast.dump(tree, include_attributes=False).encode()).hexdigest()
 
 
+@functools.cache
 def _engine_fingerprint() -> str:
     """The first 16 hex digits of the SHA-256 of the engine's modules (names and
     :func:`code_fingerprint` of each): what a cached sample depends on, not how the source is
-    commented."""
+    commented. Parsed once per process (every cache key asks for it)."""
     import voidfabric.dem as dem
 
     h = hashlib.sha256()
