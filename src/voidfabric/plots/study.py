@@ -257,7 +257,7 @@ def pooled_hsl_figure(jamming: pd.DataFrame, lines: pd.DataFrame,
                 from scipy import stats as _stats
 
                 h = float(_stats.t.ppf(0.975, n - 2)) * se
-                band = f"slope ± {h:.3f} (95 %, t, {n - 2} d.o.f."
+                band = f"slope ± {h:.2g} (95 %, t, {n - 2} d.o.f."
                 band += "; 3 points only)" if n - 2 == 1 else ")"
             else:
                 band = f"{n} points: no interval"
