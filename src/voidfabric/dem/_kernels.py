@@ -32,6 +32,7 @@ chunk is computed serially and chunk partial sums are combined serially in chunk
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -63,11 +64,82 @@ U1 = np.uint64(1)
 FASTMATH = {"nnan", "ninf", "nsz", "contract", "reassoc"}
 
 
+class ParticleArrays(NamedTuple):
+    """The per-particle arrays of the step loop (read and written in place)."""
+
+    prt: np.ndarray
+    """(n, N_PRT) float: the particle record (columns ``PRT_*``; m, m/s, rad/s, 1/kg, ...)."""
+    mass: np.ndarray
+    """(n,) float: masses (kg)."""
+    x_ref: np.ndarray
+    """(n, 2) float: positions at the last neighbour-list build (m), for the skin test."""
+    net: np.ndarray
+    """(n, 3) float scratch: net force (N) and torque (N m) per particle."""
+    slot_ptr: np.ndarray
+    """(n + 1,) uint64: particle p's incidence slots are ``slot_ptr[p] .. slot_ptr[p + 1]``."""
+
+
+class PairArrays(NamedTuple):
+    """The per-pair arrays of the step loop (see the module docstring)."""
+
+    pint: np.ndarray
+    """(p, 4) uint32: ``(i, j, si, sj)`` (columns ``PINT_*``)."""
+    pflt: np.ndarray
+    """(p, N_PFLT) float: image shift ``(n0, n1)`` and ``R*`` (m) (columns ``PFLT_*``)."""
+    spring: np.ndarray
+    """(p,) float: tangential spring force along the contact tangent (N)."""
+    slots: np.ndarray
+    """(2 p, 3) float: per-slot force (N) and torque (N m)."""
+
+
+class CellArrays(NamedTuple):
+    """The cell's matrices (2 x 2 float each)."""
+
+    h: np.ndarray
+    """Cell matrix H, columns the cell vectors (m); advanced in place."""
+    flip: np.ndarray
+    """Integer basis change (as floats) from H to the reduced cell ``Hr = H @ flip``."""
+    h_ref_inv: np.ndarray
+    """Inverse of H at the last neighbour-list build (1/m)."""
+    grad: np.ndarray
+    """Velocity gradient L (1/s); the servo writes its diagonal."""
+
+
+class StepControl(NamedTuple):
+    """Parameters, servo, stop test and accumulators (float vectors)."""
+
+    par: np.ndarray
+    """(N_PAR,): parameters (indices ``PAR_*``; SI units)."""
+    servo: np.ndarray
+    """(5,): ``(on, sigma_xx target (Pa), sigma_yy target (Pa), gain, max rate (1/s))``."""
+    stop: np.ndarray
+    """(3,): ``(on, tau threshold (Pa), direction +1 | -1)``."""
+    acc: np.ndarray
+    """(N_ACC,): accumulators (indices ``ACC_*``: time, energies, contact sum, ...)."""
+
+
+class ChunkArrays(NamedTuple):
+    """The fixed chunking of the work and the chunks' partial sums."""
+
+    pair_chunks: np.ndarray
+    """(m + 1,) int64: pair chunk c is ``pair_chunks[c] .. pair_chunks[c + 1]``."""
+    particle_chunks: np.ndarray
+    """(q + 1,) int64: the particle chunks, the same way."""
+    pair_sums: np.ndarray
+    """(m, N_PAIR_SUMS) float scratch."""
+    particle_sums: np.ndarray
+    """(q, N_PARTICLE_SUMS) float scratch."""
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots, net, accumulate,
+def _pair_chunk(c, pair_chunks, pair_sums, prt, net, pint, pflt, spring, slots, accumulate,
                 write_slots, h00, h01, h10, h11, l00, l01, l10, l11, dt_incr, e_star, g_star,
-                mu, beta, pair_sums):
+                mu, beta):
     """Forces of the pairs of chunk ``c``; partial sums into ``pair_sums[c]``.
+
+    ``h..`` is the reduced cell (m), ``l..`` the velocity gradient (1/s), ``dt_incr`` the
+    spring increment's time step (s), ``e_star`` and ``g_star`` the contact moduli (Pa), ``mu``
+    the friction coefficient and ``beta`` the viscous damping ratio.
 
     Pairs out of contact get exactly zero force and a zero spring. With ``accumulate`` (serial
     use only: chunks must run in order) the slot values are added to ``net``
@@ -178,9 +250,11 @@ def _add3(net, p, a, b, c):
 
 
 @njit(cache=True, fastmath=False)  # fastmath vectorises the short gather loops: slower
-def _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr, gather, dt,
-                     alpha, l00, l01, l10, l11, f00, f01, f10, f11, particle_sums):
-    """Leapfrog update of the particles of chunk ``c``; partial sums into ``particle_sums[c]``.
+def _integrate_chunk(c, particle_chunks, particle_sums, prt, mass, x_ref, net, slot_ptr, slots,
+                     gather, dt, alpha, l00, l01, l10, l11, f00, f01, f10, f11):
+    """Leapfrog update of the particles of chunk ``c``; partial sums into
+    ``particle_sums[c]``. ``dt`` is the step (s), ``alpha`` the local damping, ``l..`` the
+    velocity gradient (1/s) and ``f..`` the deformation since the last neighbour-list build.
 
     With ``gather``, first the gather of the particle's incidence slots into ``net`` (net
     force and torque; a separate pass, measured faster than one fused loop); without, ``net``
@@ -265,19 +339,27 @@ def sigma_min_2x2(a00, a01, a10, a11):
     return math.sqrt(lo)
 
 
-def _compute_forces(prt, pint, pflt, spring, slots, net, hr, grad, dt_incr, par, pair_chunks,
-                    pair_sums):
-    """One force evaluation (no integration); returns the contact sum S = sum f (x) l.
+def _compute_forces(particles, pairs, hr, grad, dt_incr, par, chunks):
+    """One force evaluation (no integration) in the reduced cell ``hr`` (2 x 2, m); returns
+    the contact sum S = sum f (x) l (N m).
 
-    ``dt_incr`` scales the tangential spring increment (0 for a pure evaluation).
+    ``dt_incr`` scales the tangential spring increment (s; 0 for a pure evaluation).
     """
+    pair_chunks = chunks.pair_chunks
+    pair_sums = chunks.pair_sums
     n_pair_chunks = pair_chunks.shape[0] - 1
+    prt = particles.prt
+    net = particles.net
+    pint = pairs.pint
+    pflt = pairs.pflt
+    spring = pairs.spring
+    slots = pairs.slots
     for c in prange(n_pair_chunks):
-        _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots, net, False, True,
+        _pair_chunk(c, pair_chunks, pair_sums, prt, net, pint, pflt, spring, slots, False, True,
                     hr[0, 0], hr[0, 1], hr[1, 0], hr[1, 1],
                     grad[0, 0], grad[0, 1], grad[1, 0], grad[1, 1],
                     dt_incr, par[PAR_E_STAR], par[PAR_G_STAR], par[PAR_FRICTION],
-                    par[PAR_VISCOUS_DAMPING], pair_sums)
+                    par[PAR_VISCOUS_DAMPING])
     s = np.zeros(4)
     for c in range(n_pair_chunks):
         for q in range(4):
@@ -285,10 +367,13 @@ def _compute_forces(prt, pint, pflt, spring, slots, net, hr, grad, dt_incr, par,
     return s
 
 
-def _run_steps(nsteps, phase, fused, prt, mass, x_ref, net, pint, pflt, spring, slots,
-               slot_ptr, h, flip, h_ref_inv, grad, par, servo, stop, acc, pair_chunks,
-               particle_chunks, pair_sums, particle_sums):
+def _run_steps(nsteps, phase, fused, particles, pairs, cell, control, chunks):
     """Advance up to ``nsteps`` leapfrog steps; returns ``(steps_done, status)``.
+
+    The state travels as the records :class:`ParticleArrays`, :class:`PairArrays`,
+    :class:`CellArrays`, :class:`StepControl` and :class:`ChunkArrays`, updated in place.
+    The per-chunk kernels take the arrays and scalars one by one: the records passed on into
+    them measured slower in the pair pass.
 
     ``fused`` (serial kernel only): the pair pass also sums the net forces, so the integration
     gathers the slots only in the first step of the call (same bits either way).
@@ -306,6 +391,27 @@ def _run_steps(nsteps, phase, fused, prt, mass, x_ref, net, pint, pflt, spring, 
        SLLOD term for the kinetic part); time and step counters.
     4. stress servo on the diagonal of L (used by the next step), stop test on tau.
     """
+    prt = particles.prt
+    mass = particles.mass
+    x_ref = particles.x_ref
+    net = particles.net
+    slot_ptr = particles.slot_ptr
+    pint = pairs.pint
+    pflt = pairs.pflt
+    spring = pairs.spring
+    slots = pairs.slots
+    h = cell.h
+    flip = cell.flip
+    h_ref_inv = cell.h_ref_inv
+    grad = cell.grad
+    par = control.par
+    servo = control.servo
+    stop = control.stop
+    acc = control.acc
+    pair_chunks = chunks.pair_chunks
+    particle_chunks = chunks.particle_chunks
+    pair_sums = chunks.pair_sums
+    particle_sums = chunks.particle_sums
     dt = par[PAR_DT]
     alpha = par[PAR_LOCAL_DAMPING]
     skin = par[PAR_SKIN]
@@ -337,9 +443,9 @@ def _run_steps(nsteps, phase, fused, prt, mass, x_ref, net, pint, pflt, spring, 
             f10 = h10 * h_ref_inv[0, 0] + h11 * h_ref_inv[1, 0]
             f11 = h10 * h_ref_inv[0, 1] + h11 * h_ref_inv[1, 1]
             for c in prange(n_particle_chunks):
-                _integrate_chunk(c, particle_chunks, prt, mass, x_ref, slots, net, slot_ptr,
-                                 gather, dt, alpha,
-                                 l00, l01, l10, l11, f00, f01, f10, f11, particle_sums)
+                _integrate_chunk(c, particle_chunks, particle_sums, prt, mass, x_ref, net,
+                                 slot_ptr, slots, gather, dt, alpha,
+                                 l00, l01, l10, l11, f00, f01, f10, f11)
             h[0, 0] = h00
             h[0, 1] = h01
             h[1, 0] = h10
@@ -374,9 +480,9 @@ def _run_steps(nsteps, phase, fused, prt, mass, x_ref, net, pint, pflt, spring, 
         # this call; every step when a stop test may end the call)
         write_slots = (not fused) or done + 1 == nsteps or stop[0] > 0.0
         for c in prange(n_pair_chunks):
-            _pair_chunk(c, pair_chunks, prt, pint, pflt, spring, slots, net, fused,
-                        write_slots, hr00, hr01, hr10, hr11, l00, l01, l10, l11,
-                        dts, e_star, g_star, mu, beta, pair_sums)
+            _pair_chunk(c, pair_chunks, pair_sums, prt, net, pint, pflt, spring, slots, fused,
+                        write_slots, hr00, hr01, hr10, hr11, l00, l01, l10, l11, dts,
+                        e_star, g_star, mu, beta)
         sxx = 0.0
         sxy = 0.0
         syx = 0.0

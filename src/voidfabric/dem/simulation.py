@@ -522,18 +522,27 @@ class Simulation:
         """Threads the kernels use now (the automatic choice when ``threads=None``)."""
         return self._threads_now()
 
+    def _particle_arrays(self) -> K.ParticleArrays:
+        return K.ParticleArrays(self._prt, self._mass, self._x_ref, self._net, self._slot_ptr_u)
+
+    def _pair_arrays(self) -> K.PairArrays:
+        return K.PairArrays(self._pint, self._pflt, self._spring, self._slots)
+
+    def _chunk_arrays(self) -> K.ChunkArrays:
+        return K.ChunkArrays(self._pair_chunks, self._particle_chunks, self._pair_sums,
+                             self._particle_sums)
+
     def _run_kernel(self, serial, nsteps, sv, stop):
         fn = K.run_steps_serial if serial else K.run_steps
-        return fn(nsteps, self._phase, serial, self._prt, self._mass, self._x_ref, self._net,
-                  self._pint, self._pflt, self._spring, self._slots, self._slot_ptr_u,
-                  self._h, self._flip_float, self._h_ref_inv, self._grad, self._par, sv, stop,
-                  self._acc, self._pair_chunks, self._particle_chunks, self._pair_sums,
-                  self._particle_sums)
+        cell_arrays = K.CellArrays(self._h, self._flip_float, self._h_ref_inv, self._grad)
+        control = K.StepControl(self._par, sv, stop, self._acc)
+        return fn(nsteps, self._phase, serial, self._particle_arrays(), self._pair_arrays(),
+                  cell_arrays, control, self._chunk_arrays())
 
     def _forces_kernel(self, serial, hr, dt_incr):
         fn = K.compute_forces_serial if serial else K.compute_forces
-        return fn(self._prt, self._pint, self._pflt, self._spring, self._slots, self._net, hr,
-                  self._grad, dt_incr, self._par, self._pair_chunks, self._pair_sums)
+        return fn(self._particle_arrays(), self._pair_arrays(), hr, self._grad, dt_incr,
+                  self._par, self._chunk_arrays())
 
     def _eval_forces(self, dt_incr: float) -> np.ndarray:
         hr = np.ascontiguousarray(self._h @ self._flip_float)
