@@ -22,6 +22,8 @@ for D >= rho + sqrt(rho^2 + R_max^2 - R_i^2).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
@@ -34,6 +36,93 @@ ERR_CAND_BUFFER = 2  # candidate buffer too small
 ERR_POLY_BUFFER = 3  # polygon work buffer too small
 ERR_OPEN_CELL = 4  # polygon still has an edge of the starting box (should not happen)
 ERR_RINGS = 5  # too many rings without certification (should not happen)
+
+
+class TessParticles(NamedTuple):
+    """The particles, sorted in bin order, as the clipping kernel reads them."""
+
+    pos: np.ndarray
+    """(N, 2) float: positions wrapped into the reduced cell ``hr`` (m)."""
+    radii: np.ndarray
+    """(N,) float: radii (m)."""
+    kshift: np.ndarray
+    """(N, 2) int64: ``k_i`` with ``pos_i = x_i - hr k_i``, x_i the position in the user's cell."""
+    pbin: np.ndarray
+    """(N, 2) int64: each particle's bin (column, row)."""
+
+
+class BinGrid(NamedTuple):
+    """The reduced cell and its cell-list bins."""
+
+    hr: np.ndarray
+    """(2, 2) float: the reduced cell (m), columns the cell vectors."""
+    umat: np.ndarray
+    """(2, 2) int64: ``hr = H umat``, H the user's cell."""
+    nbx: int
+    """Bins along the first cell vector."""
+    nby: int
+    """Bins along the second."""
+    stx: int
+    """Ring step along the first vector (bins), >= 1."""
+    sty: int
+    """Ring step along the second."""
+    bin_start: np.ndarray
+    """(nbx nby + 1,) int64: bin b holds ``bin_items[bin_start[b] .. bin_start[b + 1]]``."""
+    bin_items: np.ndarray
+    """(N,) int64: particle indices, bin by bin."""
+
+
+class TessLimits(NamedTuple):
+    """Scalars that bound the search and the buffers."""
+
+    rmax: float
+    """Largest radius (m)."""
+    wmin: float
+    """Smallest ring width (m): ring K done, every other image lies farther than K wmin."""
+    box: float
+    """Half size of the starting box (m)."""
+    rtol: float
+    """Relative tolerance of a cut (vertices within rtol rho dist of a line are on it)."""
+    first_rings: int
+    """Rings gathered in the first batch."""
+    max_rings: int
+    """Rings after which the stopping test must have passed (a bug check)."""
+    cand_cap: int
+    """Candidate buffer size."""
+    poly_cap: int
+    """Polygon work buffer size."""
+
+
+class CellBuffers(NamedTuple):
+    """The outputs: vertices of every cell in buffer slots, with per-particle offsets."""
+
+    out_xy: np.ndarray
+    """(S, 2) float: vertices relative to the particle centre, CCW (m)."""
+    out_nb: np.ndarray
+    """(S,) int64: the particle across edge k -> k+1."""
+    out_sh: np.ndarray
+    """(S, 2) int64: that neighbour's image shift in the user's cell basis."""
+    vstart: np.ndarray
+    """(N,) int64: slot of particle i's first vertex."""
+    vcount: np.ndarray
+    """(N,) int64: particle i's vertex count."""
+    areas: np.ndarray
+    """(N,) float: cell areas (m^2, shoelace)."""
+
+
+class ChunkPlan(NamedTuple):
+    """Chunks of consecutive particles, each with its own buffer slots and results."""
+
+    starts: np.ndarray
+    """(C + 1,) int64: chunk c is particles ``starts[c] <= i < starts[c + 1]``."""
+    bases: np.ndarray
+    """(C,) int64: chunk c writes slots ``bases[c] .. bases[c] + caps[c] - 1``."""
+    caps: np.ndarray
+    """(C,) int64."""
+    err: np.ndarray
+    """(C, 3) int64: each chunk's error code and the particles it names."""
+    totals: np.ndarray
+    """(C,) int64: each chunk's vertex count."""
 
 
 @njit(cache=True, error_model="numpy")
@@ -149,12 +238,13 @@ def _wrap(g, nb):
 
 
 @njit(cache=True, error_model="numpy")
-def _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i,
-                 cd2, cj, cw0, cw1, m):
-    """Append the images in ring r of bins around (bx, by): the bins with |ox| <= r stx and
-    |oy| <= r sty that are not in ring r - 1 (stx, sty >= 1 make the rings about square in
-    space when the bins are not), each with its periodic image shift. Returns the new count,
-    or -1 when the buffer is full."""
+def _gather_ring(r, grid, pos, i, bx, by, cd2, cj, cw0, cw1, m):
+    """Append the images in ring r of bins around (bx, by) of ``grid`` (:class:`BinGrid`):
+    the bins with |ox| <= r stx and |oy| <= r sty that are not in ring r - 1 (stx, sty >= 1
+    make the rings about square in space when the bins are not), each with its periodic image
+    shift, to the candidates (squared distance cd2 (m^2), particle cj, image shift cw0, cw1)
+    from position m on. Returns the new count, or -1 when the buffer is full."""
+    hr, _, nbx, nby, stx, sty, bin_start, bin_items = grid
     cap = cd2.shape[0]
     ax = r * stx
     ay = r * sty
@@ -192,25 +282,22 @@ def _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr, i
 
 
 @njit(cache=True, error_model="numpy")
-def _tess_range(i0, i1, base, cap, pos, radii, hr, kshift, umat, nbx, nby, stx, sty, bin_start,
-                bin_items, pbin, rmax, wmin, box, rtol, first_rings, max_rings, cand_cap,
-                poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err):
-    """Power cells of particles i0 <= i < i1 (see the module docstring); one call's state
-    never carries from one particle to the next, so any split of the particles gives the
-    same polygons, bit for bit.
+def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
+    """Power cells of particles i0 <= i < i1 (see the module docstring) from the records
+    :class:`TessParticles`, :class:`BinGrid` and :class:`TessLimits`; one call's state never
+    carries from one particle to the next, so any split of the particles gives the same
+    polygons, bit for bit.
 
-    pos (N,2): positions wrapped into the reduced cell hr; rings step by stx, sty bins;
-    kshift (N,2): integer k_i with pos_i = x_i - hr k_i, x_i the position in the user's cell;
-    umat: hr = H umat.
-    max_rings: rings after which the stopping test must have passed (a bug check).
-    Outputs, for this range, in the buffer slots base .. base + cap - 1: out_xy vertices
-    relative to the particle centre (CCW), out_nb the particle across edge k -> k+1, out_sh
-    its image shift in the user's cell basis; vstart[i] (the slot of particle i's first
-    vertex), vcount[i] (its vertex count) and areas[i] (its cell area, shoelace). Returns the
-    range's vertex count (may exceed cap: then nothing past cap was written and the caller
-    retries with a larger buffer). err[0] != 0 flags a failure, err[1] (and err[2]) name
-    the particles.
+    Outputs, for this range, into ``out`` (:class:`CellBuffers`) in the buffer slots
+    base .. base + cap - 1. Returns the range's vertex count (may exceed cap: then nothing
+    past cap was written and the caller retries with a larger buffer). err[0] != 0 flags a
+    failure, err[1] (and err[2]) name the particles.
     """
+    pos, radii, kshift, pbin = particles
+    hr = grid.hr
+    umat = grid.umat
+    rmax, wmin, box, rtol, first_rings, max_rings, cand_cap, poly_cap = limits
+    out_xy, out_nb, out_sh, vstart, vcount, areas = out
     rmax2 = rmax * rmax
     vx = np.empty((2, poly_cap))
     vy = np.empty((2, poly_cap))
@@ -252,8 +339,7 @@ def _tess_range(i0, i1, base, cap, pos, radii, hr, kshift, umat, nbx, nby, stx, 
                 return total
             m = 0
             for r in range(r_lo, r_hi + 1):
-                m = _gather_ring(r, stx, sty, bx, by, nbx, nby, bin_start, bin_items, pos, hr,
-                                 i, cd2, cj, cw0, cw1, m)
+                m = _gather_ring(r, grid, pos, i, bx, by, cd2, cj, cw0, cw1, m)
                 if m < 0:
                     err[0] = ERR_CAND_BUFFER
                     err[1] = i
@@ -366,18 +452,18 @@ def _tess_range(i0, i1, base, cap, pos, radii, hr, kshift, umat, nbx, nby, stx, 
 
 
 
-def _tessellate_chunks(starts, bases, caps, pos, radii, hr, kshift, umat, nbx, nby, stx, sty,
-                       bin_start, bin_items, pbin, rmax, wmin, box, rtol, first_rings, max_rings,
-                       cand_cap, poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err,
-                       totals):
-    """:func:`_tess_range` over the chunks starts[c] <= i < starts[c + 1], chunk c writing
-    the slots bases[c] .. bases[c] + caps[c] - 1; totals[c] its vertex count, err[c] its
-    error (parallel over the chunks in the ``parallel=True`` variant)."""
+def _tessellate_chunks(plan, particles, grid, limits, out):
+    """:func:`_tess_range` over the chunks of ``plan`` (:class:`ChunkPlan`), chunk c writing
+    its own slots of ``out``, its vertex count into ``plan.totals[c]`` and its error into
+    ``plan.err[c]`` (parallel over the chunks in the ``parallel=True`` variant)."""
+    starts = plan.starts
+    bases = plan.bases
+    caps = plan.caps
+    err = plan.err
+    totals = plan.totals
     for c in prange(starts.shape[0] - 1):
-        totals[c] = _tess_range(starts[c], starts[c + 1], bases[c], caps[c], pos, radii, hr,
-                                kshift, umat, nbx, nby, stx, sty, bin_start, bin_items, pbin,
-                                rmax, wmin, box, rtol, first_rings, max_rings, cand_cap,
-                                poly_cap, out_xy, out_nb, out_sh, vstart, vcount, areas, err[c])
+        totals[c] = _tess_range(starts[c], starts[c + 1], bases[c], caps[c], particles, grid,
+                                limits, out, err[c])
 
 
 # two variants of one source: several threads (chunks in prange), and one thread (no

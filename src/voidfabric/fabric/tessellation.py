@@ -294,9 +294,11 @@ def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
         areas = np.empty(n)
         err = np.zeros((nthreads, 3), dtype=np.int64)
         totals = np.zeros(nthreads, dtype=np.int64)
-        args = (starts, bases, caps, pos_s, r_s, hr, k_s, u, nbx, nby, stx, sty, bin_start,
-                ident, b_s, rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
-                out_xy, out_nb, out_sh, vstart, vcount, areas, err, totals)
+        limits = K.TessLimits(rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap)
+        out = K.CellBuffers(out_xy, out_nb, out_sh, vstart, vcount, areas)
+        args = (K.ChunkPlan(starts, bases, caps, err, totals),
+                K.TessParticles(pos_s, r_s, k_s, b_s),
+                K.BinGrid(hr, u, nbx, nby, stx, sty, bin_start, ident), limits, out)
         if nthreads == 1:
             K.tessellate_chunks_serial(*args)
         else:
@@ -308,12 +310,12 @@ def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
             # rerun in input order, one chunk, which stops at the first one
             e1 = np.zeros((1, 3), dtype=np.int64)
             one = np.array([0, n], dtype=np.int64)
-            K.tessellate_chunks_serial(one, np.zeros(1, dtype=np.int64),
-                                       np.array([out_xy.shape[0]], dtype=np.int64), pos, r, hr,
-                                       kshift, u, nbx, nby, stx, sty, bin_start, items, pbin,
-                                       rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap,
-                                       out_xy, out_nb, out_sh, vstart, vcount, areas, e1,
-                                       np.zeros(1, dtype=np.int64))
+            plan = K.ChunkPlan(one, np.zeros(1, dtype=np.int64),
+                               np.array([out_xy.shape[0]], dtype=np.int64), e1,
+                               np.zeros(1, dtype=np.int64))
+            K.tessellate_chunks_serial(plan, K.TessParticles(pos, r, kshift, pbin),
+                                       K.BinGrid(hr, u, nbx, nby, stx, sty, bin_start, items),
+                                       limits, out)
             raise _outside_error(source, int(e1[0, 1]), int(e1[0, 2]), x, r)
         if (codes == K.ERR_CAND_BUFFER).any():
             cand_cap *= 4
