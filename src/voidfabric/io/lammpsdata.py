@@ -37,7 +37,7 @@ names the file and line.
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -154,28 +154,26 @@ def _is_float(t: str) -> bool:
     return True
 
 
-def read_lammps_data(path: PathLike, cell: Any = None, *, plane: str | None = None,
-                     sort_by_id: bool = False, atom_style: str | None = None,
-                     **opts: Any) -> Snapshot:
-    """Read a LAMMPS data file (layout in the module docstring) as a Snapshot.
+class _Header(NamedTuple):
+    """The header of a data file: the atom count and the box, and where the sections begin."""
 
-    ``atom_style`` replaces the style the Atoms section's comment names (needed for
-    ``hybrid``); ``cell`` replaces the file's box; ``plane`` picks the analysed plane.
-    Lengths in the file's units (SI for ``units si``).
-    """
-    if opts:
-        raise located(path, None, f"unknown option(s) for LAMMPS data files: {sorted(opts)}")
-    check_file(path)
-    lines = read_lines(path)
-    a, b, normal = plane_axes(plane, str(path))
-    if not lines:
-        raise located(path, None, "is empty")
-    title = lines[0]
+    n_atoms: int
+    bounds: dict[str, tuple[float, float]]  # axis letter -> (lo, hi)
+    tilt: tuple[float, float, float]  # xy, xz, yz
+    end: int  # index in the file's lines of the first section keyword
+
+
+#: (1-based line of the section keyword, its comment, its data rows as (line, tokens))
+_Section = tuple[int, str, list[tuple[int, list[str]]]]
+
+
+def _read_header(lines: list[str], path: PathLike) -> _Header:
+    """The counts and box lines after the title, up to the first section keyword."""
     n_atoms = None
     bounds: dict[str, tuple[float, float]] = {}
     tilt = (0.0, 0.0, 0.0)
     k = 1
-    while k < len(lines):  # the header: counts and box, up to the first section
+    while k < len(lines):
         text = lines[k].split("#")[0].strip()
         if _section_name(lines[k]):
             break
@@ -207,8 +205,14 @@ def read_lammps_data(path: PathLike, cell: Any = None, *, plane: str | None = No
         raise located(path, None, "no 'N atoms' line in the header; not a LAMMPS data file?")
     if n_atoms <= 0:
         raise located(path, None, f"holds {n_atoms} atoms; the packing is empty")
-    sections: dict[str, tuple[int, str, list[tuple[int, list[str]]]]] = {}
+    return _Header(n_atoms, bounds, tilt, k)
+
+
+def _read_sections(lines: list[str], start: int, path: PathLike) -> dict[str, _Section]:
+    """The sections from line index ``start`` on, by name, each with its numeric rows."""
+    sections: dict[str, _Section] = {}
     current = None
+    k = start
     while k < len(lines):
         raw = lines[k]
         k += 1
@@ -224,6 +228,22 @@ def read_lammps_data(path: PathLike, cell: Any = None, *, plane: str | None = No
             raise located(path, k, f"unexpected line {text[:40]!r} (a section keyword LAMMPS "
                                    "does not write?)")
         sections[current][2].append((k, text.split()))
+    return sections
+
+
+class _Atoms(NamedTuple):
+    """The Atoms section read: ids, diameters and x y z, with the style that laid it out."""
+
+    ids: np.ndarray  # int64
+    diameters: np.ndarray
+    xyz: np.ndarray  # (n, 3)
+    style: str
+    velocity_fields: tuple[str, ...]
+
+
+def _read_atoms(sections: dict[str, _Section], n_atoms: int, atom_style: str | None,
+                path: PathLike) -> _Atoms:
+    """The Atoms section as arrays; its style from ``atom_style`` or the section's comment."""
     if "Atoms" not in sections:
         raise located(path, None, "has no Atoms section")
     at_line, comment, rows = sections["Atoms"]
@@ -248,47 +268,95 @@ def read_lammps_data(path: PathLike, cell: Any = None, *, plane: str | None = No
         raise located(path, rows[i][0], f"atom {int(ids[i])} has diameter {diam[i]:g}; the "
                                         "disks need a positive diameter")
     xyz = table[:, [col["x"], col["y"], col["z"]]]
+    return _Atoms(ids, diam, xyz, style, vfields)
+
+
+def _box(header: _Header, path: PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """(lower corner x y z, the 3x3 box matrix whose columns are the lattice vectors)."""
+    bounds = header.bounds
     for ax in "xyz":
         if ax not in bounds:
             raise located(path, None, f"no '{ax}lo {ax}hi' line in the header")
     lo = np.array([bounds["x"][0], bounds["y"][0], bounds["z"][0]])
     length = np.array([bounds[ax][1] - bounds[ax][0] for ax in "xyz"])
-    xy, xz, yz = tilt
+    xy, xz, yz = header.tilt
     m3 = np.array([[length[0], xy, xz], [0.0, length[1], yz], [0.0, 0.0, length[2]]])
-    h = cell_argument(cell, plane=plane, path=path)
-    if h is None:
-        h = cell_from_3x3(m3, plane=plane, source=f"{path}: the box")
-    if plane is None:
-        check_constant(xyz[:, normal], xyz[:, [a, b]], str(path), "xyz"[normal])
-    positions = xyz[:, [a, b]] - lo[[a, b]]
-    meta: dict[str, Any] = {"ids": ids.tolist(), "atom_style": " ".join(style.split())}
+    return lo, m3
+
+
+def _title_metadata(title: str) -> dict[str, Any]:
+    """The timestep and units that ``write_data`` writes in the title line, where present."""
+    meta: dict[str, Any] = {}
     if m := re.search(r"timestep\s*=\s*([0-9]+)", title):
         meta["timestep"] = int(m.group(1))
     if m := re.search(r"units\s*=\s*(\w+)", title):
         meta["units"] = m.group(1)
+    return meta
+
+
+def _read_velocities(section: _Section, atoms: _Atoms, plane: str | None,
+                     axes: tuple[int, int, int], path: PathLike) -> dict[str, np.ndarray]:
+    """The Velocities section, in the Atoms section's order, as in-plane velocities and, for
+    styles that carry them, the angular velocities about the plane's normal."""
+    a, b, normal = axes
+    n_atoms = len(atoms.ids)
+    v_line, _c, vrows = section
+    if len(vrows) != n_atoms:
+        raise located(path, v_line, f"Velocities section has {len(vrows)} lines for "
+                                    f"{n_atoms} atoms (truncated file?)")
+    vt = _table(vrows, 1 + len(atoms.velocity_fields), path, "Velocities")
+    vcol = {name: 1 + i for i, name in enumerate(atoms.velocity_fields)}
+    order = {int(i): r for r, i in enumerate(atoms.ids)}
+    try:
+        where = np.array([order[int(i)] for i in vt[:, 0]])
+    except KeyError as exc:
+        raise located(path, v_line, f"Velocities lists atom {exc.args[0]}, which the "
+                                    "Atoms section does not") from None
+    vel = np.zeros((n_atoms, 3))
+    vel[where] = vt[:, [vcol["vx"], vcol["vy"], vcol["vz"]]]
+    out = {"velocities": vel[:, [a, b]]}
+    if "wz" in vcol:
+        omega = np.zeros((n_atoms, 3))
+        omega[where] = vt[:, [vcol["wx"], vcol["wy"], vcol["wz"]]]
+        # a right-handed in-plane pair (x, y) or (y, z) keeps the sign; (x, z) flips it
+        out["angular_velocities"] = omega[:, normal] * (1.0 if plane in (None, "xy", "yz")
+                                                        else -1.0)
+    return out
+
+
+def read_lammps_data(path: PathLike, cell: Any = None, *, plane: str | None = None,
+                     sort_by_id: bool = False, atom_style: str | None = None,
+                     **opts: Any) -> Snapshot:
+    """Read a LAMMPS data file (layout in the module docstring) as a Snapshot.
+
+    ``atom_style`` replaces the style the Atoms section's comment names (needed for
+    ``hybrid``); ``cell`` replaces the file's box; ``plane`` picks the analysed plane.
+    Lengths in the file's units (SI for ``units si``).
+    """
+    if opts:
+        raise located(path, None, f"unknown option(s) for LAMMPS data files: {sorted(opts)}")
+    check_file(path)
+    lines = read_lines(path)
+    a, b, normal = plane_axes(plane, str(path))
+    if not lines:
+        raise located(path, None, "is empty")
+    header = _read_header(lines, path)
+    sections = _read_sections(lines, header.end, path)
+    atoms = _read_atoms(sections, header.n_atoms, atom_style, path)
+    lo, m3 = _box(header, path)
+    h = cell_argument(cell, plane=plane, path=path)
+    if h is None:
+        h = cell_from_3x3(m3, plane=plane, source=f"{path}: the box")
+    if plane is None:
+        check_constant(atoms.xyz[:, normal], atoms.xyz[:, [a, b]], str(path), "xyz"[normal])
+    positions = atoms.xyz[:, [a, b]] - lo[[a, b]]
+    meta: dict[str, Any] = {"ids": atoms.ids.tolist(),
+                            "atom_style": " ".join(atoms.style.split()),
+                            **_title_metadata(lines[0])}
     fields_kw: dict[str, Any] = {}
     if "Velocities" in sections:
-        v_line, _c, vrows = sections["Velocities"]
-        if len(vrows) != n_atoms:
-            raise located(path, v_line, f"Velocities section has {len(vrows)} lines for "
-                                        f"{n_atoms} atoms (truncated file?)")
-        vt = _table(vrows, 1 + len(vfields), path, "Velocities")
-        vcol = {name: 1 + i for i, name in enumerate(vfields)}
-        order = {int(i): r for r, i in enumerate(ids)}
-        try:
-            where = np.array([order[int(i)] for i in vt[:, 0]])
-        except KeyError as exc:
-            raise located(path, v_line, f"Velocities lists atom {exc.args[0]}, which the "
-                                        "Atoms section does not") from None
-        vel = np.zeros((n_atoms, 3))
-        vel[where] = vt[:, [vcol["vx"], vcol["vy"], vcol["vz"]]]
-        fields_kw["velocities"] = vel[:, [a, b]]
-        if "wz" in vcol:
-            omega = np.zeros((n_atoms, 3))
-            omega[where] = vt[:, [vcol["wx"], vcol["wy"], vcol["wz"]]]
-            fields_kw["angular_velocities"] = omega[:, normal] * (1.0 if plane in (None, "xy",
-                                                                                   "yz") else -1.0)
-    snap = make_snapshot(path, h, positions, diam / 2.0, metadata=meta, **fields_kw)
+        fields_kw = _read_velocities(sections["Velocities"], atoms, plane, (a, b, normal), path)
+    snap = make_snapshot(path, h, positions, atoms.diameters / 2.0, metadata=meta, **fields_kw)
     if sort_by_id:
         from . import sort_snapshot_by_id
 
