@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import re
 import warnings
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -78,80 +79,83 @@ def _parse_columns(names: list[str], path: PathLike, line: int) -> list[str]:
     return names
 
 
-def read_text(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
-    """Read a plain-text table snapshot (layout in the module docstring).
+@dataclass
+class _Layout:
+    """What the directives and rows of a text table say, collected line by line."""
 
-    ``cell`` (2x2 or h11 h12 h21 h22, m), when given, replaces the file's ``# cell`` line.
-    """
-    if opts:
-        raise located(path, None, f"unknown option(s) for the text format: {sorted(opts)}")
-    lines = read_lines(path)
-    header_cell = None
-    columns = ["x", "y", "r"]
-    columns_line = None
-    n_declared = None
-    n_line = None
-    thickness = None
-    meta: dict[str, Any] = {}
-    rows: list[tuple[int, list[str]]] = []
+    cell: np.ndarray | None = None
+    columns: list[str] = field(default_factory=lambda: ["x", "y", "r"])
+    columns_line: int | None = None
+    n_declared: int | None = None
+    n_line: int | None = None
+    thickness: float | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+    rows: list[tuple[int, list[str]]] = field(default_factory=list)  # (line, tokens)
+
+
+def _directive(layout: _Layout, key: str, rest: str, path: PathLike, k: int) -> None:
+    """Apply one ``# key rest`` comment line (line ``k``) to ``layout``; other keys are
+    comments and change nothing."""
+    if layout.rows and key in ("cell", "columns", "particles"):
+        raise located(path, k, f"'# {key}' must come before the data rows")
+    if key == "cell":
+        toks = split_row(rest)
+        if len(toks) != 4:
+            raise located(path, k, f"'# cell' needs 4 numbers h11 h12 h21 h22, "
+                                   f"found {len(toks)}")
+        vals = [to_float(t, path, k, "cell entry") for t in toks]
+        layout.cell = check_cell(vals, path, k)
+    elif key == "columns":
+        layout.columns = _parse_columns(split_row(rest), path, k)
+        layout.columns_line = k
+    elif key == "particles":
+        try:
+            layout.n_declared = int(rest.strip())
+        except ValueError:
+            msg = f"'# particles' needs an integer, got {rest!r}"
+            raise located(path, k, msg) from None
+        layout.n_line = k
+    elif key == "thickness":
+        layout.thickness = to_float(rest.strip(), path, k, "thickness")
+        if layout.thickness <= 0:
+            raise located(path, k, f"thickness {layout.thickness:g} must be > 0")
+    elif key == "meta":
+        parts = rest.split(None, 1)
+        if parts:
+            value = parts[1] if len(parts) > 1 else ""
+            try:
+                layout.meta[parts[0]] = json.loads(value)
+            except ValueError:
+                layout.meta[parts[0]] = value
+
+
+def _scan(lines: list[str], path: PathLike) -> _Layout:
+    """Walk the lines once: directives, an optional CSV-style header row, the data rows."""
+    layout = _Layout()
     for k, raw in enumerate(lines, start=1):
         s = raw.strip()
         if not s:
             continue
         if s.startswith("#"):
             words = s[1:].split(None, 1)
-            if not words:
-                continue
-            key = words[0].lower().rstrip(":")
-            rest = words[1] if len(words) > 1 else ""
-            if rows and key in ("cell", "columns", "particles"):
-                raise located(path, k, f"'# {key}' must come before the data rows")
-            if key == "cell":
-                toks = split_row(rest)
-                if len(toks) != 4:
-                    raise located(path, k, f"'# cell' needs 4 numbers h11 h12 h21 h22, "
-                                           f"found {len(toks)}")
-                vals = [to_float(t, path, k, "cell entry") for t in toks]
-                header_cell = check_cell(vals, path, k)
-            elif key == "columns":
-                columns = _parse_columns(split_row(rest), path, k)
-                columns_line = k
-            elif key == "particles":
-                try:
-                    n_declared = int(rest.strip())
-                except ValueError:
-                    msg = f"'# particles' needs an integer, got {rest!r}"
-                    raise located(path, k, msg) from None
-                n_line = k
-            elif key == "thickness":
-                thickness = to_float(rest.strip(), path, k, "thickness")
-                if thickness <= 0:
-                    raise located(path, k, f"thickness {thickness:g} must be > 0")
-            elif key == "meta":
-                parts = rest.split(None, 1)
-                if parts:
-                    value = parts[1] if len(parts) > 1 else ""
-                    try:
-                        meta[parts[0]] = json.loads(value)
-                    except ValueError:
-                        meta[parts[0]] = value
+            if words:
+                rest = words[1] if len(words) > 1 else ""
+                _directive(layout, words[0].lower().rstrip(":"), rest, path, k)
             continue
         toks = split_row(s)
-        if not rows and columns_line is None and not any(_is_number(t) for t in toks):
-            columns = _parse_columns(toks, path, k)  # a CSV-style header row
-            columns_line = k
+        if (not layout.rows and layout.columns_line is None
+                and not any(_is_number(t) for t in toks)):
+            layout.columns = _parse_columns(toks, path, k)  # a CSV-style header row
+            layout.columns_line = k
             continue
-        rows.append((k, toks))
+        layout.rows.append((k, toks))
+    return layout
 
-    if cell is not None:
-        h = cell_argument(cell, path=path)
-    elif header_cell is not None:
-        h = header_cell
-    else:
-        raise located(path, None, "no cell: add a '# cell h11 h12 h21 h22' line before the "
-                                  "data, or pass cell=")
-    if not rows:
-        raise located(path, len(lines) or 1, "no data rows (the packing has no particles)")
+
+def _values(rows: list[tuple[int, list[str]]], columns: list[str], path: PathLike
+            ) -> np.ndarray:
+    """The data rows as a float array, one column per declared name; the first row of the
+    wrong width or the first value that is not a finite number is reported with its line."""
     ncol = len(columns)
     for k, toks in rows:
         if len(toks) < ncol:
@@ -166,27 +170,59 @@ def read_text(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
         for i, (k, toks) in enumerate(rows):
             for j, t in enumerate(toks):
                 data[i, j] = to_float(t, path, k, f"column {columns[j]!r}")
-    if n_declared is not None and n_declared != len(rows):
-        last = rows[-1][0]
-        raise located(path, last, f"{len(rows)} data rows but '# particles {n_declared}' "
-                                  f"(line {n_line}); truncated file?")
-    col = {name: data[:, j] for j, name in enumerate(columns)}
+    return data
+
+
+def _radii(col: dict[str, np.ndarray], rows: list[tuple[int, list[str]]], path: PathLike
+           ) -> np.ndarray:
+    """The radii (m) from an ``r``/``radius`` column or half a ``d``/``diameter`` column;
+    every one must be positive."""
     rname = next((n for n in _RADIUS if n in col), None)
     radii = col[rname] if rname else 0.5 * col[next(n for n in _DIAMETER if n in col)]
     bad = np.flatnonzero(radii <= 0)
     if bad.size:
         i = int(bad[0])
         raise located(path, rows[i][0], f"radius {radii[i]:g} must be > 0")
+    return radii
+
+
+def read_text(path: PathLike, cell: Any = None, **opts: Any) -> Snapshot:
+    """Read a plain-text table snapshot (layout in the module docstring).
+
+    ``cell`` (2x2 or h11 h12 h21 h22, m), when given, replaces the file's ``# cell`` line.
+    """
+    if opts:
+        raise located(path, None, f"unknown option(s) for the text format: {sorted(opts)}")
+    lines = read_lines(path)
+    layout = _scan(lines, path)
+    rows, columns = layout.rows, layout.columns
+    if cell is not None:
+        h = cell_argument(cell, path=path)
+    elif layout.cell is not None:
+        h = layout.cell
+    else:
+        raise located(path, None, "no cell: add a '# cell h11 h12 h21 h22' line before the "
+                                  "data, or pass cell=")
+    if not rows:
+        raise located(path, len(lines) or 1, "no data rows (the packing has no particles)")
+    data = _values(rows, columns, path)
+    if layout.n_declared is not None and layout.n_declared != len(rows):
+        last = rows[-1][0]
+        raise located(path, last, f"{len(rows)} data rows but '# particles "
+                                  f"{layout.n_declared}' (line {layout.n_line}); truncated file?")
+    col = {name: data[:, j] for j, name in enumerate(columns)}
+    radii = _radii(col, rows, path)
     positions = np.column_stack([col["x"], col["y"]])
     velocities = None
     if "vx" in col or "vy" in col:
         velocities = np.column_stack([col.get("vx", np.zeros(len(rows))),
                                       col.get("vy", np.zeros(len(rows)))])
+    meta = layout.meta
     extra = {n: col[n].tolist() for n in columns if n not in _KNOWN}
     if extra:
         meta["extra_columns"] = extra
     return make_snapshot(path, h, positions, radii, velocities=velocities,
-                         angular_velocities=col.get("omega"), thickness=thickness,
+                         angular_velocities=col.get("omega"), thickness=layout.thickness,
                          metadata=meta)
 
 
