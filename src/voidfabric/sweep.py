@@ -649,6 +649,148 @@ def _term_as_interrupt() -> Any:
     return signal.signal(signal.SIGTERM, handler)
 
 
+@dataclass
+class _Tally:
+    """What a sweep knows while it waits: the submitted futures and their cases, the results
+    in so far, the most workers seen, and why the scheduler was lost (None while it is not)."""
+
+    futs: dict[Any, Case] = field(default_factory=dict)
+    results: dict[str, CaseResult] = field(default_factory=dict)
+    n_workers: int = 0
+    lost: str | None = None
+
+
+def _connect(scheduler: str | None, workers: int | None, n_cases: int,
+             connect_timeout: float, distributed: Any) -> tuple[Any, Any]:
+    """(client, cluster): a client of the scheduler at ``scheduler``, or of a new local
+    cluster sized for ``n_cases`` (returned as ``cluster``, None for a scheduler's)."""
+    if scheduler:
+        try:
+            client = distributed.Client(scheduler, timeout=f"{connect_timeout}s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        return client, None
+    from .parallel import local_workers
+
+    n = local_workers(n_cases, workers)
+    # the scheduler's HTTP server (health, dashboard) on a free loopback port: the default
+    # port 8787 taken by another cluster would print a warning into the output
+    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       dashboard_address="127.0.0.1:0", silence_logs=40)
+    return distributed.Client(cluster), cluster
+
+
+def _own_worker_pids(client: Any, cluster: Any) -> list[int]:
+    """The process ids of our own cluster's workers (killed at once on an interruption);
+    none for a scheduler's workers, which are not ours."""
+    if cluster is None:
+        return []
+    try:
+        return [int(p) for p in client.run(os.getpid).values()]
+    except Exception:
+        return []
+
+
+def _submit_cases(client: Any, cases: Sequence[Case], out: Path, overrides: dict[str, Any],
+                  qname: str, runner: CaseRunner | None, deps: dict[Case, Any],
+                  tally: _Tally) -> None:
+    """Submit one :func:`run_case` task per case, after its preparation task where it has
+    one; each future goes into ``tally.futs`` as soon as it is submitted."""
+    for c in cases:
+        kw = {"after": deps[c]} if c in deps else {}
+        f = client.submit(run_case, asdict(c), str(out), dict(overrides or {}), qname,
+                          runner=runner, **kw,
+                          key=f"vf-case-{c.name}-{uuid.uuid4().hex[:6]}", pure=False)
+        tally.futs[f] = c
+
+
+def _show_progress(queue: Any, tally: _Tally, display: _Display) -> None:
+    """Show the progress events the running cases have published since the last poll."""
+    try:
+        items = queue.get(batch=True)
+    except Exception:
+        items = []
+    for it in items or []:
+        name = it.get("case")
+        if name and tally.results.get(name) is None:
+            event = ProgressEvent.from_dict(it["event"])
+            display.update(name, {"state": "running", **event.to_dict()})
+
+
+def _count_workers(client: Any, tally: _Tally, display: _Display) -> None:
+    """Keep the most workers seen: workers may join later (batch jobs that start late)."""
+    try:
+        tally.n_workers = max(tally.n_workers, len(client.scheduler_info().get("workers", {})))
+        display.workers = max(1, tally.n_workers)
+    except Exception:
+        pass
+
+
+def _collect(done: Any, tally: _Tally, client: Any, out: Path, display: _Display,
+             on_result: Callable[[CaseResult], None] | None) -> None:
+    """Record the results of the finished futures ``done`` (a raising task is a failed
+    case); stop at the first that says the scheduler is lost (``tally.lost`` set)."""
+    for f in done:
+        c = tally.futs[f]
+        try:
+            r = f.result()
+        except Exception as exc:  # the worker died or the function raised
+            if _scheduler_lost(client, exc):
+                tally.lost = f"{type(exc).__name__}"
+                return
+            r = CaseResult(case=c.name, path=str(out / c.name), state="failed",
+                           action="?", reason=f"{type(exc).__name__}: {exc}"[:300])
+        tally.results[c.name] = r
+        display.update(c.name, {"state": r.state, "phase": r.reason[:40]})
+        if on_result is not None:
+            on_result(r)
+
+
+def _wait_for_cases(client: Any, queue: Any, tally: _Tally, display: _Display, out: Path,
+                    on_result: Callable[[CaseResult], None] | None, distributed: Any) -> None:
+    """Poll the submitted cases every 0.5 s, showing their progress, until all are done or
+    the scheduler is lost (``tally.lost`` set)."""
+    pending = set(tally.futs)
+    while pending:
+        try:
+            done, pending_now = distributed.wait(list(pending), timeout=0.5,
+                                                 return_when="FIRST_COMPLETED")
+            pending = set(pending_now)
+        except TimeoutError:  # nothing completed in this poll
+            done = set()
+        except Exception as exc:
+            if not _scheduler_lost(client, exc):
+                raise
+            tally.lost = f"{type(exc).__name__}"
+            return
+        _show_progress(queue, tally, display)
+        _count_workers(client, tally, display)
+        display.tick()
+        _collect(done, tally, client, out, display, on_result)
+        if tally.lost is not None:
+            return
+
+
+def _final_results(cases: Sequence[Case], tally: _Tally, out: Path, stopped: bool
+                   ) -> list[CaseResult]:
+    """One result per case in the order given; a case without one is interrupted (the
+    sweep stopped) or failed (it did not complete)."""
+    return [tally.results.get(c.name) or CaseResult(
+        case=c.name, path=str(out / c.name), state="interrupted" if stopped else "failed",
+        reason="scheduler lost" if tally.lost else "not completed") for c in cases]
+
+
+def _lost_error(res: SweepResult, n_cases: int, scheduler: str | None, out: Path,
+                lost: str) -> SchedulerLostError:
+    """The one-line error of a sweep whose scheduler was lost, with what was done."""
+    n_done = sum(r.state in ("finished", "skipped") for r in res.results)
+    where = f"--scheduler {scheduler}" if scheduler else str(out)
+    return SchedulerLostError(
+        f"{where}: the Dask scheduler was lost ({lost}) after {res.wall_s:.0f} s "
+        f"({n_done} of {n_cases} case(s) done); sweep.json lists the cases; run the "
+        "sweep again (with a scheduler) to resume the others")
+
+
 def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
                       scheduler: str | None, overrides: dict[str, Any] | None, progress: bool,
                       compare: bool, compare_formats: tuple[str, ...],
@@ -659,109 +801,37 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
     if prepare is None:
         prepare = runner is None
     t0 = time.monotonic()
-    cluster = None
-    if scheduler:
-        try:
-            client = distributed.Client(scheduler, timeout=f"{connect_timeout}s")
-        except (OSError, TimeoutError) as exc:
-            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-    else:
-        from .parallel import local_workers
-
-        n = local_workers(len(cases), workers)
-        # the scheduler's HTTP server (health, dashboard) on a free loopback port: the default
-        # port 8787 taken by another cluster would print a warning into the output
-        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address="127.0.0.1:0", silence_logs=40)
-        client = distributed.Client(cluster)
-    n_workers = len(client.scheduler_info().get("workers", {}))
+    client, cluster = _connect(scheduler, workers, len(cases), connect_timeout, distributed)
+    tally = _Tally(n_workers=len(client.scheduler_info().get("workers", {})))
     overrides = dict(overrides or {})
-    worker_pids: list[int] = []
-    if cluster is not None:  # ours: known now, killed at once on an interruption
-        try:
-            worker_pids = [int(p) for p in client.run(os.getpid).values()]
-        except Exception:
-            worker_pids = []
+    worker_pids = _own_worker_pids(client, cluster)
     qname = f"voidfabric-sweep-{uuid.uuid4().hex[:8]}"
     queue = distributed.Queue(qname, client=client)
-    display = _Display(cases, progress, title, workers=n_workers)
-    results: dict[str, CaseResult] = {}
+    display = _Display(cases, progress, title, workers=tally.n_workers)
     interrupted = False
-    lost: str | None = None  # why the scheduler is lost (then the sweep stops)
-    futs: dict[Any, Case] = {}
     quiet = _QuietClientLog() if scheduler else None
     try:
         deps = _submit_preparation(client, cases, out, overrides, qname) if prepare else {}
-        for c in cases:
-            kw = {"after": deps[c]} if c in deps else {}
-            f = client.submit(run_case, asdict(c), str(out), dict(overrides or {}), qname,
-                              runner=runner, **kw,
-                              key=f"vf-case-{c.name}-{uuid.uuid4().hex[:6]}", pure=False)
-            futs[f] = c
-        pending = set(futs)
-        while pending:
-            try:
-                done, pending_now = distributed.wait(list(pending), timeout=0.5,
-                                                     return_when="FIRST_COMPLETED")
-                pending = set(pending_now)
-            except TimeoutError:  # nothing completed in this poll
-                done = set()
-            except Exception as exc:
-                if not _scheduler_lost(client, exc):
-                    raise
-                lost = f"{type(exc).__name__}"
-                break
-            try:
-                items = queue.get(batch=True)
-            except Exception:
-                items = []
-            for it in items or []:
-                name = it.get("case")
-                if name and results.get(name) is None:
-                    event = ProgressEvent.from_dict(it["event"])
-                    display.update(name, {"state": "running", **event.to_dict()})
-            try:  # workers may join later (batch jobs that start late): the most seen
-                n_workers = max(n_workers, len(client.scheduler_info().get("workers", {})))
-                display.workers = max(1, n_workers)
-            except Exception:
-                pass
-            display.tick()
-            for f in done:
-                c = futs[f]
-                try:
-                    r = f.result()
-                except Exception as exc:  # the worker died or the function raised
-                    if _scheduler_lost(client, exc):
-                        lost = f"{type(exc).__name__}"
-                        break
-                    r = CaseResult(case=c.name, path=str(out / c.name), state="failed",
-                                   action="?", reason=f"{type(exc).__name__}: {exc}"[:300])
-                results[c.name] = r
-                display.update(c.name, {"state": r.state, "phase": r.reason[:40]})
-                if on_result is not None:
-                    on_result(r)
-            if lost is not None:
-                break
+        _submit_cases(client, cases, out, overrides, qname, runner, deps, tally)
+        _wait_for_cases(client, queue, tally, display, out, on_result, distributed)
     except KeyboardInterrupt:
         interrupted = True
-        _checkpoint_running(out, [c for c in cases if c.name not in results])
-        _stop_now(client, list(futs), worker_pids)
+        _checkpoint_running(out, [c for c in cases if c.name not in tally.results])
+        _stop_now(client, list(tally.futs), worker_pids)
     except Exception as exc:  # the scheduler went away (cancelled futures, a lost comm)
         if not (_scheduler_lost(client, exc) or _lost_by_type(exc)):
             raise
-        lost = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:200]
+        tally.lost = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:200]
     finally:
         display.close()
         _close_quietly(client, cluster)
         if quiet is not None:
             quiet.restore()
-    stopped = interrupted or lost is not None
-    ordered = [results.get(c.name) or CaseResult(
-        case=c.name, path=str(out / c.name), state="interrupted" if stopped else "failed",
-        reason="scheduler lost" if lost else "not completed") for c in cases]
-    res = SweepResult(out=out, results=ordered, wall_s=time.monotonic() - t0,
-                      interrupted=interrupted, scheduler=scheduler or "local",
-                      workers=n_workers, meta={"overrides": dict(overrides or {})})
+    stopped = interrupted or tally.lost is not None
+    res = SweepResult(out=out, results=_final_results(cases, tally, out, stopped),
+                      wall_s=time.monotonic() - t0, interrupted=interrupted,
+                      scheduler=scheduler or "local", workers=tally.n_workers,
+                      meta={"overrides": dict(overrides or {})})
     if compare and not stopped:
         _compare(res, cases, compare_formats)
     from .io.datafile import atomic_write_bytes  # replaces a planted link, never follows it
@@ -770,13 +840,8 @@ def _run_sweep_locked(cases: Sequence[Case], out: Path, workers: int | None,
                        json.dumps(res.to_dict(), indent=1, default=str).encode())
     if interrupted:
         raise KeyboardInterrupt
-    if lost is not None:
-        n_done = sum(r.state in ("finished", "skipped") for r in ordered)
-        where = f"--scheduler {scheduler}" if scheduler else str(out)
-        raise SchedulerLostError(
-            f"{where}: the Dask scheduler was lost ({lost}) after {res.wall_s:.0f} s "
-            f"({n_done} of {len(cases)} case(s) done); sweep.json lists the cases; run the "
-            "sweep again (with a scheduler) to resume the others")
+    if tally.lost is not None:
+        raise _lost_error(res, len(cases), scheduler, out, tally.lost)
     return res
 
 
