@@ -47,6 +47,157 @@ class SyntheticRun:
     status: dict[str, Any] = field(default_factory=lambda: {"state": "finished", "reason": "test"})
 
 
+#: time between two synthetic records (s); each record advances the step count by 100
+_DT = 0.01
+
+
+@dataclass(frozen=True)
+class _Shape:
+    """The chosen answers that shape a synthetic run (see :func:`synthetic_run`)."""
+
+    records_per_half: int
+    tau_cyc: float
+    E_0: float
+    k: float
+    c_z: float
+    flow_fit: tuple[tuple[float, float], tuple[float, float]]
+    z_noise: float
+
+
+@dataclass
+class _Records:
+    """A synthetic run's series rows, events and truth as they are built, record by record."""
+
+    rows: list[dict[str, float]] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    truth_half: list[dict[str, float]] = field(default_factory=list)
+    jams: list[dict[str, float]] = field(default_factory=list)
+    t: float = 0.0
+    step: int = 0
+    rev: int = 0
+    liq: bool = False
+    liq_row: int | None = None
+
+    def add(self, g: float, tau: float, syy: float, z: float, ed: float, ad: float,
+            d: int) -> None:
+        """One record: strain ``g``, stresses ``tau``, ``syy`` (Pa), Z, E_d, A_d and the
+        loading direction ``d``."""
+        self.t += _DT
+        self.step += 100
+        r = self.rev
+        self.rows.append({
+            "t": self.t, "step": self.step, "phase": "shear", "gamma": g, "tau": tau,
+            "sigma_xx": syy * 1.05, "sigma_yy": syy, "p": syy * 1.025, "Z": z,
+            "Z_no_rattlers": max(z, 0.0) * 1.1, "E_d": ed, "A_d": ad,
+            "Theta_d": (math.pi / 4 if ad >= 0 else 3 * math.pi / 4), "void_ratio": 0.2,
+            "inertial_number": 1e-4, "unbalanced_force": 0.01, "cycle": 1 + r // 2,
+            "post_cycle": 0, "half_cycle": r, "direction": d, "liquefied": self.liq,
+        })
+
+    def reversal(self, g: float, tau: float, syy: float) -> None:
+        """A reversal event at the last record."""
+        self.rev += 1
+        self.events.append({"kind": "reversal", "record": len(self.rows) - 1,
+                            "step": self.step, "t": self.t, "gamma": g, "tau": tau,
+                            "sigma_yy": syy, "cycle": 1 + (self.rev - 1) // 2, "post_cycle": 0})
+
+    def liquefaction_event(self) -> None:
+        """The initial-liquefaction event at the record where sigma'_v first fell below
+        500 Pa."""
+        row = self.rows[self.liq_row]
+        self.events.append({"kind": "initial_liquefaction", "record": self.liq_row,
+                            "step": row["step"], "t": row["t"], "gamma": row["gamma"],
+                            "tau": row["tau"], "sigma_yy": row["sigma_yy"],
+                            "cycle": row["cycle"], "post_cycle": 0})
+
+
+def _pre_liquefaction(rec: _Records, shape: _Shape, n_pre: int) -> tuple[float, int]:
+    """The first loading 0 -> +tau_cyc and ``n_pre`` half cycles of growing strain amplitude
+    while sigma'_v falls from 100 kPa to 5 kPa; (gamma at the last reversal, the sign of the
+    next loading)."""
+    n, tau_cyc = shape.records_per_half, shape.tau_cyc
+    amp = 0.002
+    syy_end = 5e3
+    total_pre = (n_pre + 1) * n
+    i_rec = 0
+    sign = 1
+    g = 0.0
+    for h in range(n_pre + 1):
+        g_from = g
+        g_to = sign * amp * (1 + 0.3 * h)
+        for i in range(1, n + 1):
+            u = i / n
+            gg = g_from + (g_to - g_from) * u
+            i_rec += 1
+            syy = 100e3 + (syy_end - 100e3) * i_rec / total_pre
+            tau = tau_cyc * sign * (2 * u - 1) if h > 0 else tau_cyc * u
+            ad = 0.05 * sign * u
+            rec.add(gg, tau, syy, 4.0 - 0.5 * i_rec / total_pre, 0.30 + 0.01 * u, ad, sign)
+        g = g_to
+        rec.reversal(g, sign * tau_cyc, rec.rows[-1]["sigma_yy"])
+        sign = -sign
+    return g, sign
+
+
+def _flow_z(u: float, g0: float) -> float:
+    """Z at strain ``u`` since unloading: falling from 3 to 0.5 over the first half of the
+    flow strain ``g0``, then rising, at most to 3.5."""
+    if u <= g0 / 2:
+        return 3.0 - 2.5 * u / (g0 / 2)
+    return min(0.5 + 1.5 * (u - g0 / 2) / (g0 / 2), 3.5)
+
+
+def _flow_stress(u: float, g0: float, gd: float, s_unl: int, sign: int, syy0: float,
+                 tau_cyc: float) -> tuple[float, float]:
+    """(tau, sigma'_v) in Pa at strain ``u`` since unloading: unloading over a tenth of the
+    flow strain ``g0``, flow at zero stress, then hardening over ``gd``."""
+    if u < 0.1 * g0:
+        return s_unl * tau_cyc * (1 - u / (0.1 * g0)), max(syy0 * (1 - u / (0.1 * g0)), 100.0)
+    if u < g0:
+        return 0.0, 100.0
+    x = (u - g0) / gd
+    return sign * tau_cyc * x * x, 100.0 + 1.5 * tau_cyc * x * x
+
+
+def _flow_half_cycle(rec: _Records, shape: _Shape, h: int, g: float, sign: int,
+                     a_unl: list[float], rng: np.random.Generator) -> float:
+    """Flow / hardening half cycle ``h`` (0: the one in which liquefaction happens) from the
+    unloading at strain ``g``, loading towards ``sign``; returns gamma at its reversal."""
+    n, tau_cyc, E_0, k = shape.records_per_half, shape.tau_cyc, shape.E_0, shape.k
+    s_unl = -sign  # sign of tau at this half cycle's unloading point
+    a0 = 0.05 if h == 0 else a_unl[h]
+    c0, c1 = shape.flow_fit[0] if s_unl > 0 else shape.flow_fit[1]
+    g0 = c0 + c1 * a0 if h > 0 else 0.03
+    gd = 0.3 * g0 + 0.002
+    U = g0 + gd
+    A_start = s_unl * a0
+    A_end = sign * a_unl[h + 1]  # the next unloading is at tau of sign ``sign``
+    g_unl = g
+    syy0 = rec.rows[-1]["sigma_yy"]
+    for i in range(1, n + 1):
+        u = U * i / n
+        z = _flow_z(u, g0)
+        ad = A_start + (A_end - A_start) * u / U
+        ed = E_0 - k * abs(ad) + shape.c_z * (z - 2.0)
+        tau, syy = _flow_stress(u, g0, gd, s_unl, sign, syy0, tau_cyc)
+        if not rec.liq and syy < 500.0:
+            rec.liq = True
+            rec.liq_row = len(rec.rows)
+        zz = z + (rng.normal(0.0, shape.z_noise) if shape.z_noise > 0 else 0.0)
+        rec.add(g_unl + sign * u, tau, syy, zz, ed, ad, sign)
+    if h == 0:
+        rec.liquefaction_event()
+    aj = A_start + (A_end - A_start) * g0 / U
+    rec.jams.append({"half_cycle": h, "gamma": g_unl + sign * g0, "A_d": aj,
+                     "E_d": E_0 - k * abs(aj)})
+    if h > 0:
+        rec.truth_half.append({"half_cycle": h, "sign": s_unl, "gamma_0": g0, "gamma_d": gd,
+                               "A_d_at_unloading": rows_at_unloading(rec.rows, rec.events)})
+    g = g_unl + sign * U
+    rec.reversal(g, sign * tau_cyc, rec.rows[-1]["sigma_yy"])
+    return g
+
+
 def synthetic_run(
     *,
     n_pre_half: int = 5,
@@ -75,115 +226,20 @@ def synthetic_run(
     contacts as the record's Z asks) every that many records, like a run store's snapshots.
     """
     rng = np.random.default_rng(seed)
-    rows: list[dict[str, float]] = []
-    events: list[dict[str, Any]] = []
-    truth_half: list[dict[str, float]] = []
-    jams: list[dict[str, float]] = []
-    dt = 0.01
-    state = {"t": 0.0, "step": 0, "rev": 0, "liq": False}
-
-    def add(g: float, tau: float, syy: float, z: float, ed: float, ad: float, d: int) -> None:
-        state["t"] += dt
-        state["step"] += 100
-        r = state["rev"]
-        rows.append({
-            "t": state["t"], "step": state["step"], "phase": "shear", "gamma": g, "tau": tau,
-            "sigma_xx": syy * 1.05, "sigma_yy": syy, "p": syy * 1.025, "Z": z,
-            "Z_no_rattlers": max(z, 0.0) * 1.1, "E_d": ed, "A_d": ad,
-            "Theta_d": (math.pi / 4 if ad >= 0 else 3 * math.pi / 4), "void_ratio": 0.2,
-            "inertial_number": 1e-4, "unbalanced_force": 0.01, "cycle": 1 + r // 2,
-            "post_cycle": 0, "half_cycle": r, "direction": d, "liquefied": state["liq"],
-        })
-
-    def reversal(g: float, tau: float, syy: float) -> None:
-        state["rev"] += 1
-        events.append({"kind": "reversal", "record": len(rows) - 1, "step": state["step"],
-                       "t": state["t"], "gamma": g, "tau": tau, "sigma_yy": syy,
-                       "cycle": 1 + (state["rev"] - 1) // 2, "post_cycle": 0})
-
-    n = records_per_half
-    # first loading 0 -> +tau_cyc and the pre-liquefaction half cycles
-    amp = 0.002
+    shape = _Shape(records_per_half, tau_cyc, E_0, k, c_z, flow_fit, z_noise)
+    rec = _Records()
     n_pre = n_pre_half if liquefy else n_pre_half + n_post_half
-    syy_end = 5e3
-    total_pre = (n_pre + 1) * n
-    i_rec = 0
-    sign = 1
-    g = 0.0
-    for h in range(n_pre + 1):
-        g_from = g
-        g_to = sign * amp * (1 + 0.3 * h)
-        for i in range(1, n + 1):
-            u = i / n
-            gg = g_from + (g_to - g_from) * u
-            i_rec += 1
-            syy = 100e3 + (syy_end - 100e3) * i_rec / total_pre
-            tau = tau_cyc * sign * (2 * u - 1) if h > 0 else tau_cyc * u
-            ad = 0.05 * sign * u
-            add(gg, tau, syy, 4.0 - 0.5 * i_rec / total_pre, 0.30 + 0.01 * u, ad, sign)
-        g = g_to
-        reversal(g, sign * tau_cyc, rows[-1]["sigma_yy"])
-        sign = -sign
+    g, sign = _pre_liquefaction(rec, shape, n_pre)
     if not liquefy:
-        out = _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=False,
-                      E_0=E_0, k=k)
+        out = _finish(rec.rows, rec.events, rec.truth_half, rec.jams, tau_cyc, truncate_at,
+                      liquefied=False, E_0=E_0, k=k)
         return _add_snapshots(out, snapshots_every, snapshot_side, seed)
-    # flow / hardening half cycles; half cycle 0 is the one in which liquefaction happens
     a_unl = [float(rng.uniform(0.15, 0.45)) for _ in range(n_post_half + 2)]
-    liq_row: int | None = None
     for h in range(n_post_half + 1):
-        s_unl = -sign  # sign of tau at this half cycle's unloading point
-        if h == 0:
-            a0 = 0.05
-        else:
-            a0 = a_unl[h]
-        c0, c1 = flow_fit[0] if s_unl > 0 else flow_fit[1]
-        g0 = c0 + c1 * a0 if h > 0 else 0.03
-        gd = 0.3 * g0 + 0.002
-        U = g0 + gd
-        A_start = s_unl * a0
-        A_end = sign * a_unl[h + 1]  # the next unloading is at tau of sign ``sign``
-        g_unl = g
-        syy0 = rows[-1]["sigma_yy"]
-        for i in range(1, n + 1):
-            u = U * i / n
-            gg = g_unl + sign * u
-            if u <= g0 / 2:
-                z = 3.0 - 2.5 * u / (g0 / 2)
-            else:
-                z = min(0.5 + 1.5 * (u - g0 / 2) / (g0 / 2), 3.5)
-            ad = A_start + (A_end - A_start) * u / U
-            ed = E_0 - k * abs(ad) + c_z * (z - 2.0)
-            if u < 0.1 * g0:
-                tau = s_unl * tau_cyc * (1 - u / (0.1 * g0))
-                syy = max(syy0 * (1 - u / (0.1 * g0)), 100.0)
-            elif u < g0:
-                tau, syy = 0.0, 100.0
-            else:
-                x = (u - g0) / gd
-                tau, syy = sign * tau_cyc * x * x, 100.0 + 1.5 * tau_cyc * x * x
-            if not state["liq"] and syy < 500.0:
-                state["liq"] = True
-                liq_row = len(rows)
-            zz = z + (rng.normal(0.0, z_noise) if z_noise > 0 else 0.0)
-            add(gg, tau, syy, zz, ed, ad, sign)
-        if h == 0:
-            events.append({"kind": "initial_liquefaction", "record": liq_row,
-                           "step": rows[liq_row]["step"], "t": rows[liq_row]["t"],
-                           "gamma": rows[liq_row]["gamma"], "tau": rows[liq_row]["tau"],
-                           "sigma_yy": rows[liq_row]["sigma_yy"], "cycle": rows[liq_row]["cycle"],
-                           "post_cycle": 0})
-        aj = A_start + (A_end - A_start) * g0 / U
-        jams.append({"half_cycle": h, "gamma": g_unl + sign * g0, "A_d": aj,
-                     "E_d": E_0 - k * abs(aj)})
-        if h > 0:
-            truth_half.append({"half_cycle": h, "sign": s_unl, "gamma_0": g0, "gamma_d": gd,
-                               "A_d_at_unloading": rows_at_unloading(rows, events)})
-        g = g_unl + sign * U
-        reversal(g, sign * tau_cyc, rows[-1]["sigma_yy"])
+        g = _flow_half_cycle(rec, shape, h, g, sign, a_unl, rng)
         sign = -sign
-    out = _finish(rows, events, truth_half, jams, tau_cyc, truncate_at, liquefied=True,
-                  E_0=E_0, k=k, liq_row=liq_row, flow_fit=flow_fit)
+    out = _finish(rec.rows, rec.events, rec.truth_half, rec.jams, tau_cyc, truncate_at,
+                  liquefied=True, E_0=E_0, k=k, liq_row=rec.liq_row, flow_fit=flow_fit)
     return _add_snapshots(out, snapshots_every, snapshot_side, seed)
 
 
