@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from matplotlib import colormaps
@@ -365,6 +365,109 @@ def _approx(d: Any, i: int, theta: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(a_r / math.pi * (1.0 + harmonic), 0.0, None))
 
 
+class _RTheta(NamedTuple):
+    """One cell's r(theta) sampled for a figure, with what its panels say about it."""
+
+    theta: np.ndarray  # directions (rad)
+    r: np.ndarray  # exact R_c(theta)/R_p
+    fit: np.ndarray  # second-harmonic approximation
+    theta_d: float  # rad; NaN where undefined
+    info: str  # the particle's figures, one per line
+    rmax: float  # the radial extent shown
+
+
+#: line styles of the exact curve and of its approximation
+_EXACT_STYLE = dict(color="#1b4f8a", linewidth=1.4, label=r"exact $r(\theta)$")
+_FIT_STYLE = dict(color="#d95f02", linewidth=1.3, linestyle="--",
+                  label=r"$r^2 \approx (A_r/\pi)\,[1 + e_d \cos 2(\theta - \theta_d)]$,"
+                        r" $A_r = A_{cell}/R_p^2$")
+
+
+def _rtheta_curves(d: Any, i: int, n_theta: int) -> _RTheta:
+    """Sample particle ``i``'s r(theta) on ``n_theta`` directions plus its cell's corners."""
+    from ..fabric import r_theta
+
+    t = d.tessellation
+    local = t.local_polygon(i)
+    corners = np.mod(np.arctan2(local[:, 1], local[:, 0]), 2 * math.pi)
+    theta = np.unique(np.concatenate([np.linspace(0.0, 2 * math.pi, n_theta), corners]))
+    r = r_theta(t, i, theta)
+    fit = _approx(d, i, theta)
+    e = float(d.e_d[i])
+    th = float(d.theta_d[i])
+    th_txt = f"{math.degrees(th):.1f}°" if math.isfinite(th) else "undefined"
+    factor, unit = length_unit(float(t.radii[i]) * 10)
+    info = (f"particle {i}\n$R_p$ = {t.radii[i] / factor:.4g} {unit}\n"
+            f"$e_d$ = {e:.4f}\n$\\theta_d$ = {th_txt}\n$e_L$ = {float(d.e_L[i]):.4f}")
+    rmax = float(max(r.max(), fit.max())) * 1.08
+    return _RTheta(theta, r, fit, th, info, rmax)
+
+
+def _rtheta_polar(ax: Axes, c: _RTheta, tag: str) -> None:
+    """The polar panel: the disk, both curves, the theta_d axis and the radial rings."""
+    th, rmax = c.theta_d, c.rmax
+    ax.fill(c.theta, np.ones_like(c.theta), color=_DISK_FACE, zorder=0, label="particle")
+    ax.plot(c.theta, np.ones_like(c.theta), color=_DISK_EDGE, linewidth=0.8)
+    ax.plot(c.theta, c.r, **_EXACT_STYLE)
+    ax.plot(c.theta, c.fit, **_FIT_STYLE)
+    if math.isfinite(th):
+        ax.plot([th, th + math.pi], [rmax, rmax], linestyle="none")
+        ax.annotate("", xy=(th, rmax * 0.98), xytext=(th + math.pi, rmax * 0.98),
+                    arrowprops=dict(arrowstyle="-", color=_BAR, linewidth=1.0,
+                                    linestyle=":"))
+    ax.set_rmax(rmax)
+    step = 0.5 if rmax <= 2.6 else 1.0 if rmax <= 5.0 else None
+    if step is None:
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
+    else:
+        ax.set_rticks(np.arange(step, rmax, step))
+    # the radial scale is stated in the title: tick labels would sit on the curves
+    rings = ", ".join(f"{v:g}" for v in ax.get_yticks() if 0 < v < rmax)
+    ax.set_yticklabels([])
+    ax.tick_params(labelsize=7.5)
+    ax.set_title(tag + r"$r(\theta) = R_c(\theta)/R_p$ (–)" + f"\ncircles: r = {rings}",
+                 pad=12, loc="left" if tag else "center")
+    ax.grid(linewidth=0.4, alpha=0.6)
+
+
+def _rtheta_cartesian(ax: Axes, c: _RTheta, tag: str) -> None:
+    """The cartesian panel: both curves against theta in degrees, the theta_d lines and the
+    particle's figures in a box."""
+    th = c.theta_d
+    deg = np.degrees(c.theta)
+    ax.axhline(1.0, color=_DISK_EDGE, linewidth=0.8, linestyle="-", alpha=0.7,
+               label=r"particle surface, $r = 1$")
+    ax.plot(deg, c.r, **_EXACT_STYLE)
+    ax.plot(deg, c.fit, **_FIT_STYLE)
+    if math.isfinite(th):
+        for a in (math.degrees(th), math.degrees(th) + 180.0):
+            ax.axvline(a % 360.0, color=_BAR, linewidth=0.9, linestyle=":")
+    ax.set_xlim(0.0, 360.0)
+    ax.set_xticks(np.arange(0, 361, 60))
+    ax.set_ylim(0.0, c.rmax)
+    ax.set_xlabel(r"direction $\theta$ (°)")
+    ax.set_ylabel(r"$r(\theta) = R_c(\theta)/R_p$ (–)")
+    if tag:
+        ax.set_title(tag + r"$r$ against the direction $\theta$", loc="left")
+    ax.grid(linewidth=0.4, alpha=0.4)
+    # lower left: clear of the curves (r >= 1) and of the theta_d lines where possible
+    side = 0.98 if math.isfinite(th) and math.degrees(th) % 180.0 < 90.0 else 0.02
+    ax.text(side, 0.04, c.info, transform=ax.transAxes, ha="right" if side > 0.5
+            else "left", va="bottom",
+            fontsize=7.5, bbox=dict(boxstyle="round,pad=0.3", facecolor="white",
+                                    edgecolor="#999999", linewidth=0.5))
+
+
+def _rtheta_legend(fig: Figure, theta_d: float) -> None:
+    """One legend below the panels: the two curves and, where it is defined, theta_d."""
+    handles = [Line2D([], [], **_EXACT_STYLE), Line2D([], [], **_FIT_STYLE)]
+    if math.isfinite(theta_d):
+        handles.append(Line2D([], [], color=_BAR, linewidth=0.9, linestyle=":",
+                              label=r"$\theta_d$"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 2),
+               frameon=False)
+
+
 @_styled
 def plot_rtheta(description: Any, i: int, *, kind: str = "both", n_theta: int = 2881
                 ) -> Figure:
@@ -386,92 +489,25 @@ def plot_rtheta(description: Any, i: int, *, kind: str = "both", n_theta: int = 
     -------
     matplotlib.figure.Figure
     """
-    from ..fabric import r_theta
-
     if kind not in ("both", "polar", "cartesian"):
         raise ConfigError(f"kind={kind!r}: expected 'both', 'polar' or 'cartesian'")
     d = _as_description(description)
     t = d.tessellation
     if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= int(i) < t.n:
         raise ConfigError(f"particle {i!r} is out of range 0..{t.n - 1}")
-    i = int(i)
-    local = t.local_polygon(i)
-    corners = np.mod(np.arctan2(local[:, 1], local[:, 0]), 2 * math.pi)
-    theta = np.unique(np.concatenate([np.linspace(0.0, 2 * math.pi, n_theta), corners]))
-    r = r_theta(t, i, theta)
-    fit = _approx(d, i, theta)
-    e = float(d.e_d[i])
-    th = float(d.theta_d[i])
-    th_txt = f"{math.degrees(th):.1f}°" if math.isfinite(th) else "undefined"
-    factor, unit = length_unit(float(t.radii[i]) * 10)
-    info = (f"particle {i}\n$R_p$ = {t.radii[i] / factor:.4g} {unit}\n"
-            f"$e_d$ = {e:.4f}\n$\\theta_d$ = {th_txt}\n$e_L$ = {float(d.e_L[i]):.4f}")
-
+    curves = _rtheta_curves(d, int(i), n_theta)
     panels = ["polar", "cartesian"] if kind == "both" else [kind]
     size = (7.2, 3.3) if kind == "both" else ((3.8, 3.6) if kind == "polar" else (4.6, 3.2))
     fig = _new_figure(size)
-    exact_style = dict(color="#1b4f8a", linewidth=1.4, label=r"exact $r(\theta)$")
-    fit_style = dict(color="#d95f02", linewidth=1.3, linestyle="--",
-                     label=r"$r^2 \approx (A_r/\pi)\,[1 + e_d \cos 2(\theta - \theta_d)]$,"
-                           r" $A_r = A_{cell}/R_p^2$")
-    rmax = float(max(r.max(), fit.max())) * 1.08
     for k, panel in enumerate(panels):
+        tag = f"({'ab'[k]}) " if len(panels) == 2 else ""
         if panel == "polar":
-            ax = fig.add_subplot(1, len(panels), k + 1, projection="polar")
-            ax.fill(theta, np.ones_like(theta), color=_DISK_FACE, zorder=0, label="particle")
-            ax.plot(theta, np.ones_like(theta), color=_DISK_EDGE, linewidth=0.8)
-            ax.plot(theta, r, **exact_style)
-            ax.plot(theta, fit, **fit_style)
-            if math.isfinite(th):
-                ax.plot([th, th + math.pi], [rmax, rmax], linestyle="none")
-                ax.annotate("", xy=(th, rmax * 0.98), xytext=(th + math.pi, rmax * 0.98),
-                            arrowprops=dict(arrowstyle="-", color=_BAR, linewidth=1.0,
-                                            linestyle=":"))
-            ax.set_rmax(rmax)
-            step = 0.5 if rmax <= 2.6 else 1.0 if rmax <= 5.0 else None
-            if step is None:
-                ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
-            else:
-                ax.set_rticks(np.arange(step, rmax, step))
-            # the radial scale is stated in the title: tick labels would sit on the curves
-            rings = ", ".join(f"{v:g}" for v in ax.get_yticks() if 0 < v < rmax)
-            ax.set_yticklabels([])
-            ax.tick_params(labelsize=7.5)
-            tag = f"({'ab'[k]}) " if len(panels) == 2 else ""
-            ax.set_title(tag + r"$r(\theta) = R_c(\theta)/R_p$ (–)" + f"\ncircles: r = {rings}",
-                         pad=12, loc="left" if tag else "center")
-            ax.grid(linewidth=0.4, alpha=0.6)
+            _rtheta_polar(fig.add_subplot(1, len(panels), k + 1, projection="polar"), curves,
+                          tag)
         else:
-            ax = fig.add_subplot(1, len(panels), k + 1)
-            deg = np.degrees(theta)
-            ax.axhline(1.0, color=_DISK_EDGE, linewidth=0.8, linestyle="-", alpha=0.7,
-                       label=r"particle surface, $r = 1$")
-            ax.plot(deg, r, **exact_style)
-            ax.plot(deg, fit, **fit_style)
-            if math.isfinite(th):
-                for a in (math.degrees(th), math.degrees(th) + 180.0):
-                    ax.axvline(a % 360.0, color=_BAR, linewidth=0.9, linestyle=":")
-            ax.set_xlim(0.0, 360.0)
-            ax.set_xticks(np.arange(0, 361, 60))
-            ax.set_ylim(0.0, rmax)
-            ax.set_xlabel(r"direction $\theta$ (°)")
-            ax.set_ylabel(r"$r(\theta) = R_c(\theta)/R_p$ (–)")
-            if len(panels) == 2:
-                ax.set_title(f"({'ab'[k]}) " + r"$r$ against the direction $\theta$", loc="left")
-            ax.grid(linewidth=0.4, alpha=0.4)
-            # lower left: clear of the curves (r >= 1) and of the theta_d lines where possible
-            side = 0.98 if math.isfinite(th) and math.degrees(th) % 180.0 < 90.0 else 0.02
-            ax.text(side, 0.04, info, transform=ax.transAxes, ha="right" if side > 0.5
-                    else "left", va="bottom",
-                    fontsize=7.5, bbox=dict(boxstyle="round,pad=0.3", facecolor="white",
-                                            edgecolor="#999999", linewidth=0.5))
+            _rtheta_cartesian(fig.add_subplot(1, len(panels), k + 1), curves, tag)
     if kind == "polar":
-        fig.axes[0].text(1.02, 0.0, info, transform=fig.axes[0].transAxes, fontsize=7.5,
+        fig.axes[0].text(1.02, 0.0, curves.info, transform=fig.axes[0].transAxes, fontsize=7.5,
                          va="bottom")
-    handles = [Line2D([], [], **exact_style), Line2D([], [], **fit_style)]
-    if math.isfinite(th):
-        handles.append(Line2D([], [], color=_BAR, linewidth=0.9, linestyle=":",
-                              label=r"$\theta_d$"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 2),
-               frameon=False)
+    _rtheta_legend(fig, curves.theta_d)
     return fig
