@@ -159,6 +159,116 @@ def _software_text(sw: dict[str, Any]) -> str | None:
     return text
 
 
+def _case_identity(a: Any) -> dict[str, Any]:
+    """The key columns of a run's rows: case, sample, dr, csr and seed from its config."""
+    cfg = a.config or {}
+    sample = str(config_value(cfg, "sample", "name", default=a.sample))
+    dr = _num(config_value(cfg, "sample", "target_dr", default=math.nan))
+    csr = _num(config_value(cfg, "test", "csr", default=math.nan))
+    seed = int(config_value(cfg, "sample", "seed", default=0) or 0)
+    return {"case": case_key(sample, csr), "sample": sample, "dr": dr, "csr": csr, "seed": seed}
+
+
+def _column(s: pd.DataFrame, name: str) -> np.ndarray:
+    """A series column as floats; empty where the series lacks it or has no records."""
+    return s[name].to_numpy(dtype=float) if name in s.columns and len(s) else np.empty(0)
+
+
+def _run_figures(a: Any, n_col: np.ndarray, g0: np.ndarray, consolidation_Z: float | None,
+                 wall_s: float) -> dict[str, Any]:
+    """The measured numbers of one run in the cases table: its state, liquefaction, flow
+    strains and HSL fit (``n_col``: the series' cycle count N, ``g0``: the flow strains)."""
+    cfg = a.config or {}
+    liq = a.events.liquefaction
+    z = _column(a.series, "Z")
+    z_cons = _num(consolidation_Z) if consolidation_Z is not None else (
+        float(z[0]) if z.size else math.nan)
+    n_reached = float(np.nanmax(n_col)) if n_col.size and np.isfinite(n_col).any() else 0.0
+    g0_fin = g0[np.isfinite(g0)]
+    hsl: HSLFit = a.hsl
+    return {
+        "run": a.label, "path": a.path, "state": str(a.status.get("state", "?")),
+        "wall_s": _num(wall_s if math.isfinite(_num(wall_s))
+                       else a.status.get("wall_elapsed", math.nan)),
+        "n_particles": config_value(cfg, "sample", "n_particles"),
+        "liquefied": liq is not None,
+        "N_L": float(n_col[liq.index]) if liq is not None and n_col.size else math.nan,
+        "liq_cycle": liq.cycle if liq is not None else None,
+        "N_reached": n_reached,
+        "cycle_limit": _num(config_value(cfg, "test", "max_cycles", default=math.nan)),
+        "E_d_liq": liq.E_d if liq is not None else math.nan,
+        "A_d_liq": liq.A_d if liq is not None else math.nan,
+        "Z_cons": z_cons,
+        "Z_liq": liq.Z if liq is not None else math.nan,
+        "gamma_0_max": float(g0_fin.max()) if g0_fin.size else math.nan,
+        "post_half_cycles": int(len(g0)),
+        "E_0": hsl.E_0, "k": hsl.k, "E_0_se": hsl.E_0_se, "k_se": hsl.k_se,
+        "hsl_n": hsl.n_points, "hsl_r2": hsl.r2,
+        "hsl_accuracy": a.classification.accuracy,
+    }
+
+
+def _preparation_figures(preparation: dict[str, Any] | None) -> dict[str, Any]:
+    """The consolidated state, the engine's limits and the software of a preparation record
+    (NaN or None where it lacks them)."""
+    prep = preparation or {}
+    cons = prep.get("consolidated") or {}
+    sw = prep.get("software") if isinstance(prep.get("software"), dict) else {}
+    return {
+        "e_cons": _num(cons.get("e", prep.get("e_final"))),
+        "dr_achieved": _num(cons.get("dr", prep.get("dr_final"))),
+        "Z_nr_cons": _num(cons.get("Z_no_rattlers")),
+        "a_c_cons": _num(cons.get("a_c")),
+        "E_d_cons": _num(cons.get("E_d")),
+        "A_d_cons": _num(cons.get("A_d")),
+        "e_max_engine": _num(prep.get("e_max")),
+        "e_min_engine": _num(prep.get("e_min")),
+        "software": _software_text(sw),
+    }
+
+
+def _jamming_table(ev: Any) -> pd.DataFrame:
+    """|A_d| and E_d of every jamming point."""
+    jf = ev.jamming_frame()
+    return pd.DataFrame({
+        "abs_A_d": np.abs(jf["A_d"].to_numpy(dtype=float)) if len(jf) else np.empty(0),
+        "E_d": jf["E_d"].to_numpy(dtype=float) if len(jf) else np.empty(0)})
+
+
+def _flow_table(hc: pd.DataFrame, g0: np.ndarray) -> pd.DataFrame:
+    """A_d at unloading and the flow strain of every half cycle where both are finite."""
+    flow = pd.DataFrame({
+        "A_d_at_unloading": hc["A_d_at_unloading"].to_numpy(dtype=float) if len(hc)
+        else np.empty(0),
+        "gamma_0": g0})
+    return flow[np.isfinite(flow["gamma_0"]) & np.isfinite(flow["A_d_at_unloading"])]
+
+
+def _trajectory_table(s: pd.DataFrame, liq: Any, n_col: np.ndarray, max_points: int
+                      ) -> pd.DataFrame:
+    """E_d and A_d against the cycles since liquefaction, thinned to about ``max_points``
+    records with the liquefaction record kept; empty for a run that did not liquefy."""
+    if liq is None or not len(s):
+        return pd.DataFrame({"N_post": [], "E_d": [], "A_d": []})
+    step = max(1, math.ceil(len(s) / max_points))
+    idx = np.union1d(np.arange(0, len(s), step), [liq.index])
+    return pd.DataFrame({"N_post": n_col[idx] - n_col[liq.index],
+                         "E_d": s["E_d"].to_numpy(dtype=float)[idx],
+                         "A_d": s["A_d"].to_numpy(dtype=float)[idx]})
+
+
+def _stages_table(stages: Any) -> pd.DataFrame:
+    """The gamma fit (a, b, n), Z and N of every fabric stage of :data:`STAGES`."""
+    st_rows = []
+    for st in stages:
+        k = stage_key(st.label)
+        if k is None:
+            continue
+        st_rows.append({"stage": k, "a": st.gamma_fit.a, "b": st.gamma_fit.b,
+                        "n": st.gamma_fit.n, "Z": st.Z, "N": st.cycles})
+    return pd.DataFrame(st_rows, columns=["stage", "a", "b", "n", "Z", "N"])
+
+
 def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: float = math.nan,
                 max_points: int = 600, preparation: dict[str, Any] | None = None
                 ) -> dict[str, pd.DataFrame]:
@@ -174,86 +284,18 @@ def case_tables(analysis: Any, *, consolidation_Z: float | None = None, wall_s: 
     ``max_points`` thins the trajectory table (every k-th record, the liquefaction record kept).
     """
     a = analysis
-    cfg = a.config or {}
-    sample = str(config_value(cfg, "sample", "name", default=a.sample))
-    dr = _num(config_value(cfg, "sample", "target_dr", default=math.nan))
-    csr = _num(config_value(cfg, "test", "csr", default=math.nan))
-    seed = int(config_value(cfg, "sample", "seed", default=0) or 0)
-    key = {"case": case_key(sample, csr), "sample": sample, "dr": dr, "csr": csr, "seed": seed}
+    key = _case_identity(a)
     s = a.series
     ev = a.events
-    liq = ev.liquefaction
-    z = s["Z"].to_numpy(dtype=float) if "Z" in s.columns and len(s) else np.empty(0)
-    z_cons = _num(consolidation_Z) if consolidation_Z is not None else (
-        float(z[0]) if z.size else math.nan)
-    n_col = s["N"].to_numpy(dtype=float) if "N" in s.columns and len(s) else np.empty(0)
-    n_reached = float(np.nanmax(n_col)) if n_col.size and np.isfinite(n_col).any() else 0.0
+    n_col = _column(s, "N")
     hc = ev.half_cycles_frame()
     g0 = hc["gamma_0"].to_numpy(dtype=float) if len(hc) else np.empty(0)
-    g0_fin = g0[np.isfinite(g0)]
-    hsl: HSLFit = a.hsl
-    row = {
-        **key, "run": a.label, "path": a.path, "state": str(a.status.get("state", "?")),
-        "wall_s": _num(wall_s if math.isfinite(_num(wall_s))
-                       else a.status.get("wall_elapsed", math.nan)),
-        "n_particles": config_value(cfg, "sample", "n_particles"),
-        "liquefied": liq is not None,
-        "N_L": float(n_col[liq.index]) if liq is not None and n_col.size else math.nan,
-        "liq_cycle": liq.cycle if liq is not None else None,
-        "N_reached": n_reached,
-        "cycle_limit": _num(config_value(cfg, "test", "max_cycles", default=math.nan)),
-        "E_d_liq": liq.E_d if liq is not None else math.nan,
-        "A_d_liq": liq.A_d if liq is not None else math.nan,
-        "Z_cons": z_cons,
-        "Z_liq": liq.Z if liq is not None else math.nan,
-        "gamma_0_max": float(g0_fin.max()) if g0_fin.size else math.nan,
-        "post_half_cycles": int(len(hc)),
-        "E_0": hsl.E_0, "k": hsl.k, "E_0_se": hsl.E_0_se, "k_se": hsl.k_se,
-        "hsl_n": hsl.n_points, "hsl_r2": hsl.r2,
-        "hsl_accuracy": a.classification.accuracy,
-    }
-    prep = preparation or {}
-    cons = prep.get("consolidated") or {}
-    row.update({
-        "e_cons": _num(cons.get("e", prep.get("e_final"))),
-        "dr_achieved": _num(cons.get("dr", prep.get("dr_final"))),
-        "Z_nr_cons": _num(cons.get("Z_no_rattlers")),
-        "a_c_cons": _num(cons.get("a_c")),
-        "E_d_cons": _num(cons.get("E_d")),
-        "A_d_cons": _num(cons.get("A_d")),
-        "e_max_engine": _num(prep.get("e_max")),
-        "e_min_engine": _num(prep.get("e_min")),
-    })
-    sw = prep.get("software") if isinstance(prep.get("software"), dict) else {}
-    row["software"] = _software_text(sw)
-    cases = pd.DataFrame([row])
-    jf = ev.jamming_frame()
-    jam = pd.DataFrame({
-        "abs_A_d": np.abs(jf["A_d"].to_numpy(dtype=float)) if len(jf) else np.empty(0),
-        "E_d": jf["E_d"].to_numpy(dtype=float) if len(jf) else np.empty(0)})
-    flow = pd.DataFrame({
-        "A_d_at_unloading": hc["A_d_at_unloading"].to_numpy(dtype=float) if len(hc)
-        else np.empty(0),
-        "gamma_0": g0})
-    flow = flow[np.isfinite(flow["gamma_0"]) & np.isfinite(flow["A_d_at_unloading"])]
-    if liq is not None and len(s):
-        step = max(1, math.ceil(len(s) / max_points))
-        idx = np.union1d(np.arange(0, len(s), step), [liq.index])
-        traj = pd.DataFrame({"N_post": n_col[idx] - n_col[liq.index],
-                             "E_d": s["E_d"].to_numpy(dtype=float)[idx],
-                             "A_d": s["A_d"].to_numpy(dtype=float)[idx]})
-    else:
-        traj = pd.DataFrame({"N_post": [], "E_d": [], "A_d": []})
-    st_rows = []
-    for st in a.stages:
-        k = stage_key(st.label)
-        if k is None:
-            continue
-        st_rows.append({"stage": k, "a": st.gamma_fit.a, "b": st.gamma_fit.b,
-                        "n": st.gamma_fit.n, "Z": st.Z, "N": st.cycles})
-    stages = pd.DataFrame(st_rows, columns=["stage", "a", "b", "n", "Z", "N"])
-    out = {"cases": cases}
-    for name, df in (("jamming", jam), ("flow", flow), ("trajectory", traj), ("stages", stages)):
+    row = {**key, **_run_figures(a, n_col, g0, consolidation_Z, wall_s),
+           **_preparation_figures(preparation)}
+    out = {"cases": pd.DataFrame([row])}
+    for name, df in (("jamming", _jamming_table(ev)), ("flow", _flow_table(hc, g0)),
+                     ("trajectory", _trajectory_table(s, ev.liquefaction, n_col, max_points)),
+                     ("stages", _stages_table(a.stages))):
         df = df.reset_index(drop=True)
         for i, (kk, v) in enumerate({**key, "run": a.label}.items()):
             df.insert(i, kk, v)
