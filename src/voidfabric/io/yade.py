@@ -85,14 +85,17 @@ _REFUSED = {"jointedPM": "has no radius column (it lists joint normals)",
             "liggghts_in": "is a LIGGGHTS data file, not a sphere table"}
 
 
-def _precision(path: PathLike, toks: list[list[str]], cols: list[int]) -> None:
+def _precision(path: PathLike, toks: list[list[str]], cols: list[int], *,
+               stacklevel: int = 4) -> None:
+    """Warn when the numbers in columns ``cols`` of the first rows carry too few digits;
+    ``stacklevel`` as for :func:`warnings.warn`, counted from here."""
     best = 0
     for row in toks[:100]:
         for c in cols:
             if c < len(row):
                 best = max(best, significant_digits(row[c]))
     if 0 < best < MIN_DIGITS:
-        warnings.warn(precision_message(path, best), PrecisionWarning, stacklevel=4)
+        warnings.warn(precision_message(path, best), PrecisionWarning, stacklevel=stacklevel)
 
 
 def _hsize(rest: str, path: PathLike, k: int, plane: str | None) -> np.ndarray:
@@ -324,17 +327,55 @@ def _peri_cell(path: Path) -> tuple[Path | None, str | None]:
                   "export with exportPeriodicCell(numLabel=...) matching exportSpheres")
 
 
-def read_yade_vtk(path: PathLike, cell: Any = None, *, plane: str | None = None,
-                  sort_by_id: bool = False, **opts: Any) -> Snapshot:
-    """Read a legacy-VTK sphere file (Yade's ``VTKExporter.exportSpheres``, or the package's
-    own ``.vtk`` export): POINTS and the ``radius`` point scalars; the cell from ``cell=``, the
-    matching ``-periCell-`` file, or the file's ``cell`` field data."""
-    if opts:
-        raise located(path, None, f"unknown option(s) for the vtk format: {sorted(opts)}")
-    a, b, c = plane_axes(plane, str(path))
-    lines = read_lines(path)
+@dataclass
+class _VtkSpheres:
+    """What a legacy-VTK sphere file holds: points (n, 3), radii and the optional ids, ghost
+    flags and ``cell`` field data, as found."""
+
+    points: np.ndarray | None = None
+    radii: np.ndarray | None = None
+    field_cell: np.ndarray | None = None
+    ids: np.ndarray | None = None
+    ghost: np.ndarray | None = None
+
+
+def _vtk_field(toks: list[list[str]], k: int, path: PathLike) -> tuple[np.ndarray | None, int]:
+    """Read the FIELD block whose header is line index ``k``: (its 2x2 ``cell`` array, or
+    None, the index after the block)."""
+    cell = None
+    nf = int(toks[k][2])
+    k += 1
+    for _ in range(nf):
+        name, ncomp, ntup = toks[k][0], int(toks[k][1]), int(toks[k][2])
+        vals, k = _numbers(toks, k + 1, ncomp * ntup, path)
+        if name == "cell" and ncomp * ntup == 4:
+            cell = np.array(vals).reshape(2, 2)
+    return cell, k
+
+
+def _vtk_scalars(found: _VtkSpheres, toks: list[list[str]], k: int, n: int, path: PathLike
+                 ) -> int:
+    """Read the SCALARS block whose header is line index ``k`` (``n`` values, after an
+    optional LOOKUP_TABLE line), keep it in ``found`` where it is one of the radius, id or
+    ghost arrays, and return the index after the block."""
+    name = toks[k][1]
+    k += 1
+    if k < len(toks) and toks[k] and toks[k][0].upper() == "LOOKUP_TABLE":
+        k += 1
+    vals, k = _numbers(toks, k, n, path)
+    if name in ("radius", "radii"):
+        found.radii = np.array(vals)
+    elif name in ("id", "ids"):
+        found.ids = np.array(vals, dtype=np.int64)
+    elif name == "ghost":  # the package's own export: periodic image points
+        found.ghost = np.array(vals) != 0
+    return k
+
+
+def _scan_vtk(lines: list[str], path: PathLike) -> _VtkSpheres:
+    """Walk the file's blocks once: DATASET, POINTS, FIELD and the point SCALARS."""
     toks = [ln.split() for ln in lines]
-    pts = radii = field_cell = ids = ghost = None
+    found = _VtkSpheres()
     n = None
     k = 0
     while k < len(toks):
@@ -348,60 +389,72 @@ def read_yade_vtk(path: PathLike, cell: Any = None, *, plane: str | None = None,
                                        "POLYDATA)")
         if head == "POINTS":
             n = int(t[1])
-            _precision(path, toks[k + 1:k + 1 + min(n, 100)], [0, 1, 2])
+            # one frame deeper than the reader: attributed to the caller of the public reader
+            _precision(path, toks[k + 1:k + 1 + min(n, 100)], [0, 1, 2], stacklevel=5)
             vals, k = _numbers(toks, k + 1, 3 * n, path)
-            pts = np.array(vals).reshape(n, 3)
+            found.points = np.array(vals).reshape(n, 3)
             continue
         if head == "FIELD":
-            nf = int(t[2])
-            k += 1
-            for _ in range(nf):
-                name, ncomp, ntup = toks[k][0], int(toks[k][1]), int(toks[k][2])
-                vals, k = _numbers(toks, k + 1, ncomp * ntup, path)
-                if name == "cell" and ncomp * ntup == 4:
-                    field_cell = np.array(vals).reshape(2, 2)
+            cell, k = _vtk_field(toks, k, path)
+            found.field_cell = cell if cell is not None else found.field_cell
             continue
         if head == "SCALARS" and n is not None:
-            name = t[1]
-            k += 1
-            if k < len(toks) and toks[k] and toks[k][0].upper() == "LOOKUP_TABLE":
-                k += 1
-            vals, k = _numbers(toks, k, n, path)
-            if name in ("radius", "radii"):
-                radii = np.array(vals)
-            elif name in ("id", "ids"):
-                ids = np.array(vals, dtype=np.int64)
-            elif name == "ghost":  # the package's own export: periodic image points
-                ghost = np.array(vals) != 0
+            k = _vtk_scalars(found, toks, k, n, path)
             continue
         k += 1
+    return found
+
+
+def _peri_cell_matrix(peri: Path, plane: str | None) -> np.ndarray:
+    """The 2x2 cell of Yade's ``exportPeriodicCell`` file ``peri`` (its 8 corner POINTS)."""
+    ptoks = [ln.split() for ln in read_lines(peri)]
+    start = next((i + 1 for i, t in enumerate(ptoks) if t and t[0].upper() == "POINTS"),
+                 None)
+    if start is None:
+        raise located(peri, None, "no POINTS in Yade's periodic cell file")
+    corners, _ = _numbers(ptoks, start, 24, peri)
+    v = np.array(corners).reshape(8, 3)  # hSize * (001, 011, 111, 101, 000, 010, 110, 100)
+    h3 = np.column_stack([v[7] - v[4], v[5] - v[4], v[0] - v[4]])
+    return cell_from_3x3(h3, plane, f"{peri}: periodic cell")
+
+
+def _vtk_file_cell(path: PathLike, plane: str | None, field_cell: np.ndarray | None
+                   ) -> np.ndarray:
+    """The cell without ``cell=``: the matching ``-periCell-`` file (warning where the pairing
+    is uncertain), else the file's ``cell`` field data."""
+    peri, doubt = _peri_cell(Path(path))
+    if peri is not None:
+        if doubt is not None:
+            # attributed to the code that called the public reader, as from read_yade_vtk
+            warnings.warn(doubt, CellWarning, stacklevel=4)
+        return _peri_cell_matrix(peri, plane)
+    if field_cell is not None:
+        return field_cell
+    raise located(path, None, "no periodic cell: pass cell= (CLI: --cell), or keep Yade's "
+                              "exportPeriodicCell file (BASE-periCell-N.vtk) beside it")
+
+
+def read_yade_vtk(path: PathLike, cell: Any = None, *, plane: str | None = None,
+                  sort_by_id: bool = False, **opts: Any) -> Snapshot:
+    """Read a legacy-VTK sphere file (Yade's ``VTKExporter.exportSpheres``, or the package's
+    own ``.vtk`` export): POINTS and the ``radius`` point scalars; the cell from ``cell=``, the
+    matching ``-periCell-`` file, or the file's ``cell`` field data."""
+    if opts:
+        raise located(path, None, f"unknown option(s) for the vtk format: {sorted(opts)}")
+    a, b, c = plane_axes(plane, str(path))
+    found = _scan_vtk(read_lines(path), path)
+    pts, radii, ids = found.points, found.radii, found.ids
     if pts is None or radii is None:
         raise located(path, None, "a VTK sphere file needs POINTS and a 'radius' point scalar")
-    if ghost is not None:
-        keep = ~ghost
+    if found.ghost is not None:
+        keep = ~found.ghost
         pts, radii = pts[keep], radii[keep]
         ids = ids[keep] if ids is not None and ids.size == keep.size else ids
     n = radii.size
     if cell is not None:
         h = cell_argument(cell, plane=plane, path=path)
-    elif (found := _peri_cell(Path(path)))[0] is not None:
-        peri, doubt = found
-        if doubt is not None:
-            warnings.warn(doubt, CellWarning, stacklevel=3)
-        ptoks = [ln.split() for ln in read_lines(peri)]
-        start = next((i + 1 for i, t in enumerate(ptoks) if t and t[0].upper() == "POINTS"),
-                     None)
-        if start is None:
-            raise located(peri, None, "no POINTS in Yade's periodic cell file")
-        corners, _ = _numbers(ptoks, start, 24, peri)
-        v = np.array(corners).reshape(8, 3)  # hSize * (001, 011, 111, 101, 000, 010, 110, 100)
-        h3 = np.column_stack([v[7] - v[4], v[5] - v[4], v[0] - v[4]])
-        h = cell_from_3x3(h3, plane, f"{peri}: periodic cell")
-    elif field_cell is not None:
-        h = field_cell
     else:
-        raise located(path, None, "no periodic cell: pass cell= (CLI: --cell), or keep Yade's "
-                                  "exportPeriodicCell file (BASE-periCell-N.vtk) beside it")
+        h = _vtk_file_cell(path, plane, found.field_cell)
     pts = pts[:n]
     if plane is None:
         check_constant(pts[:, c], pts[:, [a, b]], str(path), "xyz"[c])
