@@ -513,6 +513,50 @@ def find_jamming(
     return out
 
 
+def _never_liquefied_note(series: pd.DataFrame, reversals: list[Reversal], cyc: np.ndarray,
+                          liquefaction_threshold: float) -> str:
+    """Why a run has no post-liquefaction analysis: its least sigma'_v against the threshold."""
+    return (f"never liquefied: min sigma'_v = {np.nanmin(_col(series, 'sigma_yy')) / 1e3:.3g} kPa"
+            f" > {liquefaction_threshold / 1e3:g} kPa over {len(reversals)} reversals"
+            f" ({cyc[-1]} cycle(s) begun); no post-liquefaction analysis")
+
+
+def _half_cycle(series: pd.DataFrame, h: int, post_revs: list[Reversal], z_c: float,
+                band: float, kw: dict[str, Any]) -> tuple[list[JammingPoint], HalfCycle]:
+    """Post-liquefaction half cycle ``h`` (1-based), from reversal ``post_revs[h - 1]`` to the
+    next one (or to the last record while it is in progress): its jamming points and its
+    flow and hardening strains."""
+    r = post_revs[h - 1]
+    n = len(series)
+    closed = h < len(post_revs)
+    stop = post_revs[h].index if closed else n - 1
+    found = find_jamming(series, r.index, stop, half_cycle=h, closed=closed, **kw)
+    jp = found[0] if found else None
+    end_g = post_revs[h].gamma if closed else math.nan
+    note = ""
+    if jp is None:
+        g0 = gd = math.nan
+        zseg = _col(series, "Z")[r.index:stop + 1]
+        if not closed:
+            note = "half cycle in progress: no confirmed jamming point yet"
+        elif zseg.size and np.nanmin(zseg) >= z_c - band:
+            note = f"no flow state: Z stayed >= {z_c - band:g}"
+        else:
+            note = f"Z never rose through {z_c:g} persistently before the next reversal"
+    else:
+        g0 = abs(jp.gamma - r.gamma)
+        gd = abs(end_g - jp.gamma) if closed else math.nan
+        if not closed:
+            note = "half cycle in progress: no closing reversal yet (gamma_d unknown)"
+    half = HalfCycle(
+        number=h, post_cycle=(h + 1) // 2, start_index=r.index,
+        end_index=post_revs[h].index if closed else None, sign=r.sign,
+        gamma_unloading=r.gamma, A_d_at_unloading=r.A_d, E_d_at_unloading=r.E_d,
+        jamming=jp, gamma_0=g0, gamma_d=gd, complete=closed and jp is not None, note=note,
+    )
+    return found, half
+
+
 def detect_events(
     series: pd.DataFrame,
     events: Sequence[dict] | None = None,
@@ -543,50 +587,23 @@ def detect_events(
         notes.append("the run has no records yet")
         return Events(reversals, None, [], [], cyc, post_half, notes, params)
     if liq is None:
-        notes.append(
-            f"never liquefied: min sigma'_v = {np.nanmin(_col(series, 'sigma_yy')) / 1e3:.3g} kPa"
-            f" > {liquefaction_threshold / 1e3:g} kPa over {len(reversals)} reversals"
-            f" ({cyc[-1]} cycle(s) begun); no post-liquefaction analysis")
+        notes.append(_never_liquefied_note(series, reversals, cyc, liquefaction_threshold))
         return Events(reversals, None, [], [], cyc, post_half, notes, params)
     post_revs = [r for r in reversals if r.index >= liq.index]
     reversals = [Reversal(**{**asdict(r), "post": r.index >= liq.index}) for r in reversals]
     post_half[liq.index:] = 0
     for h, r in enumerate(post_revs, start=1):
         post_half[r.index:] = h
-    jams: list[JammingPoint] = []
     kw = {"z_c": z_c, "band": band, "min_records": min_records, "min_strain": min_strain}
     # half cycle 0: from initial liquefaction to the first reversal after it
     stop0 = post_revs[0].index if post_revs else n - 1
+    jams: list[JammingPoint] = []
     jams += find_jamming(series, liq.index, stop0, half_cycle=0, closed=bool(post_revs), **kw)
     halves: list[HalfCycle] = []
-    for h, r in enumerate(post_revs, start=1):
-        closed = h < len(post_revs)
-        stop = post_revs[h].index if closed else n - 1
-        found = find_jamming(series, r.index, stop, half_cycle=h, closed=closed, **kw)
+    for h in range(1, len(post_revs) + 1):
+        found, half = _half_cycle(series, h, post_revs, z_c, band, kw)
         jams += found
-        jp = found[0] if found else None
-        end_g = post_revs[h].gamma if closed else math.nan
-        note = ""
-        if jp is None:
-            g0 = gd = math.nan
-            zseg = _col(series, "Z")[r.index:stop + 1]
-            if not closed:
-                note = "half cycle in progress: no confirmed jamming point yet"
-            elif zseg.size and np.nanmin(zseg) >= z_c - band:
-                note = f"no flow state: Z stayed >= {z_c - band:g}"
-            else:
-                note = f"Z never rose through {z_c:g} persistently before the next reversal"
-        else:
-            g0 = abs(jp.gamma - r.gamma)
-            gd = abs(end_g - jp.gamma) if closed else math.nan
-            if not closed:
-                note = "half cycle in progress: no closing reversal yet (gamma_d unknown)"
-        halves.append(HalfCycle(
-            number=h, post_cycle=(h + 1) // 2, start_index=r.index,
-            end_index=post_revs[h].index if closed else None, sign=r.sign,
-            gamma_unloading=r.gamma, A_d_at_unloading=r.A_d, E_d_at_unloading=r.E_d,
-            jamming=jp, gamma_0=g0, gamma_d=gd, complete=closed and jp is not None, note=note,
-        ))
+        halves.append(half)
     if not post_revs:
         notes.append("liquefied, but no stress reversal after initial liquefaction yet:"
                      " no flow or hardening strains")
