@@ -18,9 +18,14 @@ def _keyset(pi, pj, psh):
     return {(int(a), int(b), int(c), int(d)) for a, b, (c, d) in zip(pi, pj, psh, strict=True)}
 
 
-def _contacts_brute(x, rad, hr):
-    pi, pj, psh = brute_force_pairs(x, rad, hr, 0.0)
-    return _keyset(pi, pj, psh)
+def _undirected(pi, pj, psh):
+    """The pairs as a set in which (i, j, n) and (j, i, -n), the same contact seen from its
+    other particle, are one key: the lower index first (for i == j, the image n >= -n)."""
+    out = set()
+    for a, b, (c, d) in zip(pi, pj, psh, strict=True):
+        key, flip = (int(a), int(b), int(c), int(d)), (int(b), int(a), -int(c), -int(d))
+        out.add(min(key, flip))
+    return out
 
 
 @settings(max_examples=25, deadline=None)
@@ -79,17 +84,16 @@ def test_running_simulation_never_misses_a_contact_through_flips():
     for _ in range(14):
         sim.run(20_000)  # +0.12 shear strain per chunk
         hr = sim.H_reduced
-        x = wrap(sim._x, hr)[0]
-        a = np.rint(np.linalg.solve(hr, (x - sim._x).T).T).astype(np.int64)
-        ref = _contacts_brute(x, sim._rad, hr)
+        x_engine = sim.positions  # input order, as the contacts are numbered
+        x = wrap(x_engine, hr)[0]
+        a = np.rint(np.linalg.solve(hr, (x - x_engine).T).T).astype(np.int64)
+        ref = _undirected(*brute_force_pairs(x, sim.radii, hr, 0.0))
         # the engine's contacts, expressed at the wrapped positions
         pairs, shifts, _, _ = sim.contacts()
-        inv = np.empty(sim.n, dtype=np.int64)
-        inv[sim._order] = np.arange(sim.n)
-        i, j = inv[pairs[:, 0]], inv[pairs[:, 1]]
+        i, j = pairs[:, 0], pairs[:, 1]
         n = shifts + a[i] - a[j]  # x = x_w - hr a  => x_j + hr n - x_i in wrapped labels
-        got = _keyset(i, j, n)
-        assert got == ref
+        got = _undirected(i, j, n)
+        assert len(got) == len(pairs) and got == ref
         flips_seen = sim.n_flips
     assert sim.lost_springs == 0
     assert flips_seen >= 1
