@@ -28,13 +28,17 @@ def test_light_measurement_equals_the_full_one_but_the_rattler_free_coordination
         assert np.array_equal(np.asarray(v), np.asarray(w)), name
     # completed afterwards (the counts of the light measurement reused), or from a fresh
     # count: every field equal to the full measurement's
-    for done in (sim.with_rattlers(light), _fresh_counts(sim).with_rattlers(light)):
+    # (a simulation restored from the state has taken no measurement of it: a fresh count)
+    restored = Simulation.from_state(sim.get_state(), threads=1)
+    for done in (sim.with_rattlers(light), restored.with_rattlers(light)):
         for name, v in full.__dict__.items():
             if name != "extra":
                 assert np.array_equal(np.asarray(v), np.asarray(getattr(done, name))), name
     assert sim.with_rattlers(full) is full
     # the kinetic stress sum m u (x) u / V of the fluctuating velocities, written as a loop
-    u, m = sim._u, sim._mass
+    # (masses and moments of inertia of spheres, docs/explanation/method.md)
+    u, w, r = sim.velocities, sim.angular_velocities, sim.radii
+    m = 4.0 / 3.0 * math.pi * r**3 * sim.material.density
     sk = np.zeros((2, 2))
     for p in range(sim.n):
         sk += m[p] * np.outer(u[p], u[p])
@@ -43,12 +47,7 @@ def test_light_measurement_equals_the_full_one_but_the_rattler_free_coordination
     sk[1, 0] = -sk[1, 0]
     assert np.allclose(full.kinetic_stress, sk, rtol=1e-12, atol=0.0)
     assert np.isclose(full.kinetic_energy, 0.5 * np.sum(m * np.sum(u**2, axis=1))
-                      + 0.5 * np.sum(sim._inertia * sim._w**2), rtol=1e-12)
-
-
-def _fresh_counts(sim):
-    sim._counts_at = (None, None)  # as if no measurement of this state had been taken
-    return sim
+                      + 0.5 * np.sum(0.4 * m * r**2 * w**2), rtol=1e-12)
 
 
 def test_with_rattlers_refuses_a_measurement_of_another_step():
