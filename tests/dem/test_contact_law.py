@@ -12,10 +12,12 @@ from voidfabric.snapshot import Snapshot
 MAT = Material(young=70e9, poisson=0.3, density=2650.0, friction=0.5)
 
 
-def _pair(r1, r2, gap, v=0.0, mat=MAT, side=0.02, dt=2e-9):
-    """Two disks on a horizontal line; j approaches i with speed v (m/s)."""
+def _pair(r1, r2, gap, v=0.0, mat=MAT, side=0.02, dt=2e-9, vel=None):
+    """Two disks on a horizontal line; j approaches i with speed v (m/s), or the two move
+    with the velocities ``vel`` (2, 2) (m/s)."""
     x = np.array([[0.5 * side, 0.5 * side], [0.5 * side + r1 + r2 + gap, 0.5 * side]])
-    vel = np.array([[0.0, 0.0], [-v, 0.0]])
+    if vel is None:
+        vel = np.array([[0.0, 0.0], [-v, 0.0]])
     snap = Snapshot(np.eye(2) * side, x, [r1, r2], velocities=vel)
     return Simulation(snap, mat, dt=dt, threads=1)
 
@@ -65,21 +67,27 @@ def test_energy_conserved_during_contact_without_damping():
 
 
 def _spring(sim):
-    """Tangential force on particle 1 from particle 0 along t = z x n (n from 0 to 1)."""
-    (k,) = np.nonzero(sim._pair_forces()[:, 0])[0]
-    sign = 1.0 if sim._order[sim._pair_i[k]] == 0 else -1.0
-    return sign * sim._spring[k]
+    """Tangential force on particle 1 from particle 0 along t = z x n (n from 0 to 1), from
+    the one contact's force and the positions."""
+    (a, b), shift, force_on_a, _ = (c[0] for c in sim.contacts())
+    x = sim.positions
+    branch = x[b] + sim.H_reduced @ shift - x[a]  # from a to b
+    if a == 1:  # the contact is listed from particle 1: force on 1 from 0 as given
+        f_on_1, n = force_on_a, -branch
+    else:
+        f_on_1, n = -force_on_a, branch
+    n = n / np.hypot(*n)
+    return float(f_on_1 @ np.array([-n[1], n[0]]))
 
 
 def test_mindlin_stiffness_then_coulomb_sliding():
     r1, r2 = 0.3e-3, 0.25e-3
     mat = MAT.replace(density=1e12, friction=0.4)  # heavy disks: kinematics imposed
     delta = 2e-7
-    sim = _pair(r1, r2, gap=-delta, mat=mat, dt=1e-9)
     vt = 1e-3  # j slides along +y relative to i
     u = np.zeros((2, 2))
     u[1, 1] = vt
-    sim._u[sim._order.argsort()] = u  # set fluctuating velocities in input order
+    sim = _pair(r1, r2, gap=-delta, mat=mat, dt=1e-9, vel=u)
     rs = r1 * r2 / (r1 + r2)
     fn = _hertz(mat, r1, r2, delta)
     kt = 8.0 * mat.g_star * math.sqrt(rs * delta)
@@ -104,12 +112,11 @@ def test_mindlin_stiffness_then_coulomb_sliding():
 def test_tangential_spring_deleted_when_contact_opens():
     r = 0.3e-3
     mat = MAT.replace(density=1e12)
-    sim = _pair(r, r, gap=-1e-7, mat=mat, dt=1e-9)
     u = np.zeros((2, 2))
     u[1] = [0.5, 1e-3]  # slides and separates
-    sim._u[sim._order.argsort()] = u
+    sim = _pair(r, r, gap=-1e-7, mat=mat, dt=1e-9, vel=u)
     sim.run(50)
-    assert np.any(sim._spring != 0)
+    assert _spring(sim) != 0
     sim.run(300)
     assert sim.measure().n_contacts == 0
     assert np.all(sim._spring == 0)
