@@ -9,7 +9,10 @@ def _line(**info):
     base = {"phase": "post-liquefaction", "cycle": 30, "gamma": 0.05, "sigma_yy": 1e3,
             "tau": 2e2, "Z": 1.5, "post_cycles": 10}
     base.update(info)
-    return Reporter(stream=io.StringIO())._text(ProgressEvent(**base), None)
+    out = io.StringIO()  # not a terminal: the first event is printed as one line
+    Reporter(stream=out).update(ProgressEvent(**base))
+    (line,) = out.getvalue().splitlines()
+    return line
 
 
 def test_post_cycle_counter_shown_against_target():

@@ -38,7 +38,7 @@ def test_protocol_values_reach_the_run_record(published_cfg, reference):
         # a value the quick preset states is kept over the protocol's
         assert cfg[sec][name] == QUICK.get(dotted, value), dotted
     # what made the run is recorded with it: the package and the engine's source
-    from voidfabric._version import __version__
+    from voidfabric import __version__
     from voidfabric.protocols.prepare.cache import _engine_fingerprint
 
     sw = reference.preparation["software"]

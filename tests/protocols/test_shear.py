@@ -137,13 +137,15 @@ def test_unphysical_states(change, needle):
     m = dict(sigma_xx=1e5, sigma_yy=1e5, tau=0.0, kinetic_energy=0.1, elastic_energy=0.5,
              energy_residual=1e-4, work_on_cell=0.4, dissipated_friction=0.0,
              dissipated_damping=0.0, void_ratio=0.2)
+    # a resumed controller: start() checks the state it resumes from and emits nothing more
     ctl = ShearController.__new__(ShearController)
     ctl.sim = SimpleNamespace(step_count=1234)
+    ctl.state = SimpleNamespace(started=True)
     ctl.measurement = SimpleNamespace(**m)
-    ctl._check_physical()  # the unchanged state passes (residual 0.01 % of turnover 1 J)
+    assert ctl.start() == []  # the unchanged state passes (residual 0.01 % of turnover 1 J)
     ctl.measurement = SimpleNamespace(**dict(m, **change))
     with pytest.raises(UnphysicalState, match="^step 1234: " + needle):
-        ctl._check_physical()
+        ctl.start()
 
 
 def test_failed_description_stops_the_run_failed(tiny_cfg, tiny_prepared, tmp_path,

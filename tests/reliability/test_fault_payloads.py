@@ -28,6 +28,18 @@ from voidfabric.io import datafile
 from voidfabric.protocols.writers import SERIES_SCHEMA
 from voidfabric.store import RunWriter, load_run, lock_holder
 
+
+def _sha256_of(members) -> str:
+    """The content checksum as the format states it (module docstring of
+    voidfabric.io.datafile): SHA-256 over each (name, bytes) member in order, each preceded by
+    its name in UTF-8 and its length as 8 bytes, little-endian."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, data in members:
+        h.update(name.encode("utf-8") + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
+
 SRC = Path(__file__).resolve().parents[2] / "src" / "voidfabric"
 
 
@@ -40,6 +52,17 @@ class Planted:
     def __reduce__(self):
         return (open, (self.marker, "w"))
 
+
+
+def test_the_checksum_is_the_formats(tmp_path):
+    """The crafted data files below carry a valid checksum (so the loaders reach their
+    content): the format's checksum, computed here from its statement, is the one written."""
+    p = tmp_path / "d.vfdata"
+    datafile.write_data(p, {"a": np.arange(3.0), "b": "x"}, kind="k", version=1)
+    with zipfile.ZipFile(p) as z:
+        members = [(n, z.read(n)) for n in z.namelist()]
+    head = json.loads(dict(members)["header.json"])
+    assert _sha256_of(m for m in members if m[0] != "header.json") == head["sha256"]
 
 def _folder(tmp_path: Path) -> Path:
     """A complete run folder (records, events, snapshot, checkpoint, preparation)."""
@@ -80,7 +103,7 @@ def _variants(path: Path, evil: bytes, obj: Planted) -> list[bytes]:
         head = {"format": datafile.FORMAT, "format_version": datafile.FORMAT_VERSION,
                 "kind": "checkpoint" if path.name.startswith("checkpoint") else
                         f"cache.{path.parent.name}", "version": 1, "arrays": 1,
-                "sha256": datafile._digest(list(members.items()))}
+                "sha256": _sha256_of(members.items())}
         z = io.BytesIO()
         with zipfile.ZipFile(z, "w") as zf:
             zf.writestr("header.json", json.dumps(head))
@@ -94,7 +117,6 @@ def _every_loader(run: Path, target: Path) -> None:
     """Run every loader of the package that reads ``target`` (and the cheap ones always)."""
     from voidfabric.cli import main
     from voidfabric.io import read_snapshot
-    from voidfabric.protocols import prepare
 
     def attempt(fn):
         try:
@@ -117,7 +139,6 @@ def _every_loader(run: Path, target: Path) -> None:
             hit = vcache.read_entry(kind, entry.stem)
             if entry == target and entry.suffix == ".vfdata":
                 assert hit is None  # the planted entry is a miss
-            prepare._cache_read(kind, entry.stem)
     if target.parent.name == "snapshots":
         assert main(["describe", str(target)]) in (0, 2)
     if target.name in ("checkpoint.vfdata", "checkpoint.pkl", "config.json", "status.json",

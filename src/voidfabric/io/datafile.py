@@ -17,7 +17,8 @@ payload always gives the same bytes) holding:
     refused when writing).
 
 ``sha256`` is the SHA-256 of ``payload.json`` and every ``arrays/<k>.npy`` in order, each preceded
-by its name and length, so any changed, missing or extra byte of the content is detected. The
+by its name (UTF-8) and its length in bytes (8 bytes, little-endian), so any changed, missing or
+extra byte of the content is detected. The
 header is checked first: an unknown format, kind or version is refused before the content is
 parsed.
 
