@@ -188,13 +188,18 @@ def test_the_cache_entry_is_the_plain_form_of_the_limits(tiny_cfg, apart, togeth
     "emin"), read back to the same Limits; an entry that is not one of limits is a miss
     (computed again and replaced), not an error."""
     from voidfabric import cache as vcache
+    from voidfabric.io.datafile import read_data, write_data
 
-    h = prep._key_hash("limits", tiny_cfg.sample_key())
-    vcache.write_entry("limits", h, {"e_max": 0.3})  # planted: no compactions
+    kind, version = "cache.limits", vcache.CACHE_VERSION
+    first = void_ratio_limits(tiny_cfg)  # where the entry of these limits lives
+    assert not first.cached
+    planted = {"e_max": 0.3}  # in its place: no compactions
+    write_data(first.cache_file, planted, kind=kind, version=version)
+    assert read_data(first.cache_file, kind=kind, versions=version) == planted
     got = void_ratio_limits(tiny_cfg)
-    assert not got.cached
+    assert not got.cached and got.cache_file == first.cache_file
     _same_limits(got, apart)
-    raw = prep._cache_read("limits", h)
+    raw = read_data(got.cache_file, kind=kind, versions=version)
     assert raw == got.entry() and set(raw) == {"e_max", "e_min", "emax", "emin", "key"}
     assert raw["emax"]["friction"] == tiny_cfg.sample.emax_friction
     again = void_ratio_limits(tiny_cfg)
