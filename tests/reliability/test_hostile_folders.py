@@ -26,9 +26,16 @@ from voidfabric.cache import entry_path, read_entry, write_entry
 from voidfabric.cli import main
 from voidfabric.errors import DataError, RunStoreError, WriteError
 from voidfabric.io import read_snapshot
-from voidfabric.io.datafile import encode_data, read_data
+from voidfabric.io.datafile import encode_data, read_data, write_data
 from voidfabric.protocols.writers import SERIES_SCHEMA
-from voidfabric.store import RunLock, RunWriter, load_run, read_snapshot_h5
+from voidfabric.store import (
+    CHECKPOINT_FILE,
+    CHECKPOINT_VERSION,
+    RunLock,
+    RunWriter,
+    load_run,
+    read_snapshot_h5,
+)
 
 
 def _snap(n: int = 6, seed: int = 0) -> Snapshot:
@@ -183,8 +190,13 @@ def test_index_paths_outside_the_folder_are_refused(tmp_path, bad):
 
 def test_checkpoint_index_paths_outside_the_folder_are_refused(tmp_path):
     w = _run(tmp_path, n_snaps=1)
-    w._snap_index[0] = (*w._snap_index[0][:6], b"../../etc/x.h5")
     w.write_checkpoint({"state": 1})
+    assert w.read_checkpoint()["state"] == 1
+    # a checkpoint crafted by someone else: valid as a data file, its index names a path out
+    path = w.path / CHECKPOINT_FILE
+    data = read_data(path, kind="checkpoint", versions=CHECKPOINT_VERSION)
+    data["snap_index"]["file"][0] = b"../../etc/x.h5"
+    write_data(path, data, kind="checkpoint", version=CHECKPOINT_VERSION)
     with pytest.raises(RunStoreError, match="refused"):
         w.read_checkpoint()
     w.close()
