@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -109,3 +110,36 @@ def test_g_format_warns(tmp_path):
         read_snapshot(p, cell=CELL)
     # these short numbers are exact, but the file cannot say so: the warning is about digits
     assert any(issubclass(w.category, PrecisionWarning) for w in got)
+
+
+def test_own_legacy_vtk_with_contacts_reads_back(tmp_path):
+    """The package's legacy VTK export of a packing with contacts (cell data after the point
+    data) reads back: the per-contact SCALARS are counted by CELL_DATA, not by the points."""
+    from voidfabric.dem import Simulation
+    from voidfabric.io.vtk import write_vtk
+    from voidfabric.testing.packings import dense_packing
+
+    sim = Simulation(dense_packing(40, seed=2), threads=1)
+    full = sim.to_snapshot()
+    assert full.contacts is not None and len(full.contacts) > 5
+    # fewer contacts than points, so reading a contact array with the point count fails
+    snap = dataclasses.replace(full, contacts=full.contacts[:5],
+                               contact_shifts=full.contact_shifts[:5],
+                               contact_forces=full.contact_forces[:5])
+    path = tmp_path / "own.vtk"
+    write_vtk(snap, path)
+    text = path.read_text()
+    assert "CELL_DATA" in text and text.index("CELL_DATA") > text.index("POINT_DATA")
+    back = read_snapshot(path)
+    assert back.n == snap.n
+    np.testing.assert_array_equal(back.positions, snap.positions)
+    np.testing.assert_array_equal(back.radii, snap.radii)
+
+
+def test_vtk_negative_data_count_is_located(tmp_path):
+    path = tmp_path / "bad.vtk"
+    path.write_text("# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 1 double\n"
+                    "0.001 0.001 0\nPOINT_DATA -1\nSCALARS radius double 1\n"
+                    "LOOKUP_TABLE default\n0.0003\n")
+    with pytest.raises(DataError, match=r"bad.vtk:7: count -1 is negative"):
+        read_snapshot(path, cell=CELL)

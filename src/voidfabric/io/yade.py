@@ -377,6 +377,7 @@ def _scan_vtk(lines: list[str], path: PathLike) -> _VtkSpheres:
     toks = [ln.split() for ln in lines]
     found = _VtkSpheres()
     n = None
+    section: tuple[str, int] | None = None
     k = 0
     while k < len(toks):
         t = toks[k]
@@ -398,11 +399,31 @@ def _scan_vtk(lines: list[str], path: PathLike) -> _VtkSpheres:
             cell, k = _vtk_field(toks, k, path)
             found.field_cell = cell if cell is not None else found.field_cell
             continue
+        if head in ("POINT_DATA", "CELL_DATA") and len(t) > 1:
+            # the attribute blocks that follow belong to the points or to the cells (lines)
+            section = (head, _count(t[1], path, k))
+            k += 1
+            continue
         if head == "SCALARS" and n is not None:
-            k = _vtk_scalars(found, toks, k, n, path)
+            where, count = section if section is not None else ("POINT_DATA", n)
+            if where == "POINT_DATA":
+                k = _vtk_scalars(found, toks, k, count, path)
+            else:  # per-cell values (the export's contact forces): read past, not kept
+                k = _vtk_scalars(_VtkSpheres(), toks, k, count, path)
             continue
         k += 1
     return found
+
+
+def _count(token: str, path: PathLike, k: int) -> int:
+    """A block's element count at line index ``k``: a non-negative integer."""
+    try:
+        value = int(token)
+    except ValueError:
+        raise located(path, k + 1, f"count {token!r} is not an integer") from None
+    if value < 0:
+        raise located(path, k + 1, f"count {value} is negative")
+    return value
 
 
 def _peri_cell_matrix(peri: Path, plane: str | None) -> np.ndarray:
