@@ -318,10 +318,10 @@ def test_limits_seed_shares_one_clouds_limits(tiny_cfg, tiny_prepared, private_c
 
 def test_limits_too_close_are_refused(tiny_cfg):
     tol = tiny_cfg.sample.e_tolerance
-    prep._check_range(tiny_cfg, 0.30, 0.30 - prep.MIN_RANGE_TOLERANCES * tol)
+    prep.check_limits_range(tiny_cfg, 0.30, 0.30 - prep.MIN_RANGE_TOLERANCES * tol)
     for e_min in (0.30, 0.30 - 0.99 * prep.MIN_RANGE_TOLERANCES * tol, float("nan")):
         with pytest.raises(PreparationError, match="too small a sample"):
-            prep._check_range(tiny_cfg, 0.30, e_min)
+            prep.check_limits_range(tiny_cfg, 0.30, e_min)
 
 
 @pytest.mark.slow
@@ -374,20 +374,20 @@ LIMITS = {"sim_max": 0.30, "sim_min": 0.20}
 
 
 def test_target_from_relative_density_stated_limits_or_void_ratio():
-    t = prep._target(_Cfg(target_dr=0.4), **LIMITS)
+    t = prep.target_void_ratio(_Cfg(target_dr=0.4), **LIMITS)
     assert t["e_target"] == pytest.approx(0.30 - 0.4 * 0.10)
     assert (t["target_from"], t["limits_basis"]) == ("dr", "simulated")
-    t = prep._target(_Cfg(target_dr=0.5, e_max=0.32, e_min=0.18), **LIMITS)
+    t = prep.target_void_ratio(_Cfg(target_dr=0.5, e_max=0.32, e_min=0.18), **LIMITS)
     assert t["e_target"] == pytest.approx(0.25)
     assert t["target_from"] == "stated_limits" and t["limits_basis"] == "stated"
     assert t["dr_target"] == pytest.approx(0.5)
-    t = prep._target(_Cfg(void_ratio=0.22, e_max=0.32, e_min=0.18), **LIMITS)
+    t = prep.target_void_ratio(_Cfg(void_ratio=0.22, e_max=0.32, e_min=0.18), **LIMITS)
     assert t["e_target"] == 0.22 and t["target_from"] == "void_ratio"
     assert t["dr_target"] == pytest.approx((0.32 - 0.22) / 0.14)
     with pytest.raises(PreparationError, match=r"sample.void_ratio = 0.4: .* outside"):
-        prep._target(_Cfg(void_ratio=0.4), **LIMITS)
+        prep.target_void_ratio(_Cfg(void_ratio=0.4), **LIMITS)
     with pytest.raises(PreparationError, match="outside"):
-        prep._target(_Cfg(target_dr=0.0, e_max=0.5, e_min=0.2), **LIMITS)
+        prep.target_void_ratio(_Cfg(target_dr=0.0, e_max=0.5, e_min=0.2), **LIMITS)
 
 
 def test_gas_phase_rate_applies_only_without_load():

@@ -98,9 +98,16 @@ from .limits import (
     CompactionResult,
     Limits,
     LimitStage,
+    check_limits_range,
     void_ratio_limits,
 )
-from .sample import Prepared, prepare_at_density, to_shearing_material, to_shearing_timestep
+from .sample import (
+    Prepared,
+    prepare_at_density,
+    target_void_ratio,
+    to_shearing_material,
+    to_shearing_timestep,
+)
 from .search import SHAPE_RANGE, fit_shape, shape_curve, shape_inverse
 from .targets import prepare_to_targets, reachable_states
 
@@ -109,13 +116,13 @@ from .targets import prepare_to_targets, reachable_states
 from .cache import _cache_read, _key_hash  # noqa: F401
 from .consolidation import _cloud, _fresh  # noqa: F401
 from .journal import _Journal  # noqa: F401
-from .limits import _check_range, _concurrent  # noqa: F401
-from .sample import _target  # noqa: F401
+from .limits import _concurrent  # noqa: F401
 from .search import _search  # noqa: F401
 
 __all__ = ["CompactionResult", "Limits", "LimitStage", "PreparationError", "PreparationWarning",
            "Prepared", "ServoSettings", "cache_dir",
-           "consolidate", "void_ratio_limits", "prepare_sample", "prepare_at_density",
+           "check_limits_range", "consolidate", "void_ratio_limits", "prepare_sample",
+           "prepare_at_density", "target_void_ratio",
            "prepare_to_targets", "reachable_states", "void_ratio_of",
            "shape_curve", "shape_inverse", "fit_shape", "to_shearing_material",
            "to_shearing_timestep",

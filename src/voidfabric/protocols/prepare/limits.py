@@ -21,7 +21,7 @@ from .journal import _Journal
 from .stages import _checkpoint_every, _Stages
 
 __all__ = ["LIMIT_STAGES", "MIN_RANGE_TOLERANCES", "CompactionResult", "LimitStage", "Limits",
-           "limits_config", "void_ratio_limits"]
+           "check_limits_range", "limits_config", "void_ratio_limits"]
 
 #: e_max - e_min must span at least this many e_tolerance (else Dr cannot be resolved)
 MIN_RANGE_TOLERANCES = 5.0
@@ -211,7 +211,7 @@ def void_ratio_limits(cfg: RunConfig, *, progress: Progress = None, check: Check
             journals[st].threads = cfg.numerics.threads
             _compact(cfg, st, frictions[st], journals[st], progress, check)
     done = {st: CompactionResult.from_dict(journals[st].data["done"][st]) for st in LIMIT_STAGES}
-    _check_range(cfg, done["e_max"].void_ratio, done["e_min"].void_ratio)
+    check_limits_range(cfg, done["e_max"].void_ratio, done["e_min"].void_ratio)
     fresh = Limits(e_max=done["e_max"].void_ratio, e_min=done["e_min"].void_ratio,
                    e_max_compaction=done["e_max"], e_min_compaction=done["e_min"], key=key,
                    cached=False, cache_file=None)
@@ -314,8 +314,11 @@ def _pair_info(latest: dict[str, ProgressEvent]) -> ProgressEvent:
                          stages=tuple(latest[st] for st in LIMIT_STAGES if st in latest))
 
 
-def _check_range(cfg: RunConfig, e_max: float, e_min: float) -> None:
-    """Refuse limits too close to resolve a relative density (too few particles)."""
+def check_limits_range(cfg: RunConfig, e_max: float, e_min: float) -> None:
+    """Refuse void-ratio limits ``e_max`` and ``e_min`` (-) too close to resolve a relative
+    density: raises :class:`PreparationError` (naming ``sample.n_particles``: too few
+    particles) unless e_max - e_min >= :data:`MIN_RANGE_TOLERANCES` x ``sample.e_tolerance``
+    (a NaN limit is refused too)."""
     s = cfg.sample
     if not e_max - e_min >= MIN_RANGE_TOLERANCES * s.e_tolerance:
         raise PreparationError(
