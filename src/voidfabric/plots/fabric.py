@@ -138,14 +138,9 @@ def plot_cells(
     -------
     matplotlib.figure.Figure
     """
-    if periodic not in ("clip", "images"):
-        raise ConfigError(f"periodic={periodic!r}: expected 'clip' or 'images'")
-    if color_by not in ("e_d", "e_L", None, "none"):
-        raise ConfigError(f"color_by={color_by!r}: expected 'e_d', 'e_L' or None")
-    color_by = None if color_by == "none" else color_by
+    color_by = _cells_options(periodic, color_by)
     d = _as_description(description_or_tessellation)
-    t = d.tessellation
-    h = np.asarray(t.cell, dtype=float)
+    h = np.asarray(d.tessellation.cell, dtype=float)
     corners = np.array([[0.0, 0.0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
     factor, unit = length_unit(float(np.ptp(corners, axis=0).max()))
     corners_s = corners / factor
@@ -158,11 +153,43 @@ def plot_cells(
     values = {"e_d": d.e_d, "e_L": d.e_L}.get(color_by) if color_by else None
     bars = _BarScale.of(d.e_d, e_d_ref, linewidth_range)
     art = _cell_artists(d, factor, h / factor, values, periodic, show_orientation, bars)
+    clip = _cell_outline(ax, corners_s)
+    layer = _Layer(ax, art, values, _norm(values, color_by), colormaps[cmap], show_particles)
+    mappable = _draw_cells(layer, corners_s, clip, periodic)
+    _label_cells(ax, unit, _cells_title(d) if title is None else title)
+    if colorbar and values is not None and mappable is not None:
+        _cells_colorbar(fig, ax, mappable, color_by)
+    if show_orientation and art.bars:
+        _bar_legend(fig, ax, bars, own_figure)
+    return fig
+
+
+def _cells_options(periodic: str, color_by: str | None) -> str | None:
+    """Check :func:`plot_cells`' ``periodic`` and ``color_by``; returns ``color_by`` with
+    ``"none"`` read as None."""
+    if periodic not in ("clip", "images"):
+        raise ConfigError(f"periodic={periodic!r}: expected 'clip' or 'images'")
+    if color_by not in ("e_d", "e_L", None, "none"):
+        raise ConfigError(f"color_by={color_by!r}: expected 'e_d', 'e_L' or None")
+    return None if color_by == "none" else color_by
+
+
+def _cell_outline(ax: Axes, corners_s: np.ndarray) -> Polygon:
+    """Draw the periodic cell's outline (corners in display units); returns the invisible
+    polygon of the cell that clips what is drawn inside it."""
     ax.add_patch(Polygon(corners_s, closed=True, fill=False, edgecolor="black", linewidth=1.1,
                          zorder=5))
     clip = Polygon(corners_s, closed=True, transform=ax.transData, visible=False)
     ax.add_patch(clip)
-    layer = _Layer(ax, art, values, _norm(values, color_by), colormaps[cmap], show_particles)
+    return clip
+
+
+def _draw_cells(layer: _Layer, corners_s: np.ndarray, clip: Polygon, periodic: str
+                ) -> PolyCollection | None:
+    """Draw the layer's artists as ``periodic`` asks ("clip": all of them clipped to
+    ``clip``; "images": the images outside the cell faded, then the cells themselves), and
+    fit the view around them; returns the colour bar's mappable."""
+    ax, art = layer.ax, layer.art
     if periodic == "clip":
         mappable = layer.draw(np.ones(len(art.polys), bool), np.ones(len(art.bars), bool),
                               1.0, clip)
@@ -178,19 +205,24 @@ def plot_cells(
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
+    return mappable
+
+
+def _label_cells(ax: Axes, unit: str, title: str) -> None:
+    """Axis labels in the length ``unit`` shown, and the ``title`` unless empty."""
     ax.set_xlabel(f"$x$ ({unit})")
     ax.set_ylabel(f"$y$ ({unit})")
-    title = _cells_title(d) if title is None else title
     if title:
         ax.set_title(title)
-    if colorbar and values is not None and mappable is not None:
-        label = (r"cell shape factor $e_d$ (–)" if color_by == "e_d"
-                 else r"local void ratio $e_L$ (–)")
-        cb = fig.colorbar(mappable, ax=ax, shrink=0.85, pad=0.02, aspect=30)
-        cb.set_label(label)
-    if show_orientation and art.bars:
-        _bar_legend(fig, ax, bars, own_figure)
-    return fig
+
+
+def _cells_colorbar(fig: Figure, ax: Axes, mappable: PolyCollection, color_by: str | None
+                    ) -> None:
+    """The colour bar of the cells' ``color_by`` quantity beside ``ax``."""
+    label = (r"cell shape factor $e_d$ (–)" if color_by == "e_d"
+             else r"local void ratio $e_L$ (–)")
+    cb = fig.colorbar(mappable, ax=ax, shrink=0.85, pad=0.02, aspect=30)
+    cb.set_label(label)
 
 
 def _cells_figure(corners_s: np.ndarray, colorbar: bool) -> Figure:
