@@ -251,6 +251,22 @@ def _write_report_files(a: RunAnalysis, out: Path, formats: Sequence[str], dpi: 
 
 
 def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) -> str:
+    """report.md of the run ``a``: its summary ``s`` (:meth:`RunAnalysis.summary` with
+    ``missing``) as Markdown sections, and the figures ``figs`` (stem -> paths written)."""
+    L = _md_header(a, s)
+    L += _md_key_numbers(a, s)
+    L += _md_flow_strains(s["flow_strains"])
+    L += _md_gamma_fits(s["gamma_fit"])
+    if s["missing"]:
+        L += ["## What is missing", ""] + [f"- {m}" for m in s["missing"]] + [""]
+    L += _md_figures(figs)
+    L.append("Units: stresses in kPa and strains in % in this page; summary.json is in SI "
+             "(see its `units`).")
+    return "\n".join(L) + "\n"
+
+
+def _md_header(a: RunAnalysis, s: dict[str, Any]) -> list[str]:
+    """The report's title, run folder and status, and the table of the case."""
     c = s["case"]
     L = [f"# voidfabric report: {a.label}", "", f"{_title(a)}.", ""]
     st = a.status
@@ -264,38 +280,61 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
           f"{fmt(100 * got if got is not None else None, '.1f')} | "
           f"{fmt(c.get('csr'), '.3g')} | {fmt((c.get('tau_cyc') or math.nan) / 1e3, '.3g')} | "
           f"{fmt(c.get('n_particles'))} | {s['n_records']} | {s['n_reversals']} |", ""]
-    L.append("## Key numbers")
-    liq = s["initial_liquefaction"]
-    if liq:
-        phrase = liquefaction_phrase(liq["cycles"], liq["cycle"])
-        L.append(f"- **{phrase[0].upper()}{phrase[1:]}** (σ'_v < {liq['threshold'] / 1e3:g} "
-                 f"kPa; γ = {fmt(liq['gamma'] * 100, '.3f')} %, Z = {fmt(liq['Z'], '.2f')}).")
-        pc = a.series["post_cycle"].to_numpy(float) if "post_cycle" in a.series else None
-        if pc is not None and len(pc) and np.nanmax(pc) >= 1:
-            done = int(np.nanmax(pc)) - 1
-            L.append(f"- Cycles after the cycle of liquefaction: **{done}** complete (the "
-                     f"series' `post_cycle`, 0 in the cycle in which liquefaction happened); "
-                     f"{len(s['flow_strains'])} post-liquefaction half cycles (half cycle h "
-                     f"starts at the h-th reversal after liquefaction).")
-        else:
-            L.append(f"- Post-liquefaction half cycles: {len(s['flow_strains'])}.")
+    return L
+
+
+def _md_key_numbers(a: RunAnalysis, s: dict[str, Any]) -> list[str]:
+    """The "Key numbers" section: liquefaction, the hardening state line and the flow-strain
+    fits."""
+    L = ["## Key numbers"]
+    L += _md_liquefaction(a, s["initial_liquefaction"], s["flow_strains"])
+    L += _md_hsl(s["hsl"])
+    L += _md_flow_strain_fits(s["flow_strain_fit"])
+    L.append("")
+    return L
+
+
+def _md_liquefaction(a: RunAnalysis, liq: dict[str, Any] | None,
+                     flow_strains: list[dict[str, Any]]) -> list[str]:
+    """Initial liquefaction (or its absence) and the cycles recorded after it, with the
+    number of post-liquefaction half cycles (``flow_strains``: one row each)."""
+    if not liq:
+        return ["- **Not liquefied** in the records so far."]
+    phrase = liquefaction_phrase(liq["cycles"], liq["cycle"])
+    L = [f"- **{phrase[0].upper()}{phrase[1:]}** (σ'_v < {liq['threshold'] / 1e3:g} "
+         f"kPa; γ = {fmt(liq['gamma'] * 100, '.3f')} %, Z = {fmt(liq['Z'], '.2f')})."]
+    pc = a.series["post_cycle"].to_numpy(float) if "post_cycle" in a.series else None
+    if pc is not None and len(pc) and np.nanmax(pc) >= 1:
+        done = int(np.nanmax(pc)) - 1
+        L.append(f"- Cycles after the cycle of liquefaction: **{done}** complete (the "
+                 f"series' `post_cycle`, 0 in the cycle in which liquefaction happened); "
+                 f"{len(flow_strains)} post-liquefaction half cycles (half cycle h "
+                 f"starts at the h-th reversal after liquefaction).")
     else:
-        L.append("- **Not liquefied** in the records so far.")
-    h = s["hsl"]
-    if h.get("E_0") is not None:
-        conf = h["classification"]["confusion"]
-        op = "−" if h["k"] >= 0 else "+"
-        L.append(f"- **Hardening state line**: E_d = {h['E_0']:.4f} {op} {abs(h['k']):.4f} |A_d| "
-                 f"(R² = {fmt(h['r2'], '.3f')}, {h['n_points']} jamming points).")
-        L.append(f"- HSL classifier vs Z ≥ 2 over {h['classification']['n_records']} "
-                 f"post-liquefaction records: accuracy **{fmt(h['accuracy'], '.3f')}** "
-                 f"(hardening→hardening {conf['hardening_as_hardening']}, flow→flow "
-                 f"{conf['flow_as_flow']}, flow→hardening {conf['flow_as_hardening']}, "
-                 f"hardening→flow {conf['hardening_as_flow']}).")
-    else:
-        L.append(f"- Hardening state line: not available ({h['n_points']} jamming points).")
-    ff = s["flow_strain_fit"]["linear"]
-    fp = s["flow_strain_fit"]["power"]
+        L.append(f"- Post-liquefaction half cycles: {len(flow_strains)}.")
+    return L
+
+
+def _md_hsl(h: dict[str, Any]) -> list[str]:
+    """The hardening state line E_d = E_0 - k |A_d| and its classifier's accuracy."""
+    if h.get("E_0") is None:
+        return [f"- Hardening state line: not available ({h['n_points']} jamming points)."]
+    conf = h["classification"]["confusion"]
+    op = "−" if h["k"] >= 0 else "+"
+    return [f"- **Hardening state line**: E_d = {h['E_0']:.4f} {op} {abs(h['k']):.4f} |A_d| "
+            f"(R² = {fmt(h['r2'], '.3f')}, {h['n_points']} jamming points).",
+            f"- HSL classifier vs Z ≥ 2 over {h['classification']['n_records']} "
+            f"post-liquefaction records: accuracy **{fmt(h['accuracy'], '.3f')}** "
+            f"(hardening→hardening {conf['hardening_as_hardening']}, flow→flow "
+            f"{conf['flow_as_flow']}, flow→hardening {conf['flow_as_hardening']}, "
+            f"hardening→flow {conf['hardening_as_flow']})."]
+
+
+def _md_flow_strain_fits(fits: dict[str, Any]) -> list[str]:
+    """The linear and power fits of the flow strain γ0 against |A_d| at unloading, for each
+    sign of A_d that has one."""
+    ff, fp = fits["linear"], fits["power"]
+    L = []
     for key, name in (("positive", "A_d > 0"), ("negative", "A_d < 0")):
         f, p = ff[key], fp[key]
         if f.get("c1") is not None:
@@ -305,38 +344,53 @@ def _report_md(a: RunAnalysis, s: dict[str, Any], figs: dict[str, list[str]]) ->
                      f"(R² = {fmt(f['r2'], '.3f')}); power γ0 = "
                      f"{fmt(100 * pc_ if pc_ is not None else None)} "
                      f"|A_d|^{fmt(p.get('m'), '.3g')} (R² = {fmt(p.get('r2'), '.3f')}).")
+    return L
+
+
+def _md_flow_strains(rows: list[dict[str, Any]]) -> list[str]:
+    """The table of flow and hardening strains per post-liquefaction half cycle (none
+    without rows)."""
+    if not rows:
+        return []
+    L = ["## Flow and hardening strains per post-liquefaction half cycle", "",
+         "| half cycle | post cycle | sign | γ0 (%) | γd (%) | A_d at unloading | note |",
+         "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        g0 = r["gamma_0"] * 100 if r["gamma_0"] is not None else None
+        gd = r["gamma_d"] * 100 if r["gamma_d"] is not None else None
+        L.append(f"| {r['half_cycle']} | {r['post_cycle']} | {r['sign']:+d} | "
+                 f"{fmt(g0, '.3f')} | {fmt(gd, '.3f')} | "
+                 f"{fmt(r['A_d_at_unloading'], '.4f')} | {r['note']} |")
     L.append("")
-    if s["flow_strains"]:
-        L += ["## Flow and hardening strains per post-liquefaction half cycle", "",
-              "| half cycle | post cycle | sign | γ0 (%) | γd (%) | A_d at unloading | note |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
-        for r in s["flow_strains"]:
-            g0 = r["gamma_0"] * 100 if r["gamma_0"] is not None else None
-            gd = r["gamma_d"] * 100 if r["gamma_d"] is not None else None
-            L.append(f"| {r['half_cycle']} | {r['post_cycle']} | {r['sign']:+d} | "
-                     f"{fmt(g0, '.3f')} | {fmt(gd, '.3f')} | "
-                     f"{fmt(r['A_d_at_unloading'], '.4f')} | {r['note']} |")
-        L.append("")
-    if s["gamma_fit"]:
-        L += ["## Gamma fits of e_d / E_d", "",
-              "| stage | snapshot | γ (%) | Z | E_d | a | b | KS |", "| --- " * 8 + "|"]
-        for g in s["gamma_fit"]:
-            L.append(f"| {g['stage']} | {g['snapshot']} | {fmt(g['gamma'] * 100, '.3f')} | "
-                     f"{fmt(g['Z'], '.2f')} | {fmt(g['E_d'], '.4f')} | {fmt(g['a'], '.3f')} |"
-                     f" {fmt(g['b'], '.4f')} | {fmt(g['ks_statistic'], '.3f')} |")
-        L.append("")
-    if s["missing"]:
-        L += ["## What is missing", ""] + [f"- {m}" for m in s["missing"]] + [""]
-    L += ["## Figures", ""]
+    return L
+
+
+def _md_gamma_fits(rows: list[dict[str, Any]]) -> list[str]:
+    """The table of the gamma-distribution fits of e_d / E_d per stage (none without
+    rows)."""
+    if not rows:
+        return []
+    L = ["## Gamma fits of e_d / E_d", "",
+         "| stage | snapshot | γ (%) | Z | E_d | a | b | KS |", "| --- " * 8 + "|"]
+    for g in rows:
+        L.append(f"| {g['stage']} | {g['snapshot']} | {fmt(g['gamma'] * 100, '.3f')} | "
+                 f"{fmt(g['Z'], '.2f')} | {fmt(g['E_d'], '.4f')} | {fmt(g['a'], '.3f')} |"
+                 f" {fmt(g['b'], '.4f')} | {fmt(g['ks_statistic'], '.3f')} |")
+    L.append("")
+    return L
+
+
+def _md_figures(figs: dict[str, list[str]]) -> list[str]:
+    """The "Figures" section: each figure's caption, its PDF link when written, and its
+    PNG (else its first file) shown."""
+    L = ["## Figures", ""]
     for stem, paths in figs.items():
         png = next((p for p in paths if p.endswith(".png")), paths[0])
         pdf = next((p for p in paths if p.endswith(".pdf")), None)
         L.append(f"### {stem}")
         L.append(f"{FIGURES.get(stem, '')}" + (f" ([PDF]({pdf}))" if pdf else ""))
         L += ["", f"![{stem}]({png})", ""]
-    L.append("Units: stresses in kPa and strains in % in this page; summary.json is in SI "
-             "(see its `units`).")
-    return "\n".join(L) + "\n"
+    return L
 
 
 def write_comparison(analyses: Sequence[RunAnalysis], out: str | Path,
