@@ -244,96 +244,168 @@ def _thread_count(threads: int | None, n: int) -> int:
                           n // MIN_PARTICLES_PER_THREAD)))
 
 
-def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
-    n = x.shape[0]
-    hr, u, s, pos, kshift = _reduced_frame(x, h)
-    wa, wb = cell_widths(hr)
-    det = abs(float(np.linalg.det(hr)))
-    # bins of about one particle each; the first batch (rings 0..2, ~25 candidates) then reaches
-    # 2 w, beyond the stopping radius of most cells of a dense polydisperse packing (fewest
-    # candidates and extra rings among the sizes tried on 4,000 disks)
-    target = np.sqrt(det / n)
-    nbx = max(1, int(wa / target))
-    nby = max(1, int(wb / target))
-    pbin = np.empty((n, 2), dtype=np.int64)
-    bin_start = np.empty(nbx * nby + 1, dtype=np.int64)
-    items = np.empty(n, dtype=np.int64)
-    K.bin_kernel(np.ascontiguousarray(s), nbx, nby, pbin, bin_start, items)
-    # ring steps: several bins along a direction where bins are much thinner than across
-    # (only when the cell is narrower than about one disk spacing)
-    bwx, bwy = wa / nbx, wb / nby
-    stx = max(1, int(bwy / bwx))
-    sty = max(1, int(bwx / bwy))
-    wmin = min(stx * bwx, sty * bwy)
+@dataclass(frozen=True)
+class _Bins:
+    """The fast route's cell list: ``nbx`` x ``nby`` bins over the reduced cell, each
+    particle's bin ``pbin`` (N, 2), the particles bin by bin (``items``, from
+    ``bin_start``), the ring steps ``stx``, ``sty`` (bins) and the smallest ring width
+    ``wmin`` (m)."""
+
+    nbx: int
+    nby: int
+    pbin: np.ndarray
+    bin_start: np.ndarray
+    items: np.ndarray
+    stx: int
+    sty: int
+    wmin: float
+
+    @classmethod
+    def of(cls, s: np.ndarray, hr: np.ndarray) -> _Bins:
+        """Bins of about one particle each for fractional positions ``s`` in the reduced cell
+        ``hr``: the first batch (rings 0..2, ~25 candidates) then reaches 2 w, beyond the
+        stopping radius of most cells of a dense polydisperse packing (fewest candidates and
+        extra rings among the sizes tried on 4,000 disks). Where bins are much thinner along
+        one direction than across (a cell narrower than about one disk spacing), a ring steps
+        several bins along it."""
+        n = s.shape[0]
+        wa, wb = cell_widths(hr)
+        det = abs(float(np.linalg.det(hr)))
+        target = np.sqrt(det / n)
+        nbx = max(1, int(wa / target))
+        nby = max(1, int(wb / target))
+        pbin = np.empty((n, 2), dtype=np.int64)
+        bin_start = np.empty(nbx * nby + 1, dtype=np.int64)
+        items = np.empty(n, dtype=np.int64)
+        K.bin_kernel(np.ascontiguousarray(s), nbx, nby, pbin, bin_start, items)
+        bwx, bwy = wa / nbx, wb / nby
+        stx = max(1, int(bwy / bwx))
+        sty = max(1, int(bwx / bwy))
+        return cls(nbx, nby, pbin, bin_start, items, stx, sty, min(stx * bwx, sty * bwy))
+
+    def grid(self, hr: np.ndarray, u: np.ndarray, bin_items: np.ndarray) -> K.BinGrid:
+        """The kernel's bin grid of the reduced cell ``hr`` (``u``: its basis change) with
+        ``bin_items`` the particle indices bin by bin, as the kernel's particles are
+        ordered."""
+        return K.BinGrid(hr, u, self.nbx, self.nby, self.stx, self.sty, self.bin_start,
+                         bin_items)
+
+
+def _search_bounds(hr: np.ndarray, r: np.ndarray, wmin: float) -> tuple[float, float, int]:
+    """(rmax, box, max_rings): the largest radius (m), the starting box's half size (m) and
+    the rings after which every cell has stopped (its rho never exceeds box sqrt(2))."""
     box = float(np.hypot(*hr[:, 0]) + np.hypot(*hr[:, 1]))
     rmax = float(r.max())
-    # rho never exceeds box sqrt(2): beyond this many rings every cell has stopped
     rho0 = box * np.sqrt(2.0)
     max_rings = int(np.ceil((rho0 + np.sqrt(rho0**2 + rmax**2)) / wmin)) + 2
-    cand_cap = 512
-    poly_cap = 128
-    # process the particles in bin order (neighbours then sit close in memory); the output is
-    # permuted back to input order at the end
-    srt = items
+    return rmax, box, max_rings
+
+
+def _in_bin_order(items: np.ndarray, pos: np.ndarray, r: np.ndarray, kshift: np.ndarray,
+                  pbin: np.ndarray) -> K.TessParticles:
+    """The particles permuted into bin order ``items`` (neighbours then sit close in
+    memory)."""
     pos_s = np.empty_like(pos)
     r_s = np.empty_like(r)
     k_s = np.empty_like(kshift)
     b_s = np.empty_like(pbin)
-    K.gather_kernel(srt, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s)
-    ident = np.arange(n, dtype=np.int64)
-    nthreads = _thread_count(threads, n)
-    # chunks of consecutive particles (bin order), one per thread; each has its own buffer
-    # slots, sized FIRST_VERTICES per particle first (a dense packing has about 6)
+    K.gather_kernel(items, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s)
+    return K.TessParticles(pos_s, r_s, k_s, b_s)
+
+
+def _first_chunks(n: int, nthreads: int) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, caps): chunks of consecutive particles (bin order), one per thread, and each
+    one's first buffer size, FIRST_VERTICES slots per particle plus FIRST_SLACK (a dense
+    packing has about 6 vertices per cell)."""
     starts = np.linspace(0, n, nthreads + 1).astype(np.int64)
     caps = FIRST_VERTICES * np.diff(starts) + FIRST_SLACK
+    return starts, caps
+
+
+def _clip_chunks(nthreads: int, starts: np.ndarray, caps: np.ndarray,
+                 parts: K.TessParticles, grid: K.BinGrid, limits: K.TessLimits,
+                 vstart: np.ndarray, vcount: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, K.CellBuffers]:
+    """One pass of the clipping kernel over the chunks, on ``nthreads`` threads, into
+    buffers of ``caps`` slots per chunk; returns each chunk's (error code, particles) ``err``
+    (C, 3), its vertex count ``totals`` (C,) and the buffers written."""
+    n = parts.pos.shape[0]
+    bases = np.concatenate(([0], np.cumsum(caps)[:-1])).astype(np.int64)
+    out_xy, out_nb, out_sh = _workspace(int(caps.sum()))
+    areas = np.empty(n)
+    err = np.zeros((nthreads, 3), dtype=np.int64)
+    totals = np.zeros(nthreads, dtype=np.int64)
+    out = K.CellBuffers(out_xy, out_nb, out_sh, vstart, vcount, areas)
+    args = (K.ChunkPlan(starts, bases, caps, err, totals), parts, grid, limits, out)
+    if nthreads == 1:
+        K.tessellate_chunks_serial(*args)
+    else:
+        prefer_omp_layer()  # the engine's order of layers, if nothing parallel ran yet
+        call_with_threads(nthreads, K.tessellate_chunks, *args)
+    return err, totals, out
+
+
+def _first_outside(source: str, x: np.ndarray, r: np.ndarray, parts: K.TessParticles,
+                   grid: K.BinGrid, limits: K.TessLimits, out: K.CellBuffers) -> DataError:
+    """The error naming the lowest particle (input order) whose centre lies outside its
+    cell, with its nearest offending disk: the kernel rerun on the particles in input order
+    (``parts``, ``grid``), one chunk, which stops at the first one."""
+    e1 = np.zeros((1, 3), dtype=np.int64)
+    one = np.array([0, len(r)], dtype=np.int64)
+    plan = K.ChunkPlan(one, np.zeros(1, dtype=np.int64),
+                       np.array([out.out_xy.shape[0]], dtype=np.int64), e1,
+                       np.zeros(1, dtype=np.int64))
+    K.tessellate_chunks_serial(plan, parts, grid, limits, out)
+    return _outside_error(source, int(e1[0, 1]), int(e1[0, 2]), x, r)
+
+
+def _raise_on_bug(err: np.ndarray) -> None:
+    """Stop on a kernel error code that no larger buffer cures (a bug, not a user error)."""
+    codes = err[:, 0]
+    bad = np.flatnonzero(codes != K.OK)
+    if bad.size:  # pragma: no cover - a bug, not a user error
+        c = int(bad[0])
+        raise RuntimeError(f"fast tessellation failed (code {codes[c]}, particle "
+                           f"{err[c, 1]})")
+
+
+def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
+    """The fast route: (local vertices, neighbours, shifts, offsets, areas) in input order.
+    The kernel works on the particles in bin order, in chunks of its own buffer slots; a
+    pass whose candidate, polygon or output buffers were too small is repeated with larger
+    ones, and the result is permuted back to input order at the end."""
+    n = x.shape[0]
+    hr, u, s, pos, kshift = _reduced_frame(x, h)
+    bins = _Bins.of(s, hr)
+    rmax, box, max_rings = _search_bounds(hr, r, bins.wmin)
+    cand_cap, poly_cap = 512, 128
+    srt = bins.items
+    parts = _in_bin_order(srt, pos, r, kshift, bins.pbin)
+    grid = bins.grid(hr, u, np.arange(n, dtype=np.int64))
+    nthreads = _thread_count(threads, n)
+    starts, caps = _first_chunks(n, nthreads)
     vstart = np.empty(n, dtype=np.int64)
     vcount = np.empty(n, dtype=np.int64)
     for _ in range(20):
-        bases = np.concatenate(([0], np.cumsum(caps)[:-1])).astype(np.int64)
-        out_xy, out_nb, out_sh = _workspace(int(caps.sum()))
-        areas = np.empty(n)
-        err = np.zeros((nthreads, 3), dtype=np.int64)
-        totals = np.zeros(nthreads, dtype=np.int64)
-        limits = K.TessLimits(rmax, wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap)
-        out = K.CellBuffers(out_xy, out_nb, out_sh, vstart, vcount, areas)
-        args = (K.ChunkPlan(starts, bases, caps, err, totals),
-                K.TessParticles(pos_s, r_s, k_s, b_s),
-                K.BinGrid(hr, u, nbx, nby, stx, sty, bin_start, ident), limits, out)
-        if nthreads == 1:
-            K.tessellate_chunks_serial(*args)
-        else:
-            prefer_omp_layer()  # the engine's order of layers, if nothing parallel ran yet
-            call_with_threads(nthreads, K.tessellate_chunks, *args)
+        limits = K.TessLimits(rmax, bins.wmin, box, RTOL, 2, max_rings, cand_cap, poly_cap)
+        err, totals, out = _clip_chunks(nthreads, starts, caps, parts, grid, limits,
+                                        vstart, vcount)
         codes = err[:, 0]
         if (codes == K.ERR_CENTRE_OUTSIDE).any():
-            # name the lowest such particle (input order) with its nearest offending disk:
-            # rerun in input order, one chunk, which stops at the first one
-            e1 = np.zeros((1, 3), dtype=np.int64)
-            one = np.array([0, n], dtype=np.int64)
-            plan = K.ChunkPlan(one, np.zeros(1, dtype=np.int64),
-                               np.array([out_xy.shape[0]], dtype=np.int64), e1,
-                               np.zeros(1, dtype=np.int64))
-            K.tessellate_chunks_serial(plan, K.TessParticles(pos, r, kshift, pbin),
-                                       K.BinGrid(hr, u, nbx, nby, stx, sty, bin_start, items),
-                                       limits, out)
-            raise _outside_error(source, int(e1[0, 1]), int(e1[0, 2]), x, r)
+            raise _first_outside(source, x, r, K.TessParticles(pos, r, kshift, bins.pbin),
+                                 bins.grid(hr, u, bins.items), limits, out)
         if (codes == K.ERR_CAND_BUFFER).any():
             cand_cap *= 4
             continue
         if (codes == K.ERR_POLY_BUFFER).any():
             poly_cap *= 4
             continue
-        bad = np.flatnonzero(codes != K.OK)
-        if bad.size:  # pragma: no cover - a bug, not a user error
-            c = int(bad[0])
-            raise RuntimeError(f"fast tessellation failed (code {codes[c]}, particle "
-                               f"{err[c, 1]})")
+        _raise_on_bug(err)
         if (totals > caps).any():
             caps = np.maximum(caps, totals)
             continue
-        total = int(totals.sum())
-        res_xy, res_nb, res_sh, res_off, res_areas = _buffers(reuse, total, n)
-        K.unsort_kernel(srt, vstart, vcount, out_xy, out_nb, out_sh, areas,
+        res_xy, res_nb, res_sh, res_off, res_areas = _buffers(reuse, int(totals.sum()), n)
+        K.unsort_kernel(srt, vstart, vcount, out.out_xy, out.out_nb, out.out_sh, out.areas,
                         res_off, res_xy, res_nb, res_sh, res_areas)
         return res_xy, res_nb, res_sh, res_off, res_areas
     raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover
