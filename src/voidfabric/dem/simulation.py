@@ -223,7 +223,10 @@ class Simulation:
         the mean particle diameter.
     dt : fixed timestep (s); ``None`` chooses it automatically, ``dt_safety`` times
         :meth:`critical_timestep`, recomputed at each neighbour-list rebuild.
-    dt_safety : safety factor of the automatic timestep.
+    dt_safety : safety factor of the automatic timestep (-). The bare engine's default, 0.3,
+        holds for any state (a random cloud compacted under heavy local damping does not
+        settle at 0.6); a run passes its own ``numerics.dt_safety`` (0.6, validated for the
+        protocol's preparation and shear in docs/explanation/validation.md).
     dt_floor_overlap : the automatic timestep's floor, as an overlap (fraction of R_min):
         the critical estimate is never taken above that of a contact of the two smallest
         particles at this overlap (:meth:`critical_timestep`). The default, 1e-3, is about
