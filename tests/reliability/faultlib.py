@@ -2,7 +2,7 @@
 resumes through the real command line, waiting on a run's state, and a bit-for-bit comparison
 of two runs.
 
-The tiny case (40 disks, 2 loading cycles, a checkpoint every 0.2 s of wall time) takes a few
+The tiny case (40 disks, 12 loading cycles, a checkpoint every 0.2 s of wall time) takes a few
 CPU seconds once its sample is prepared; the session's private cache (``conftest.py``) prepares
 it once.
 """
@@ -21,8 +21,9 @@ import numpy as np
 import tinycase
 from tinycase import same_run, same_series  # noqa: F401 - part of this helper module
 
-#: the shared tiny case, 2 loading cycles
-TINY: dict[str, Any] = dict(tinycase.TINY, **{"name": "reliability", "test.max_cycles": 2})
+#: the shared tiny case with 12 loading cycles: a shear of seconds even on a fast idle
+#: machine, so the kills land inside it
+TINY: dict[str, Any] = dict(tinycase.TINY, **{"name": "reliability", "test.max_cycles": 12})
 
 
 def tiny_config() -> Any:

@@ -54,7 +54,7 @@ def test_sigkill_in_preparation(reference, tiny_toml, tmp_path):
     for _ in range(2):
         inside = faultlib.preparing(out, proc)
         assert faultlib.wait_until(inside, proc)
-        time.sleep(rng.uniform(0.5, 3.0))
+        time.sleep(rng.uniform(0.05, 0.4))  # the tiny preparation lasts about a second
         if not inside():
             break  # the preparation ended before this kill
         assert faultlib.kill_now(proc), "the kill did not hit a running preparation"
