@@ -10,22 +10,11 @@ import zipfile
 
 import numpy as np
 import pytest
+import tinycase
 
 from voidfabric.errors import DataError, WriteError
 from voidfabric.io import datafile
 from voidfabric.io.datafile import data_header, read_data, write_data
-
-
-def _sha256_of(members) -> str:
-    """The content checksum as the format states it (module docstring of
-    voidfabric.io.datafile): SHA-256 over each (name, bytes) member in order, each preceded by
-    its name in UTF-8 and its length as 8 bytes, little-endian."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for name, data in members:
-        h.update(name.encode("utf-8") + len(data).to_bytes(8, "little") + data)
-    return h.hexdigest()
 
 
 def _payload() -> dict:
@@ -190,9 +179,10 @@ def test_pickled_payloads_never_run(tmp_path):
             members[n] = z.read(n)
     head = json.loads(members["header.json"])
     # the checksum as the format states it is the one written: the crafted file below passes it
-    assert _sha256_of((n, d) for n, d in members.items() if n != "header.json") == head["sha256"]
+    kept = ((n, d) for n, d in members.items() if n != "header.json")
+    assert tinycase.datafile_sha256(kept) == head["sha256"]
     members["arrays/0.npy"] = obj.getvalue()
-    head["sha256"] = _sha256_of([("payload.json", members["payload.json"]),
+    head["sha256"] = tinycase.datafile_sha256([("payload.json", members["payload.json"]),
                                  ("arrays/0.npy", members["arrays/0.npy"])])
     members["header.json"] = json.dumps(head).encode()
     buf = io.BytesIO()

@@ -119,3 +119,16 @@ def sigkill_then_resume(toml: Path, out: Path, reference: Any, max_wait: float) 
     resumed = run_test(out=out, resume=True)
     assert resumed.status["state"] == "finished"
     same_run(reference, resumed)
+
+
+def datafile_sha256(members) -> str:
+    """The data file's content checksum as the format states it (module docstring of
+    voidfabric.io.datafile), computed independently of the package: SHA-256 over each
+    (name, bytes) member in order, each preceded by its name in UTF-8 and its length as 8
+    bytes, little-endian."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, data in members:
+        h.update(name.encode("utf-8") + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()

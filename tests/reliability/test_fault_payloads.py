@@ -20,6 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import tinycase
 
 from voidfabric import Snapshot
 from voidfabric import cache as vcache
@@ -27,18 +28,6 @@ from voidfabric.errors import VoidfabricError
 from voidfabric.io import datafile
 from voidfabric.protocols.writers import SERIES_SCHEMA
 from voidfabric.store import RunWriter, load_run, lock_holder
-
-
-def _sha256_of(members) -> str:
-    """The content checksum as the format states it (module docstring of
-    voidfabric.io.datafile): SHA-256 over each (name, bytes) member in order, each preceded by
-    its name in UTF-8 and its length as 8 bytes, little-endian."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for name, data in members:
-        h.update(name.encode("utf-8") + len(data).to_bytes(8, "little") + data)
-    return h.hexdigest()
 
 SRC = Path(__file__).resolve().parents[2] / "src" / "voidfabric"
 
@@ -62,7 +51,7 @@ def test_the_checksum_is_the_formats(tmp_path):
     with zipfile.ZipFile(p) as z:
         members = [(n, z.read(n)) for n in z.namelist()]
     head = json.loads(dict(members)["header.json"])
-    assert _sha256_of(m for m in members if m[0] != "header.json") == head["sha256"]
+    assert tinycase.datafile_sha256(m for m in members if m[0] != "header.json") == head["sha256"]
 
 def _folder(tmp_path: Path) -> Path:
     """A complete run folder (records, events, snapshot, checkpoint, preparation)."""
@@ -103,7 +92,7 @@ def _variants(path: Path, evil: bytes, obj: Planted) -> list[bytes]:
         head = {"format": datafile.FORMAT, "format_version": datafile.FORMAT_VERSION,
                 "kind": "checkpoint" if path.name.startswith("checkpoint") else
                         f"cache.{path.parent.name}", "version": 1, "arrays": 1,
-                "sha256": _sha256_of(members.items())}
+                "sha256": tinycase.datafile_sha256(members.items())}
         z = io.BytesIO()
         with zipfile.ZipFile(z, "w") as zf:
             zf.writestr("header.json", json.dumps(head))
