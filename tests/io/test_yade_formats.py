@@ -143,3 +143,14 @@ def test_vtk_negative_data_count_is_located(tmp_path):
                     "LOOKUP_TABLE default\n0.0003\n")
     with pytest.raises(DataError, match=r"bad.vtk:7: count -1 is negative"):
         read_snapshot(path, cell=CELL)
+
+
+@pytest.mark.parametrize("points, message", [("x", "count 'x' is not an integer"),
+                                             ("-2", "count -2 is negative"),
+                                             ("", "a count is missing")])
+def test_vtk_bad_points_count_is_located(tmp_path, points, message):
+    path = tmp_path / "badp.vtk"
+    path.write_text("# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\n"
+                    f"POINTS {points}\n0.001 0.001 0\n")
+    with pytest.raises(DataError, match=rf"badp.vtk:5: {message}"):
+        read_snapshot(path, cell=CELL)

@@ -343,10 +343,11 @@ def _vtk_field(toks: list[list[str]], k: int, path: PathLike) -> tuple[np.ndarra
     """Read the FIELD block whose header is line index ``k``: (its 2x2 ``cell`` array, or
     None, the index after the block)."""
     cell = None
-    nf = int(toks[k][2])
+    nf = _count(toks, k, 2, path)
     k += 1
     for _ in range(nf):
-        name, ncomp, ntup = toks[k][0], int(toks[k][1]), int(toks[k][2])
+        ncomp, ntup = _count(toks, k, 1, path), _count(toks, k, 2, path)
+        name = toks[k][0]
         vals, k = _numbers(toks, k + 1, ncomp * ntup, path)
         if name == "cell" and ncomp * ntup == 4:
             cell = np.array(vals).reshape(2, 2)
@@ -389,7 +390,7 @@ def _scan_vtk(lines: list[str], path: PathLike) -> _VtkSpheres:
             raise located(path, k + 1, f"VTK dataset {t[1]!r} holds no spheres (expected "
                                        "POLYDATA)")
         if head == "POINTS":
-            n = int(t[1])
+            n = _count(toks, k, 1, path)
             # one frame deeper than the reader: attributed to the caller of the public reader
             _precision(path, toks[k + 1:k + 1 + min(n, 100)], [0, 1, 2], stacklevel=5)
             vals, k = _numbers(toks, k + 1, 3 * n, path)
@@ -399,9 +400,9 @@ def _scan_vtk(lines: list[str], path: PathLike) -> _VtkSpheres:
             cell, k = _vtk_field(toks, k, path)
             found.field_cell = cell if cell is not None else found.field_cell
             continue
-        if head in ("POINT_DATA", "CELL_DATA") and len(t) > 1:
+        if head in ("POINT_DATA", "CELL_DATA"):
             # the attribute blocks that follow belong to the points or to the cells (lines)
-            section = (head, _count(t[1], path, k))
+            section = (head, _count(toks, k, 1, path))
             k += 1
             continue
         if head == "SCALARS" and n is not None:
@@ -415,8 +416,12 @@ def _scan_vtk(lines: list[str], path: PathLike) -> _VtkSpheres:
     return found
 
 
-def _count(token: str, path: PathLike, k: int) -> int:
-    """A block's element count at line index ``k``: a non-negative integer."""
+def _count(toks: list[list[str]], k: int, i: int, path: PathLike) -> int:
+    """Token ``i`` of line index ``k`` as a block's element count: a non-negative integer,
+    else a located one-line error."""
+    if k >= len(toks) or len(toks[k]) <= i:
+        raise located(path, min(k, len(toks)) + 1, "a count is missing")
+    token = toks[k][i]
     try:
         value = int(token)
     except ValueError:
