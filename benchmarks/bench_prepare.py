@@ -1,4 +1,4 @@
-"""The preparation, old schedule against new: steps and wall-clock per stage (issue 10, goal 5).
+"""The preparation, old schedule against new: steps and wall-clock per stage.
 
 Runs :func:`voidfabric.protocols.prepare.prepare_sample` without the cache, back to back in one
 process, for each schedule:
@@ -15,7 +15,10 @@ load, printed next to it. Usage::
     python benchmarks/bench_prepare.py --n 4000 --schedules new      # the default case
     python benchmarks/bench_prepare.py --n 16000 --schedules new --cache   # kept for reuse
 
-Per stage: steps, particle-steps (steps x N: the work, comparable between sizes) and wall.
+Per stage: steps, particle-steps (steps x the disks compacted: the work, comparable between
+sizes; the limits compactions run on the reference cloud of ``sample.limits_particles`` disks)
+and wall. ``--limits-particles N`` sets that reference size (the sample's own size: its own
+cloud's limits).
 """
 
 from __future__ import annotations
@@ -36,6 +39,13 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "new": {},
 }
 STAGES = ("e_max", "e_min", "density search", "re-equilibration")
+LIMITS = ("e_max", "e_min")
+
+
+def particle_steps(r: dict[str, Any]) -> dict[str, int]:
+    """Particle-steps of each stage of result ``r``: steps x the disks that stage compacts."""
+    return {s: r["steps"][s] * (r["limits_particles"] if s in LIMITS else r["particles"])
+            for s in STAGES}
 
 
 def machine() -> str:
@@ -59,6 +69,8 @@ def run(schedule: str, args: argparse.Namespace) -> dict[str, Any]:
         over["numerics.dt_safety"] = args.dt_safety
     if args.dr is not None:
         over["sample.target_dr"] = args.dr
+    if args.limits_particles is not None:
+        over["sample.limits_particles"] = args.limits_particles
     cfg = RunConfig.from_preset(**over)
     wall: dict[str, float] = dict.fromkeys(STAGES, 0.0)
     last = {"t": time.perf_counter()}
@@ -82,6 +94,7 @@ def run(schedule: str, args: argparse.Namespace) -> dict[str, Any]:
             "steps": steps, "search_steps": st["density search"], "wall": wall,
             "wall_total": total, "load_start": load0, "load_end": os.getloadavg()[0],
             "particles": args.n, "cached": bool(i.get("cached")),
+            "limits_particles": cfg.limits_particles, "limits_cached": bool(i.get("limits_cached")),
             "e_max": i["e_max"], "e_min": i["e_min"], "e_target": i["e_target"],
             "e_prepared": i["e_prepared"], "e_final": i["e_final"],
             "prep_friction": i["prep_friction"], "converged": i["search_converged"],
@@ -96,6 +109,8 @@ def main() -> None:
     ap.add_argument("--dt-safety", type=float, default=None,
                     help="numerics.dt_safety, the shearing factor (default: the config's)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--limits-particles", type=int, default=None,
+                    help="sample.limits_particles (default: the config's)")
     ap.add_argument("--schedules", default="old,new")
     ap.add_argument("--json", default=None, help="also write the results to this file")
     ap.add_argument("--cache", action="store_true",
@@ -103,7 +118,6 @@ def main() -> None:
                          "again; a new one is kept there, e.g. for bench_engine)")
     args = ap.parse_args()
     print(f"machine: {machine()}")
-    print("(this VM is about 3x slower per core than the machine of issue 10's figures)")
     results = []
     for name in args.schedules.split(","):
         r = run(name.strip(), args)
@@ -112,12 +126,16 @@ def main() -> None:
               f"{r['shear_dt_safety']}, search shape {r['search_shape']}; load average "
               f"{r['load_start']:.2f} -> {r['load_end']:.2f}")
         print(f"  {'stage':18s} {'steps':>10s} {'particle-steps':>15s} {'wall (s)':>9s}")
+        work = particle_steps(r)
         for s in STAGES:
             extra = f"  {r['search_steps']}" if s == "density search" else ""
-            print(f"  {s:18s} {r['steps'][s]:10,d} {r['steps'][s] * args.n:15.3e} "
+            if s in LIMITS and r["limits_particles"] != r["particles"]:
+                extra += f"  ({r['limits_particles']} disks"
+                extra += ", from the cache: not timed)" if r["limits_cached"] else ")"
+            print(f"  {s:18s} {r['steps'][s]:10,d} {work[s]:15.3e} "
                   f"{r['wall'].get(s, 0.0):9.1f}{extra}")
         tot = sum(r["steps"].values())
-        print(f"  {'total':18s} {tot:10,d} {tot * args.n:15.3e} {r['wall_total']:9.1f}"
+        print(f"  {'total':18s} {tot:10,d} {sum(work.values()):15.3e} {r['wall_total']:9.1f}"
               + ("  (from the cache: not timed)" if r["cached"] else ""))
         print(f"  e_max {r['e_max']:.6f}  e_min {r['e_min']:.6f}  e_target {r['e_target']:.6f}  "
               f"e_prepared {r['e_prepared']:.6f}  e_final {r['e_final']:.6f}  "

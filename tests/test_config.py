@@ -306,8 +306,9 @@ def test_every_field_is_classified_for_the_keys_exactly_once():
     # later (key_if_set) are in it only when set
     cfg = RunConfig.from_preset(**{"sample.e_max": 0.3, "sample.e_min": 0.2})
     n_fields = len(groups["sample"]) + len(groups["prepared"])
-    # void_ratio, limits_seed, preconsolidation_ratio and target_Z are None here
-    assert len(cfg.prepared_key()) == n_fields - 4
+    # void_ratio, limits_seed, preconsolidation_ratio and target_Z are None here, and
+    # limits_particles is the sample's own size
+    assert len(cfg.prepared_key()) == n_fields - 5
 
 
 def test_a_field_changes_exactly_the_keys_of_its_class():
@@ -320,7 +321,7 @@ def test_a_field_changes_exactly_the_keys_of_its_class():
         "material.friction": 0.4, "material.local_damping": 0.05,
         "material.viscous_damping": 0.1, "sample.n_particles": 500, "sample.r_min": 0.1e-3,
         "sample.r_max": 0.5e-3, "sample.seed": 2, "sample.limits_seed": 3,
-        "sample.thickness": 1e-3,
+        "sample.limits_particles": 2000, "sample.thickness": 1e-3,
         "sample.target_dr": 0.5, "sample.name": "other", "sample.cloud_fraction": 0.4,
         "sample.consolidation_stress": 120e3, "sample.stress_tolerance": 0.01,
         "sample.unbalanced_tolerance": 2e-3, "sample.e_tolerance": 0.003,

@@ -144,8 +144,11 @@ def test_sweep_interrupted_then_resumed(tmp_path, by_value):
         out = {}
         for c in cases[:3]:
             d = tmp_path / c.name
+            # the stub writes work.json, then status.json: a case stopped between the two
+            # (a worker that had just started it) has no state yet
             if (d / "work.json").exists():
-                st = json.loads((d / "status.json").read_text())["state"]
+                st = (json.loads((d / "status.json").read_text())["state"]
+                      if (d / "status.json").exists() else None)
                 out[c.name] = (st, json.loads((d / "work.json").read_text())["done"])
         return out
 

@@ -165,6 +165,12 @@ class MaterialConfig(_Section):
 PREP_DT_SAFETY = 0.6
 #: prior shape c of the density search's model of e(friction) (docs/explanation/validation.md)
 SEARCH_SHAPE = 0.22
+#: the largest sample whose e_max and e_min are measured on the sample's own cloud; a larger
+#: sample takes them from a reference cloud of this many disks (``sample.limits_particles``).
+#: Why: the frictionless e_min compaction's steps grow with the sample (416,000 at 4,000 disks,
+#: 1,086,000 at 16,000), while the limits move by less than the seed spread (e_max 0.2561 and
+#: 0.2551, e_min 0.1819 and 0.1807 at 4,000 and 16,000 disks, seed 1; docs/explanation/protocol.md)
+LIMITS_PARTICLES = 4000
 
 
 class SampleConfig(_Section):
@@ -182,6 +188,12 @@ class SampleConfig(_Section):
         "(-): one limits_seed prepares every seed of a study at one e, instead of each at its "
         "own cloud's limits (which differ from seed to seed by about 0.002 in e at 4,000 "
         "disks); auto = this sample's seed", key_if_set=True, ge=0)
+    limits_particles: AutoInt = _field(
+        None, "prepared", "number of disks of the reference sample whose compactions measure "
+        "e_max and e_min (-): the limits are a property of the material (its size "
+        "distribution and friction), measured like a laboratory's on a specimen of a standard "
+        "size; auto = the sample's own size up to LIMITS_PARTICLES (4,000) disks, that many "
+        "above it", ge=2, le=MAX_PARTICLES)
     thickness: AutoFloat = _field(None, "sample",
                                   "out-of-plane thickness t (m); auto = mean diameter", gt=0)
     target_dr: AutoFloat = _field(0.62, "prepared",
@@ -856,6 +868,15 @@ class RunConfig(BaseModel):
         return self.shear_rate * self.d50 * math.sqrt(self.material.density / self.test.sigma_v0)
 
     @property
+    def limits_particles(self) -> int:
+        """Disks of the reference sample whose compactions give e_max and e_min (-):
+        ``sample.limits_particles``, or the sample's own size up to :data:`LIMITS_PARTICLES`."""
+        s = self.sample
+        if s.limits_particles is not None:
+            return s.limits_particles
+        return min(s.n_particles, LIMITS_PARTICLES)
+
+    @property
     def prep_strain_rate(self) -> float:
         """Strain-rate cap of the consolidation servo (1/s)."""
         s = self.sample.prep_strain_rate
@@ -922,6 +943,8 @@ class RunConfig(BaseModel):
                 value = res[sec][name] if sec else res[name]
                 if value is None and extra.get("key_if_set"):
                     continue
+                if name == "limits_particles" and value == res["sample"]["n_particles"]:
+                    continue  # the sample's own cloud: the key every such sample always had
                 key[name] = value
         return key
 
@@ -940,6 +963,7 @@ class RunConfig(BaseModel):
         """Every parameter with the automatic ones filled in (JSON-able, SI units)."""
         out: dict[str, Any] = {sec: getattr(self, sec).model_dump() for sec in SECTIONS}
         out["sample"]["thickness"] = self.thickness
+        out["sample"]["limits_particles"] = self.limits_particles
         out["sample"]["consolidation_stress"] = self.consolidation_stress
         out["sample"]["prep_strain_rate"] = self.prep_strain_rate
         out["sample"]["d50"] = self.d50

@@ -316,6 +316,48 @@ def test_limits_seed_shares_one_clouds_limits(tiny_cfg, tiny_prepared, private_c
     assert mine.e_max != shared.e_max
 
 
+def test_a_larger_sample_takes_the_reference_clouds_limits(tiny_cfg, tiny_prepared):
+    """A sample larger than sample.limits_particles aims at the e_max and e_min of the cloud
+    of that many disks (same seed, same size distribution): the cached pair of the smaller
+    sample, no compaction of its own; its prepared key says so, and the sample itself has all
+    its disks. The default reference size leaves every sample up to it on its own cloud."""
+    n = tiny_cfg.sample.n_particles
+    big = tiny_cfg.with_overrides(**{"sample.n_particles": 2 * n, "sample.limits_particles": n})
+    assert big.limits_particles == n and big.prepared_key()["limits_particles"] == n
+
+    def no_compaction(info):
+        raise AssertionError(f"a limits compaction ran: {info.phase}")
+
+    shared = void_ratio_limits(big, progress=no_compaction)
+    assert shared.cached and shared.key["n_particles"] == n
+    assert (shared.e_max, shared.e_min) == (tiny_prepared.info["e_max"],
+                                             tiny_prepared.info["e_min"])
+    prepared = prepare_sample(big)
+    assert prepared.info["e_max"] == shared.e_max and prepared.info["e_min"] == shared.e_min
+    assert prepared.simulation().n == 2 * n
+    # its own cloud's limits are another pair, under the key such a sample always had
+    own = big.with_overrides(**{"sample.limits_particles": 2 * n})
+    assert "limits_particles" not in own.prepared_key()
+    assert void_ratio_limits(own).e_min != shared.e_min
+
+
+def test_the_default_reference_size():
+    from voidfabric.config import LIMITS_PARTICLES
+
+    for n, expect in ((1000, 1000), (LIMITS_PARTICLES, LIMITS_PARTICLES),
+                      (16000, LIMITS_PARTICLES)):
+        cfg = RunConfig.from_preset(**{"sample.n_particles": n})
+        assert cfg.limits_particles == expect
+        assert ("limits_particles" in cfg.prepared_key()) == (expect != n)
+        assert "limits_particles" not in cfg.sample_key()  # the cloud does not depend on it
+        assert cfg.resolved()["sample"]["limits_particles"] == expect
+    # a run's config.json keeps the resolved value, and the key it gives
+    cfg = RunConfig.from_preset(**{"sample.n_particles": 16000})
+    back = RunConfig.from_resolved(cfg.resolved())
+    assert back.limits_particles == LIMITS_PARTICLES
+    assert back.prepared_key() == cfg.prepared_key()
+
+
 def test_limits_too_close_are_refused(tiny_cfg):
     tol = tiny_cfg.sample.e_tolerance
     prep.check_limits_range(tiny_cfg, 0.30, 0.30 - prep.MIN_RANGE_TOLERANCES * tol)

@@ -141,13 +141,19 @@ def _concurrent(cfg: RunConfig) -> bool:
 
 
 def limits_config(cfg: RunConfig) -> RunConfig:
-    """The configuration whose cloud gives ``cfg``'s limits: ``cfg`` itself, or with
-    ``sample.limits_seed`` set, the same sample with that seed (so every seed that names it
-    shares one cache entry of e_max and e_min)."""
+    """The configuration whose cloud gives ``cfg``'s limits: ``cfg`` itself, or the same
+    material and size distribution with ``sample.limits_seed`` as its seed (so every seed
+    that names it shares one cache entry of e_max and e_min) and
+    :attr:`~voidfabric.config.RunConfig.limits_particles` disks (a sample larger than the
+    reference takes the limits of the reference size's cloud: one cache entry with the
+    sample of that size)."""
     ls = cfg.sample.limits_seed
-    if ls is None or ls == cfg.sample.seed:
+    seed = cfg.sample.seed if ls is None else ls
+    n = cfg.limits_particles
+    if seed == cfg.sample.seed and n == cfg.sample.n_particles:
         return cfg
-    return cfg.with_overrides(**{"sample.seed": ls, "sample.limits_seed": "auto"})
+    return cfg.with_overrides(**{"sample.seed": seed, "sample.limits_seed": "auto",
+                                 "sample.n_particles": n, "sample.limits_particles": "auto"})
 
 
 @overload

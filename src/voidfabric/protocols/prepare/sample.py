@@ -206,6 +206,7 @@ def _record(cfg: RunConfig, key: dict[str, Any], limits: Limits, target: dict[st
         "stress_tolerance": s.stress_tolerance,
         "unbalanced_tolerance": s.unbalanced_tolerance,
         "limits": limits.to_dict(),
+        "limits_particles": limits.key["n_particles"],
         "steps": _steps(limits, done),
         "warnings": notes,
         "key": key,
