@@ -126,9 +126,10 @@ class ChunkPlan(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
-def _clip(n, vx, vy, lab, a, sv, eps, lj, l0, l1):
+def _clip(n, vx, vy, lab, a, sv, eps, line):
     """Clip polygon ``a`` of the double buffers (n vertices, CCW, edge k = vertex k -> k+1
-    labelled lab[a, k, :] = (neighbour, shift0, shift1)) by the half-plane y.d <= c, given
+    labelled lab[a, k]: the index of the line it lies on, -1 for the starting box) by the
+    half-plane y.d <= c of line ``line``, given
     sv[k] = v_k.d - c; write the result into buffer 1 - a and return its vertex count (-1:
     buffer full). Vertices within eps of the line count as on it, so no duplicate vertices are
     created."""
@@ -153,27 +154,19 @@ def _clip(n, vx, vy, lab, a, sv, eps, lj, l0, l1):
             vx[b, m] = xa
             vy[b, m] = ya
             if b_in:
-                lab[b, m, 0] = lab[a, k, 0]
-                lab[b, m, 1] = lab[a, k, 1]
-                lab[b, m, 2] = lab[a, k, 2]
+                lab[b, m] = lab[a, k]
                 m += 1
             elif sa >= -eps:
                 # A on the line, B out: the boundary leaves A along the new line
-                lab[b, m, 0] = lj
-                lab[b, m, 1] = l0
-                lab[b, m, 2] = l1
+                lab[b, m] = line
                 m += 1
             else:
-                lab[b, m, 0] = lab[a, k, 0]
-                lab[b, m, 1] = lab[a, k, 1]
-                lab[b, m, 2] = lab[a, k, 2]
+                lab[b, m] = lab[a, k]
                 m += 1
                 t = sa / (sa - sb)
                 vx[b, m] = xa + t * (xb - xa)
                 vy[b, m] = ya + t * (yb - ya)
-                lab[b, m, 0] = lj
-                lab[b, m, 1] = l0
-                lab[b, m, 2] = l1
+                lab[b, m] = line
                 m += 1
         elif b_in and sb < -eps:
             # A out, B strictly in: re-enter at the intersection, then the old edge
@@ -182,9 +175,7 @@ def _clip(n, vx, vy, lab, a, sv, eps, lj, l0, l1):
             t = sa / (sa - sb)
             vx[b, m] = xa + t * (xb - xa)
             vy[b, m] = ya + t * (yb - ya)
-            lab[b, m, 0] = lab[a, k, 0]
-            lab[b, m, 1] = lab[a, k, 1]
-            lab[b, m, 2] = lab[a, k, 2]
+            lab[b, m] = lab[a, k]
             m += 1
     return m
 
@@ -206,9 +197,7 @@ def _merge(n, vx, vy, lab, a, tol):
                 for q in range(k, n - 1):
                     vx[a, q] = vx[a, q + 1]
                     vy[a, q] = vy[a, q + 1]
-                    lab[a, q, 0] = lab[a, q + 1, 0]
-                    lab[a, q, 1] = lab[a, q + 1, 1]
-                    lab[a, q, 2] = lab[a, q + 1, 2]
+                    lab[a, q] = lab[a, q + 1]
                 n -= 1
                 changed = True
                 break
@@ -301,7 +290,11 @@ def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
     rmax2 = rmax * rmax
     vx = np.empty((2, poly_cap))
     vy = np.empty((2, poly_cap))
-    lab = np.empty((2, poly_cap, 3), dtype=np.int64)
+    lab = np.empty((2, poly_cap), dtype=np.int64)
+    # the lines that cut the current cell: the particle across each and its image shift
+    line_j = np.empty(cand_cap, dtype=np.int64)
+    line_s0 = np.empty(cand_cap, dtype=np.int64)
+    line_s1 = np.empty(cand_cap, dtype=np.int64)
     sv = np.empty(poly_cap)
     cd2 = np.empty(cand_cap)
     cj = np.empty(cand_cap, dtype=np.int64)
@@ -324,10 +317,9 @@ def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
         vx[0, 3] = -box
         vy[0, 3] = box
         for k in range(4):
-            lab[0, k, 0] = -1
-            lab[0, k, 1] = 0
-            lab[0, k, 2] = 0
+            lab[0, k] = -1
         nv = 4
+        nl = 0
         rho = box * np.sqrt(2.0)
         done = False
         r_lo = 0
@@ -399,9 +391,15 @@ def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
                 # then in the user's basis relative to the user-wrapped positions
                 s0 = wx - kshift[j, 0] + kshift[i, 0]
                 s1 = wy - kshift[j, 1] + kshift[i, 1]
-                l0 = umat[0, 0] * s0 + umat[0, 1] * s1
-                l1 = umat[1, 0] * s0 + umat[1, 1] * s1
-                nv = _clip(nv, vx, vy, lab, cur, sv, eps, j, l0, l1)
+                if nl >= cand_cap:
+                    err[0] = ERR_CAND_BUFFER
+                    err[1] = i
+                    return total
+                line_j[nl] = j
+                line_s0[nl] = umat[0, 0] * s0 + umat[0, 1] * s1
+                line_s1[nl] = umat[1, 0] * s0 + umat[1, 1] * s1
+                nv = _clip(nv, vx, vy, lab, cur, sv, eps, nl)
+                nl += 1
                 if nv < 0:
                     err[0] = ERR_POLY_BUFFER
                     err[1] = i
@@ -426,7 +424,7 @@ def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
                     r_hi = r_lo
         nv = _merge(nv, vx, vy, lab, cur, rtol * rho)
         for k in range(nv):
-            if lab[cur, k, 0] < 0:
+            if lab[cur, k] < 0:
                 err[0] = ERR_OPEN_CELL
                 err[1] = i
                 return total
@@ -443,9 +441,10 @@ def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
             for k in range(nv):
                 out_xy[o + k, 0] = vx[cur, k]
                 out_xy[o + k, 1] = vy[cur, k]
-                out_nb[o + k] = lab[cur, k, 0]
-                out_sh[o + k, 0] = lab[cur, k, 1]
-                out_sh[o + k, 1] = lab[cur, k, 2]
+                ln = lab[cur, k]
+                out_nb[o + k] = line_j[ln]
+                out_sh[o + k, 0] = line_s0[ln]
+                out_sh[o + k, 1] = line_s1[ln]
         total += nv
     return total
 
