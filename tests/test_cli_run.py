@@ -25,6 +25,12 @@ def test_run_help_lists_the_options(capsys):
     (["run", "--checkpoint-every", "0", "--out", "X"], "checkpoint_every = 0"),
     (["run", "--sample", "Dr50"], "Dr50"),
     (["run", "--config", "nope.toml"], "nope.toml"),
+    (["run", "--set", "sample.n_particles=1", "--out", "X"], "sample.n_particles = 1"),
+    (["run", "--set", "sample.limits_partcles=8", "--out", "X"],
+     "did you mean 'sample.limits_particles'"),
+    (["run", "--set", "material.friction", "--out", "X"], "give KEY=VALUE"),
+    (["study", "--set", "material.friction=abc", "--out", "X"], "material.friction = 'abc'"),
+    (["sweep", "--set", "numerics.threads=0", "--out", "X"], "numerics.threads = 0"),
 ])
 def test_bad_options_exit_2_with_one_line(argv, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -72,3 +78,37 @@ def test_export_vtk(tmp_path, capsys):
     assert main(["export-vtk", str(w.path), "--out", str(tmp_path / "vtk")]) == 0
     assert (tmp_path / "vtk" / "snap_00000.vtp").exists()
     assert "snap_00000.vtp" in (tmp_path / "vtk" / "snapshots.pvd").read_text()
+
+
+def test_set_reaches_the_configuration(tmp_path, monkeypatch):
+    """--set values are TOML values (or bare text such as auto), applied after the other
+    options, the later of two winning; run passes them into the run's configuration, and
+    sweep and study into every case's."""
+    import voidfabric.protocols.runner as runner
+    from voidfabric.cli._settings import parse_settings
+    from voidfabric.cli.sweepcmd import case_overrides
+    from voidfabric.sweep import Case, case_config
+
+    assert parse_settings(("a.b=16000", "c.d=0.5", "e.f=true", "g.h=auto", 'i.j="x y"',
+                           "a.b=2")) == {"a.b": 2, "c.d": 0.5, "e.f": True, "g.h": "auto",
+                                         "i.j": "x y"}
+    seen = {}
+
+    class Captured(Exception):
+        pass
+
+    def capture(cfg, path, progress=True):
+        seen["cfg"] = cfg
+        raise Captured
+
+    monkeypatch.setattr(runner, "run_test", capture)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(Captured):
+        main(["run", "--particles", "16000", "--set", "sample.limits_particles=16000",
+              "--set", "material.friction=0.4", "--out", "X"])
+    cfg = seen["cfg"]
+    assert cfg.sample.n_particles == 16000 and cfg.limits_particles == 16000
+    assert cfg.material.friction == 0.4
+    ov = case_overrides(16000, None, False, settings=("sample.limits_particles=auto",),
+                        cases=[Case("Dr46", 0.16)])
+    assert case_config(Case("Dr46", 0.16, seed=3), ov).limits_particles == 4000

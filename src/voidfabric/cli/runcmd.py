@@ -17,6 +17,7 @@ import click
 
 from ..config import CASES, QUICK, RunConfig
 from ..errors import ConfigError
+from ._settings import parse_settings, set_option
 
 __all__ = ["run", "resume"]
 
@@ -94,10 +95,12 @@ def _interrupted(exc: Any) -> None:
 @click.option("--protocol", type=click.Choice(["voidfabric", "published"]), default=None,
               help="Named parameter set: the package's defaults (voidfabric), or the one "
                    "calibrated to the published sample state and resistance (published).")
+@set_option
 def run(config_file: Path | None, sample: str | None, csr: float | None,
         particles: int | None, post_cycles: int | None, seed: int | None,
         checkpoint_every: float | None, rate_factor: float | None, quick: bool,
-        out: Path | None, no_progress: bool, protocol: str | None) -> None:
+        out: Path | None, no_progress: bool, protocol: str | None,
+        settings: tuple[str, ...]) -> None:
     """Run an undrained cyclic simple shear test (default: Dr62, CSR 0.25, 4000 particles)."""
     from ..config import RunConfig
     from ..protocols.runner import RunInterrupted, default_out, run_test
@@ -105,6 +108,7 @@ def run(config_file: Path | None, sample: str | None, csr: float | None,
     flags = {"csr": csr, "particles": particles, "post_cycles": post_cycles, "seed": seed,
              "checkpoint_every": checkpoint_every, "rate_factor": rate_factor}
     flags = {k: v for k, v in flags.items() if v is not None}
+    flags.update(parse_settings(settings))
     if config_file is not None:
         if quick:
             raise ConfigError("--quick cannot be combined with --config (use preset = "

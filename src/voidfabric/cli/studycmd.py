@@ -28,8 +28,9 @@ STUDY_SEEDS = 5
 @click.option("--out", type=click.Path(file_okay=False), required=True,
               help="Study folder: one folder per case and seed, the report in OUT/report.")
 def study(cases: tuple[str, ...], seeds: int, workers: int | None, scheduler: str | None,
-          protocol: str, quick: bool, reference: str | None, particles: int | None,
-          post_cycles: int | None, report_only: bool, no_progress: bool, out: str) -> None:
+          protocol: str, settings: tuple[str, ...], quick: bool, reference: str | None,
+          particles: int | None, post_cycles: int | None, report_only: bool,
+          no_progress: bool, out: str) -> None:
     """Run the study (resuming a stopped one), then write OUT/report/study.md."""
     from ..study import read_reference, run_study, write_study_report
     from ..sweep import parse_cases
@@ -40,10 +41,11 @@ def study(cases: tuple[str, ...], seeds: int, workers: int | None, scheduler: st
         click.echo(f"study: report of {len(rep.tables['cases'])} run(s): {rep.markdown}")
         return
     selected = parse_cases(list(cases) or None, seeds=seeds)
+    overrides = case_overrides(particles, post_cycles, quick, protocol, settings, selected)
     click.echo(f"study: {len(selected)} run(s) into {out}"
                + (f" on {scheduler}" if scheduler else ""))
     res = run_study(selected, out, workers=workers, scheduler=scheduler,
-                    overrides=case_overrides(particles, post_cycles, quick, protocol),
+                    overrides=overrides,
                     reference=ref,
                     progress=not no_progress, on_result=result_printer(no_progress))
     echo_outcome("study", res.sweep)

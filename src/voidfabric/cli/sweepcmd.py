@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from ._settings import parse_settings, set_option
+
 if TYPE_CHECKING:
     from ..sweep import CaseResult
 
@@ -20,7 +22,7 @@ __all__ = ["sweep", "case_options", "case_overrides", "echo_outcome", "result_pr
 
 def case_options(command: Callable | None = None, *, seeds: int = 1) -> Callable:
     """The case-selection options shared by ``sweep`` and ``study``: --cases, --seeds (default
-    ``seeds``), --workers, --scheduler, --protocol. Use as ``@case_options`` or
+    ``seeds``), --workers, --scheduler, --protocol, --set. Use as ``@case_options`` or
     ``@case_options(seeds=5)``."""
     if command is None:
         return lambda c: case_options(c, seeds=seeds)
@@ -45,12 +47,15 @@ def case_options(command: Callable | None = None, *, seeds: int = 1) -> Callable
     ]
     for option in reversed(options):
         command = option(command)
-    return command
+    return set_option(command)
 
 
 def case_overrides(particles: int | None, post_cycles: int | None, quick: bool,
-                   protocol: str = "voidfabric") -> dict:
-    """The run overrides that ``sweep`` and ``study`` take from their command-line options."""
+                   protocol: str = "voidfabric", settings: tuple[str, ...] = (),
+                   cases: list | None = None) -> dict:
+    """The run overrides that ``sweep`` and ``study`` take from their command-line options
+    (``settings``: the ``--set`` texts, applied last), checked on the first of ``cases`` so
+    that a wrong key or value stops the command before any case starts."""
     overrides: dict = {}
     if protocol != "voidfabric":
         overrides["protocol"] = protocol
@@ -60,6 +65,11 @@ def case_overrides(particles: int | None, post_cycles: int | None, quick: bool,
         overrides["post_cycles"] = post_cycles
     if quick:
         overrides["quick"] = True
+    overrides.update(parse_settings(settings))
+    if cases:
+        from ..sweep import case_config
+
+        case_config(cases[0], overrides)  # raises ConfigError: one line, exit status 2
     return overrides
 
 
@@ -96,17 +106,18 @@ def echo_outcome(command: str, res: Any) -> None:
 @click.option("--no-progress", is_flag=True, help="No live table (one line per case).")
 @click.option("--no-compare", is_flag=True, help="Skip the final comparison.")
 def sweep(cases: tuple[str, ...], seeds: int, workers: int | None, scheduler: str | None,
-          protocol: str,
+          protocol: str, settings: tuple[str, ...],
           out: str, particles: int | None, post_cycles: int | None, quick: bool,
           no_progress: bool, no_compare: bool) -> None:
     """Run a set of cases on Dask; resume unfinished ones, skip finished ones, then compare."""
     from ..sweep import parse_cases, run_sweep
 
     selected = parse_cases(list(cases) or None, seeds=seeds)
+    overrides = case_overrides(particles, post_cycles, quick, protocol, settings, selected)
     click.echo(f"sweep: {len(selected)} case(s) into {out}"
                + (f" on {scheduler}" if scheduler else ""))
     res = run_sweep(selected, out, workers=workers, scheduler=scheduler,
-                    overrides=case_overrides(particles, post_cycles, quick, protocol),
+                    overrides=overrides,
                     progress=not no_progress, compare=not no_compare,
                     on_result=result_printer(no_progress))
     echo_outcome("sweep", res)
