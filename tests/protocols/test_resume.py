@@ -99,3 +99,22 @@ def test_resume_of_a_finished_run_changes_nothing(reference, tmp_path):
     after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()
              and p.name != "writer.lock"}
     assert after == before
+
+
+def test_status_tells_the_shear_and_its_last_checkpoint(tiny_cfg, tiny_prepared, tmp_path):
+    """While a run shears, status.json says so ("running", "shearing", not the preparation it
+    came from) with the progress of its last checkpoint: a reader of the folder sees where the
+    run is. Read at every progress report of a tiny run checkpointing twice a second."""
+    out = tmp_path / "run"
+    seen = []
+
+    def progress(ev):
+        if ev.phase != "finished" and (out / "checkpoint.vfdata").exists():
+            seen.append(json.loads((out / "status.json").read_text()))
+
+    run = run_test(tiny_cfg.with_overrides(checkpoint_every=0.5), out, progress=progress)
+    assert run.status["state"] == "finished"
+    assert seen and all((s["state"], s["reason"]) == ("running", "shearing") for s in seen)
+    steps = [s["step"] for s in seen]
+    assert steps == sorted(steps) and all(isinstance(s["cycle"], int) for s in seen)
+    assert 0 <= steps[-1] <= run.status["step"]

@@ -208,7 +208,7 @@ class _Session:
         triggers = schedule_triggers(schedule)
         self.series = SeriesWriter(triggers["series"], store.append_records,
                                    n_records=store.n_records)
-        self.checkpointer = CheckpointWriter(triggers["checkpoint"], store.write_checkpoint,
+        self.checkpointer = CheckpointWriter(triggers["checkpoint"], self._save_checkpoint,
                                              self.payload, self.series)
         self.writers: list[Writer] = [
             self.series,
@@ -228,6 +228,12 @@ class _Session:
         return {"engine": ctl.sim.get_state(), "shear": ctl.state.to_dict(),
                 "writers": {w.name: w.state() for w in self.writers},
                 "wall_elapsed": self.wall(), "preparation": self.prep_info}
+
+    def _save_checkpoint(self, payload: dict[str, Any]) -> None:
+        """Write the checkpoint, then status.json with the progress it holds (a reader of the
+        folder sees the step and cycle of the last checkpoint, not the preparation's)."""
+        self.store.write_checkpoint(payload)
+        self.status("running", "shearing")
 
     def restore_writers(self, states: dict[str, Any]) -> None:
         for w in self.writers:
@@ -415,6 +421,7 @@ def _shear(sess: _Session, checkpoint: dict[str, Any] | None, sig: _Signals,
                                   software=software())
             store.write_preparation(sess.prep_info)
             sess.controller = ShearController(cfg, sim)
+            sess.status("running", "shearing")
         else:
             from ..dem import Simulation
 
