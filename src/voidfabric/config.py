@@ -168,8 +168,8 @@ SEARCH_SHAPE = 0.22
 #: the largest sample whose e_max and e_min are measured on the sample's own cloud; a larger
 #: sample takes them from a reference cloud of this many disks (``sample.limits_particles``).
 #: Why: the frictionless e_min compaction's steps grow with the sample (416,000 at 4,000 disks,
-#: 1,086,000 at 16,000), while the limits move by less than the seed spread (e_max 0.2561 and
-#: 0.2551, e_min 0.1819 and 0.1807 at 4,000 and 16,000 disks, seed 1; docs/explanation/protocol.md)
+#: 1,086,000 at 16,000), while the target e moves by less than the density tolerance (0.0013 on
+#: average over five seeds at 16,000 disks; docs/explanation/protocol.md)
 LIMITS_PARTICLES = 4000
 
 
