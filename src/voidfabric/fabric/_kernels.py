@@ -510,11 +510,11 @@ def gather_kernel(srt, pos, r, kshift, pbin, pos_s, r_s, k_s, b_s):
         b_s[k, 1] = pbin[i, 1]
 
 
-@njit(cache=True, error_model="numpy")
-def unsort_kernel(srt, vstart, vcount, xy, nb, sh, areas, r_off, r_xy, r_nb, r_sh, r_areas):
+def _unsort(srt, vstart, vcount, xy, nb, sh, areas, r_off, r_xy, r_nb, r_sh, r_areas):
     """Permute polygons computed in the order ``srt`` (slot k holds particle srt[k], its
     neighbours numbered by slot; its vertices are xy[vstart[k]:vstart[k] + vcount[k]]) back
-    to input order, contiguous, renumbering the neighbours."""
+    to input order, contiguous, renumbering the neighbours. The copy is split over the
+    particles in the ``parallel=True`` variant (each writes its own output range)."""
     n = srt.shape[0]
     r_off[0] = 0
     for k in range(n):  # sequential reads; the writes scatter (cheaper than scattered reads)
@@ -522,7 +522,7 @@ def unsort_kernel(srt, vstart, vcount, xy, nb, sh, areas, r_off, r_xy, r_nb, r_s
         r_areas[srt[k]] = areas[k]
     for i in range(n):
         r_off[i + 1] += r_off[i]
-    for k in range(n):
+    for k in prange(n):
         i = srt[k]
         o = r_off[i]
         for q in range(vstart[k], vstart[k] + vcount[k]):
@@ -532,6 +532,10 @@ def unsort_kernel(srt, vstart, vcount, xy, nb, sh, areas, r_off, r_xy, r_nb, r_s
             r_sh[o, 0] = sh[q, 0]
             r_sh[o, 1] = sh[q, 1]
             o += 1
+
+
+unsort_kernel = njit(cache=True, error_model="numpy")(_copy_function(_unsort, "_unsort_serial"))
+unsort_kernel_parallel = njit(cache=True, parallel=True, error_model="numpy")(_unsort)
 
 
 @njit(cache=True, error_model="numpy")

@@ -405,8 +405,12 @@ def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
             caps = np.maximum(caps, totals)
             continue
         res_xy, res_nb, res_sh, res_off, res_areas = _buffers(reuse, int(totals.sum()), n)
-        K.unsort_kernel(srt, vstart, vcount, out.out_xy, out.out_nb, out.out_sh, out.areas,
-                        res_off, res_xy, res_nb, res_sh, res_areas)
+        args = (srt, vstart, vcount, out.out_xy, out.out_nb, out.out_sh, out.areas,
+                res_off, res_xy, res_nb, res_sh, res_areas)
+        if nthreads == 1:
+            K.unsort_kernel(*args)
+        else:
+            call_with_threads(nthreads, K.unsort_kernel_parallel, *args)
         return res_xy, res_nb, res_sh, res_off, res_areas
     raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover
 
