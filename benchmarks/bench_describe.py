@@ -24,8 +24,8 @@ overlapping pair pushed apart along its branch by half the overlap, cell list, n
 that the remaining overlaps are small (the residual is printed). Then, on one core (numba
 threads = 1, BLAS threads = 1), the minimum over ``repeats`` after one warm-up of:
 
-* tessellation: ``voidfabric.fabric.tessellate(positions, radii, cell)`` (fast route), and
-  with ``--threads T`` also split between T threads (numba gets T threads; the cells are
+* tessellation: ``voidfabric.fabric.tessellate(positions, radii, cell, threads=1)`` (fast route),
+  and with ``--threads T`` also split between T threads (numba gets T threads; the cells are
   checked to be the one-thread cells bit for bit);
 * descriptors: ``describe_tessellation(t)`` (S0, S2, e_d, theta_d, packing values);
 * qhull alone: ``scipy.spatial.ConvexHull`` of the same lifted points (x, y, x^2+y^2-R^2)
@@ -232,10 +232,12 @@ def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int, threads: int = 1
     if n >= 200_000:
         repeats = min(repeats, 3)
     pos, radii, cell, worst = dense_packing(n, seed=seed)
-    t = tessellate(pos, radii, cell)
+    # threads=1 for the one-core figures: the default (None) splits large packings between
+    # the threads numba has, which --threads gives it
+    t = tessellate(pos, radii, cell, threads=1)
     row = {"n": n, "packing_fraction": PHI, "max_overlap_rel": worst,
            "mean_vertices": float(np.diff(t.offsets).mean())}
-    row["tessellation_ms"] = _best(lambda: tessellate(pos, radii, cell), repeats)
+    row["tessellation_ms"] = _best(lambda: tessellate(pos, radii, cell, threads=1), repeats)
     row["tessellation_cpu_ms"] = _CPU["last"]
     row["threads"] = threads
     if threads > 1:
@@ -251,7 +253,8 @@ def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int, threads: int = 1
     row["describe_cpu_ms"] = row["tessellation_cpu_ms"] + row["descriptors_cpu_ms"]
     row["describe_threads_ms"] = (row["tessellation_threads_ms"] + row["descriptors_ms"]
                                   if threads > 1 else None)
-    row["peak_bytes"] = peak_memory(lambda: describe_tessellation(tessellate(pos, radii, cell)))
+    row["peak_bytes"] = peak_memory(
+        lambda: describe_tessellation(tessellate(pos, radii, cell, threads=1)))
     row["bytes_per_particle"] = row["peak_bytes"] / n
     row["qhull_alone_ms"] = row["qhull_route_ms"] = None
     if n <= qhull_max:
