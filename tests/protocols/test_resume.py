@@ -43,7 +43,9 @@ def test_sigkill_then_resume_is_bit_identical(reference, tiny_toml, tmp_path):
 def _interrupt_and_resume(reference, toml, out, signum):
     proc = _start(toml, out)
     assert tinycase.wait_for(out / "checkpoint.vfdata", proc), proc.communicate()
-    time.sleep(random.uniform(0.0, 0.5))
+    # a random moment of the shear, which on a fast idle machine ends well within 0.5 s of
+    # the first checkpoint
+    time.sleep(random.uniform(0.0, 0.05))
     # hold the run where it is while the signal is sent, so that it arrives while the run is
     # still writing its folder (a run that has already written "finished" is left to end)
     proc.send_signal(signal.SIGSTOP)
