@@ -108,18 +108,23 @@ AutoInt = Annotated[int | None, BeforeValidator(_auto)]
 
 
 def _field(default: Any, key: str, doc: str, *,
-           key_if_set: bool = False, why: str | None = None, **constraints: Any) -> Any:
+           key_if_set: bool = False, key_unless_equal: str | None = None,
+           why: str | None = None, **constraints: Any) -> Any:
     """A model field with its documentation, its cache-key class and its range.
 
     ``key`` is one of :data:`KEY_CLASSES`; ``key_if_set`` leaves it out of the key while it
     is None (an optional control: a configuration that does not use it keeps the key it has
-    without it); ``why`` is appended to a range error.
+    without it); ``key_unless_equal`` names a field of the same section whose resolved value
+    this one's resolved value leaves out of the key (the value that reproduces what the key
+    meant before the field existed); ``why`` is appended to a range error.
     """
     if key not in KEY_CLASSES:  # pragma: no cover - a programming error
         raise ValueError(f"key class {key!r} not in {KEY_CLASSES}")
     extra: dict[str, Any] = {"key": key}
     if key_if_set:
         extra["key_if_set"] = True
+    if key_unless_equal is not None:
+        extra["key_unless_equal"] = key_unless_equal
     if why is not None:
         extra["why"] = why
     return Field(default, description=doc, json_schema_extra=extra, **constraints)
@@ -193,7 +198,7 @@ class SampleConfig(_Section):
         "e_max and e_min (-): the limits are a property of the material (its size "
         "distribution and friction), measured like a laboratory's on a specimen of a standard "
         "size; auto = the sample's own size up to LIMITS_PARTICLES (4,000) disks, that many "
-        "above it", ge=2, le=MAX_PARTICLES)
+        "above it", key_unless_equal="n_particles", ge=2, le=MAX_PARTICLES)
     thickness: AutoFloat = _field(None, "sample",
                                   "out-of-plane thickness t (m); auto = mean diameter", gt=0)
     target_dr: AutoFloat = _field(0.62, "prepared",
@@ -943,8 +948,9 @@ class RunConfig(BaseModel):
                 value = res[sec][name] if sec else res[name]
                 if value is None and extra.get("key_if_set"):
                     continue
-                if name == "limits_particles" and value == res["sample"]["n_particles"]:
-                    continue  # the sample's own cloud: the key every such sample always had
+                same_as = extra.get("key_unless_equal")
+                if same_as is not None and value == (res[sec] if sec else res)[same_as]:
+                    continue
                 key[name] = value
         return key
 
