@@ -23,6 +23,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numba
 import numpy as np
@@ -336,13 +337,19 @@ def _clip_chunks(nthreads: int, starts: np.ndarray, caps: np.ndarray,
     err = np.zeros((nthreads, 3), dtype=np.int64)
     totals = np.zeros(nthreads, dtype=np.int64)
     out = K.CellBuffers(out_xy, out_nb, out_sh, vstart, vcount, areas)
-    args = (K.ChunkPlan(starts, bases, caps, err, totals), parts, grid, limits, out)
+    _on_threads(nthreads, K.tessellate_chunks_serial, K.tessellate_chunks,
+                K.ChunkPlan(starts, bases, caps, err, totals), parts, grid, limits, out)
+    return err, totals, out
+
+
+def _on_threads(nthreads: int, serial: Any, parallel: Any, *args: Any) -> None:
+    """Call the kernel ``serial(*args)`` on one thread, or its ``parallel=True`` variant on
+    ``nthreads`` (same results)."""
     if nthreads == 1:
-        K.tessellate_chunks_serial(*args)
+        serial(*args)
     else:
         prefer_omp_layer()  # the engine's order of layers, if nothing parallel ran yet
-        call_with_threads(nthreads, K.tessellate_chunks, *args)
-    return err, totals, out
+        call_with_threads(nthreads, parallel, *args)
 
 
 def _first_outside(source: str, x: np.ndarray, r: np.ndarray, parts: K.TessParticles,
@@ -405,12 +412,9 @@ def _fast(x, r, h, source, reuse: dict | None = None, threads: int | None = 1):
             caps = np.maximum(caps, totals)
             continue
         res_xy, res_nb, res_sh, res_off, res_areas = _buffers(reuse, int(totals.sum()), n)
-        args = (srt, vstart, vcount, out.out_xy, out.out_nb, out.out_sh, out.areas,
-                res_off, res_xy, res_nb, res_sh, res_areas)
-        if nthreads == 1:
-            K.unsort_kernel(*args)
-        else:
-            call_with_threads(nthreads, K.unsort_kernel_parallel, *args)
+        _on_threads(nthreads, K.unsort_kernel, K.unsort_kernel_parallel, srt, vstart, vcount,
+                    out.out_xy, out.out_nb, out.out_sh, out.areas, res_off, res_xy, res_nb,
+                    res_sh, res_areas)
         return res_xy, res_nb, res_sh, res_off, res_areas
     raise RuntimeError("fast tessellation: buffers did not converge")  # pragma: no cover
 
