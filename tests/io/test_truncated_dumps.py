@@ -56,7 +56,14 @@ def test_every_complete_frame_is_read_and_the_cut_is_one_warning(name):
 
 
 @pytest.mark.parametrize("name", ["lammps_cut.lammpstrj", "lammps_cut.lammpstrj.gz"])
-def test_all_frames_writes_the_complete_frames(name, tmp_path, capsys):
+@pytest.mark.parametrize("idle_cpus", [1, 2])
+def test_all_frames_writes_the_complete_frames(name, idle_cpus, tmp_path, capsys,
+                                               monkeypatch):
+    """With idle CPUs the automatic worker count looks at the file first and, finding it
+    short, reads it in this process: still one warning."""
+    import voidfabric.io.trajectory as trajectory
+
+    monkeypatch.setattr(trajectory, "auto_workers", lambda: idle_cpus)
     out = tmp_path / "series.csv"
     assert main(["trajectory", str(FIX / name), "--out", str(out)]) == 0
     err = capsys.readouterr().err

@@ -47,6 +47,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -428,12 +429,18 @@ def _parallel(path: PathLike, workers: int, chunk: int, auto: bool, done: list[i
     cell, plane, sort_by_id, method, check, per_particle = opts
     with DumpReader(path) as rd:
         entries = rd.scan_iter()
-        head = list(itertools.islice(entries, max(skip, 2 * chunk) + 1))
+        # a short file is read again by the caller, which warns again about a cut end: the
+        # warnings of this first look are kept back until this pass goes on
+        with warnings.catch_warnings(record=True) as held:
+            warnings.simplefilter("always")
+            head = list(itertools.islice(entries, max(skip, 2 * chunk) + 1))
         if not head:
             raise DataError(f"{path}: no frames")
         _check_resume(path, out, done, [e["timestep"] for e in head])
         if auto and len(head) <= 2 * chunk:
             return False  # a short file: one process is quicker than starting others
+        for w in held:
+            warnings.warn(w.message, stacklevel=2)
         bar["prog"] = _progress_bar(progress, None, str(Path(path).name))
         if bar["prog"] is not None:
             bar["prog"].update(bar["prog"].task_ids[0], completed=skip)
