@@ -127,3 +127,70 @@ def test_incidence_lists_each_particles_pairs_in_pair_order():
         expected = sorted([k for k in range(pi.shape[0]) if pi[k] == p]
                           + [k + 0.5 for k in range(pi.shape[0]) if pj[k] == p])
         assert list(keys) == expected
+
+
+@settings(max_examples=15, deadline=None)
+@given(shear=st.floats(-0.6, 0.6), seed=st.integers(0, 2**16))
+def test_spatial_order_is_the_stable_sort_of_the_serpentine_bins(shear, seed):
+    """The counting sort equals numpy's stable argsort of the serpentine bin numbers, which
+    are recomputed here from the fractional coordinates in plain numpy."""
+    from voidfabric.dem.neighbors import bin_counts, spatial_order
+
+    base = load_dense200()
+    rng = np.random.default_rng(seed)
+    h = base.cell @ np.array([[1.0, shear], [0.0, 1.0]])
+    hr, _ = reduce_basis(h)
+    x = wrap(base.positions[rng.permutation(base.n)], hr)[0]
+    rcut = 2.0 * float(base.radii.max()) + 1e-5
+    nb1, nb2 = bin_counts(hr, rcut)
+    s = np.linalg.solve(hr, x.T).T
+    c1 = np.clip(np.floor(s[:, 0] * nb1).astype(np.int64), 0, nb1 - 1)
+    c2 = np.clip(np.floor(s[:, 1] * nb2).astype(np.int64), 0, nb2 - 1)
+    keys = c2 * nb1 + np.where(c2 % 2 == 1, nb1 - 1 - c1, c1)
+    assert keys.max() > 10  # several bins, so the order is not trivial
+    np.testing.assert_array_equal(spatial_order(x, hr, rcut), np.argsort(keys, kind="stable"))
+
+
+def test_renumbered_pairs_are_the_same_physical_pairs_in_canonical_orientation():
+    """Old pairs, renumbered by a permutation and with the wrap's image counts, name the same
+    branch vectors as before (checked with positions), each with i < j, or i == j and a
+    positive image."""
+    from voidfabric.dem.neighbors import renumber_pairs
+
+    base = load_dense200()
+    h = base.cell
+    x = base.positions
+    pi, pj, psh = build_pairs(wrap(x, h)[0], base.radii, h, 1e-4)
+    rng = np.random.default_rng(5)
+    images = rng.integers(-2, 3, (base.n, 2))
+    moved = x + images @ h.T  # unwrapped positions: x = moved - h images
+    perm = rng.permutation(base.n)  # new particle k is old particle perm[k]
+    oi, oj, osh = renumber_pairs(perm, pi, pj, psh, images)
+    old = moved[pj] + psh @ h.T - moved[pi]
+    xn = x[perm]
+    new = xn[oj] + osh @ h.T - xn[oi]
+    flipped = perm[oi] != pi
+    np.testing.assert_allclose(np.where(flipped[:, None], -new, new), old, atol=1e-15)
+    canon = (oj > oi) | ((oj == oi) & ((osh[:, 0] > 0) | ((osh[:, 0] == 0) & (osh[:, 1] > 0))))
+    assert np.all(canon)
+    assert flipped.any() and not flipped.all()
+
+
+def test_pair_arrays_match_the_pair_list():
+    """The engine's per-pair arrays hold the list's particles, images, incidence slots and
+    R* = R_i R_j / (R_i + R_j)."""
+    from voidfabric.dem import _kernels as K
+    from voidfabric.dem.neighbors import incidence, pair_arrays
+
+    base = load_dense200()
+    pi, pj, psh = build_pairs(wrap(base.positions, base.cell)[0], base.radii, base.cell, 1e-4)
+    pairs, ptr, slot, pint, pflt = pair_arrays(base.n, base.radii, pi, pj, psh)
+    ref_ptr, ref_slot = incidence(base.n, pi, pj)
+    np.testing.assert_array_equal(pairs, np.c_[pi, pj, psh])
+    np.testing.assert_array_equal(ptr, ref_ptr)
+    np.testing.assert_array_equal(slot, ref_slot)
+    np.testing.assert_array_equal(pint[:, [K.PINT_I, K.PINT_J]], np.c_[pi, pj])
+    np.testing.assert_array_equal(pint[:, [K.PINT_SI, K.PINT_SJ]], ref_slot)
+    np.testing.assert_array_equal(pflt[:, [K.PFLT_N0, K.PFLT_N1]], psh)
+    ri, rj = base.radii[pi], base.radii[pj]
+    np.testing.assert_array_equal(pflt[:, K.PFLT_RSTAR], ri * rj / (ri + rj))

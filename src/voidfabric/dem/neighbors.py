@@ -23,9 +23,10 @@ import numpy as np
 from numba import njit
 
 from ..cell import cell_widths
+from ._kernels import N_PFLT, PFLT_N0, PFLT_N1, PFLT_RSTAR, PINT_I, PINT_J, PINT_SI, PINT_SJ
 
-__all__ = ["build_pairs", "brute_force_pairs", "bin_counts", "bin_index", "transfer_springs",
-           "incidence"]
+__all__ = ["build_pairs", "brute_force_pairs", "bin_counts", "bin_index", "spatial_order",
+           "renumber_pairs", "transfer_springs", "incidence", "pair_arrays"]
 
 
 def bin_counts(hr: np.ndarray, rcut: float) -> tuple[int, int]:
@@ -190,14 +191,79 @@ def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float,
 def bin_index(x: np.ndarray, hr: np.ndarray, rcut: float) -> np.ndarray:
     """Bin number of each (wrapped) particle, for spatial sorting; a serpentine order keeps
     consecutive bins adjacent."""
+    s, nb1, nb2 = _fractional_bins(x, hr, rcut)
+    return _serpentine_keys(s, nb1, nb2)
+
+
+def spatial_order(x: np.ndarray, hr: np.ndarray, rcut: float) -> np.ndarray:
+    """The permutation that sorts the (wrapped) particles by :func:`bin_index`, stably (ties
+    keep their order): ``np.argsort(bin_index(x, hr, rcut), kind="stable")``, by counting."""
+    s, nb1, nb2 = _fractional_bins(x, hr, rcut)
+    return _counting_order(_serpentine_keys(s, nb1, nb2), nb1 * nb2)
+
+
+def _fractional_bins(x: np.ndarray, hr: np.ndarray, rcut: float):
     nb1, nb2 = bin_counts(hr, rcut)
-    nb1 = max(nb1, 1)
-    nb2 = max(nb2, 1)
-    s = np.linalg.solve(hr, x.T).T
-    c1 = np.clip(np.floor(s[:, 0] * nb1).astype(np.int64), 0, nb1 - 1)
-    c2 = np.clip(np.floor(s[:, 1] * nb2).astype(np.int64), 0, nb2 - 1)
-    c1 = np.where(c2 % 2 == 1, nb1 - 1 - c1, c1)
-    return c2 * nb1 + c1
+    return np.linalg.solve(hr, x.T).T, max(nb1, 1), max(nb2, 1)
+
+
+@njit(cache=True, nogil=True)
+def _serpentine_keys(s, nb1, nb2):
+    n = s.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c1 = min(max(np.int64(math.floor(s[i, 0] * nb1)), 0), nb1 - 1)
+        c2 = min(max(np.int64(math.floor(s[i, 1] * nb2)), 0), nb2 - 1)
+        if c2 % 2 == 1:
+            c1 = nb1 - 1 - c1
+        out[i] = c2 * nb1 + c1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _counting_order(keys, nkeys):
+    start = np.zeros(nkeys + 1, dtype=np.int64)
+    for i in range(keys.shape[0]):
+        start[keys[i] + 1] += 1
+    for q in range(nkeys):
+        start[q + 1] += start[q]
+    perm = np.empty(keys.shape[0], dtype=np.int64)
+    for i in range(keys.shape[0]):
+        perm[start[keys[i]]] = i
+        start[keys[i]] += 1
+    return perm
+
+
+@njit(cache=True, nogil=True)
+def renumber_pairs(perm, pi, pj, sh, images):
+    """Old pairs in a new particle numbering, in canonical orientation.
+
+    ``perm[k]`` is the old index of new particle k; ``images`` (n, 2) the cell vectors the
+    wrap removed from each old particle (so a pair's image label changes by
+    ``images[j] - images[i]``). Returns ``(i, j, shift)`` (int64), pair by pair.
+    """
+    n = perm.shape[0]
+    inv = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        inv[perm[k]] = k
+    p = pi.shape[0]
+    oi = np.empty(p, dtype=np.int64)
+    oj = np.empty(p, dtype=np.int64)
+    osh = np.empty((p, 2), dtype=np.int64)
+    for k in range(p):
+        a = pi[k]
+        b = pj[k]
+        s0 = sh[k, 0] + images[b, 0] - images[a, 0]
+        s1 = sh[k, 1] + images[b, 1] - images[a, 1]
+        i = inv[a]
+        j = inv[b]
+        if j < i or (j == i and (s0 < 0 or (s0 == 0 and s1 < 0))):
+            i, j, s0, s1 = j, i, -s0, -s1
+        oi[k] = i
+        oj[k] = j
+        osh[k, 0] = s0
+        osh[k, 1] = s1
+    return oi, oj, osh
 
 
 @njit(cache=True, nogil=True)
@@ -266,3 +332,37 @@ def incidence(n, pi, pj):
         slot[k, 1] = fill[pj[k]]
         fill[pj[k]] += 1
     return ptr, slot
+
+
+@njit(cache=True, nogil=True)
+def pair_arrays(n, rad, pi, pj, psh):
+    """The engine's per-pair arrays of a pair list (sorted by ``pi``; see
+    :mod:`voidfabric.dem._kernels`) in one pass.
+
+    Returns ``(pairs, slot_ptr, slot, pint, pflt)``: ``pairs`` (P, 4) int32 ``(i, j, n0,
+    n1)``; the incidence of :func:`incidence`; ``pint`` (P, 4) uint32 ``(i, j, si, sj)``;
+    ``pflt`` (P, N_PFLT) float ``(n0, n1, R*, 0)`` with ``R* = R_i R_j / (R_i + R_j)`` (m).
+    """
+    p = pi.shape[0]
+    pairs = np.empty((p, 4), dtype=np.int32)
+    for k in range(p):
+        pairs[k, 0] = pi[k]
+        pairs[k, 1] = pj[k]
+        pairs[k, 2] = psh[k, 0]
+        pairs[k, 3] = psh[k, 1]
+    slot_ptr, slot = incidence(n, pairs[:, 0], pairs[:, 1])
+    pint = np.empty((p, 4), dtype=np.uint32)
+    pflt = np.zeros((p, N_PFLT))
+    for k in range(p):
+        i = pairs[k, 0]
+        j = pairs[k, 1]
+        pint[k, PINT_I] = i
+        pint[k, PINT_J] = j
+        pint[k, PINT_SI] = slot[k, 0]
+        pint[k, PINT_SJ] = slot[k, 1]
+        pflt[k, PFLT_N0] = pairs[k, 2]
+        pflt[k, PFLT_N1] = pairs[k, 3]
+        ri = rad[i]
+        rj = rad[j]
+        pflt[k, PFLT_RSTAR] = ri * rj / (ri + rj)
+    return pairs, slot_ptr, slot, pint, pflt

@@ -39,7 +39,7 @@ from . import _kernels as K
 from . import threads as thread_policy
 from ._measure import contact_measures, rattler_free, stiffness_rates
 from .material import Material
-from .neighbors import bin_index, build_pairs, incidence, transfer_springs
+from .neighbors import build_pairs, pair_arrays, renumber_pairs, spatial_order, transfer_springs
 
 __all__ = ["Simulation", "StressServo", "Measurement", "STATE_VERSION"]
 
@@ -556,23 +556,11 @@ class Simulation:
         """Install a pair list (sorted by ``pi``) with its springs; derived arrays follow."""
         n = self.n
         p = np.asarray(pi).shape[0]
-        self._pairs = np.empty((p, 4), dtype=np.int32)  # (i, j, n0, n1) per pair
-        self._pairs[:, 0] = pi
-        self._pairs[:, 1] = pj
-        self._pairs[:, 2:] = psh
+        self._pairs, self._slot_ptr, self._slot, self._pint, self._pflt = pair_arrays(
+            n, self._rad, np.asarray(pi), np.asarray(pj), np.asarray(psh))
         self._spring = np.ascontiguousarray(spring, dtype=float)
-        self._slot_ptr, self._slot = incidence(n, self._pairs[:, 0], self._pairs[:, 1])
         self._slots = np.zeros((2 * p, 3))  # per-particle force/torque slots (see _kernels)
-        ri = self._rad[self._pairs[:, 0]]
-        rj = self._rad[self._pairs[:, 1]]
-        self._rstar = ri * rj / (ri + rj)  # R* of each pair (m)
-        # the kernels' per-pair arrays (see _kernels): unsigned (i, j, si, sj), (n0, n1, R*, 0)
-        self._pint = np.empty((p, 4), dtype=np.uint32)
-        self._pint[:, K.PINT_I:K.PINT_J + 1] = self._pairs[:, :2]
-        self._pint[:, K.PINT_SI:K.PINT_SJ + 1] = self._slot
-        self._pflt = np.zeros((p, K.N_PFLT))
-        self._pflt[:, K.PFLT_N0:K.PFLT_N1 + 1] = self._pairs[:, 2:]
-        self._pflt[:, K.PFLT_RSTAR] = self._rstar
+        self._rstar = self._pflt[:, K.PFLT_RSTAR]  # R* of each pair (m)
         self._slot_ptr_u = self._slot_ptr.astype(np.uint64)
         self._pair_i = self._pairs[:, 0]
         self._pair_j = self._pairs[:, 1]
@@ -594,41 +582,30 @@ class Simulation:
         """Re-map the cell if too skewed, wrap, sort spatially, rebuild the Verlet list and
         carry every tangential spring over (no physics is changed)."""
         n = self.n
-        pi = self._pair_i.astype(np.int64)
-        pj = self._pair_j.astype(np.int64)
-        sh = self._pair_shift.astype(np.int64)
-        ft = self._spring
+        sh = self._pair_shift
         # 1. flip to a less skewed basis of the same lattice
         _, red = cell.reduce_basis(self._h @ self._flip, self.flip_threshold)
         if not np.array_equal(red, np.eye(2, dtype=np.int64)):
             self._flip = self._flip @ red
-            sh = sh @ _imat_inverse(red).T
+            sh = sh.astype(np.int64) @ _imat_inverse(red).T
             if not initial:
                 self.n_flips += 1
-        hr = self._h @ self._flip
-        # 2. wrap into the reduced cell; image labels follow
-        frac, ai = cell.wrap_fractional(self._x, hr)
+        hr = np.ascontiguousarray(self._h @ self._flip)
+        # 2. wrap into the reduced cell (the pairs' image labels follow in step 3)
+        frac, images = cell.wrap_fractional(self._x, hr)
         self._x = np.ascontiguousarray(frac @ hr.T)
-        sh = sh + ai[pj] - ai[pi]
-        # 3. spatial sort (serpentine bin order)
+        # 3. spatial sort (serpentine bin order); the particle records move as whole rows
         rcut = 2.0 * self._rad.max() + self.skin
-        perm = np.argsort(bin_index(self._x, hr, rcut), kind="stable")
-        inv = np.empty(n, dtype=np.int64)
-        inv[perm] = np.arange(n)
-        # the particle records move as whole rows (x, u, omega, R, 1/m, 1/I together)
-        self._prt = np.ascontiguousarray(self._prt[perm])
+        perm = spatial_order(self._x, hr, rcut)
+        oi, oj, osh = renumber_pairs(perm, self._pair_i, self._pair_j, sh, images)
+        self._prt = self._prt[perm]
         for name in ("_mass", "_inertia", "_order"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
-        oi = inv[pi]
-        oj = inv[pj]
-        swap = (oj < oi) | ((oj == oi) & ((sh[:, 0] < 0) | ((sh[:, 0] == 0) & (sh[:, 1] < 0))))
-        oi, oj = np.where(swap, oj, oi), np.where(swap, oi, oj)
-        sh = np.where(swap[:, None], -sh, sh)
+            setattr(self, name, getattr(self, name)[perm])
         # 4. new list, springs carried over
-        npi, npj, npsh = build_pairs(self._x, self._rad, np.ascontiguousarray(hr), self.skin,
-                                     expected=pi.shape[0] if pi.shape[0] else None)
+        npi, npj, npsh = build_pairs(self._x, self._rad, hr, self.skin,
+                                     expected=oi.shape[0] if oi.shape[0] else None)
         nft = np.zeros(npi.shape[0])
-        lost = transfer_springs(n, oi, oj, sh, ft, npi, npj, npsh, nft)
+        lost = transfer_springs(n, oi, oj, osh, self._spring, npi, npj, npsh, nft)
         self.lost_springs += int(lost)
         self._set_pairs(npi, npj, npsh, nft)
         self._x_ref = self._x.copy()
