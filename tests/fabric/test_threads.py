@@ -59,7 +59,9 @@ def test_two_threads_on_a_large_packing():
     _same(d2.tessellation, d1.tessellation)
     for name in ("E_d", "A_d", "Theta_d"):
         assert getattr(d2, name) == getattr(d1, name)
-    assert np.array_equal(d2.e_d, d1.e_d)
+    for name in ("e_d", "theta_d", "e_L", "cell_areas", "S0", "S2"):  # the cell moments too
+        a, b = getattr(d2, name), getattr(d1, name)
+        assert np.array_equal(a, b, equal_nan=True), name
 
 
 def test_split_names_the_same_particle_outside_its_cell(monkeypatch):

@@ -538,8 +538,7 @@ unsort_kernel = njit(cache=True, error_model="numpy")(_copy_function(_unsort, "_
 unsort_kernel_parallel = njit(cache=True, parallel=True, error_model="numpy")(_unsort)
 
 
-@njit(cache=True, error_model="numpy")
-def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
+def _descriptors(loc, offsets, area, s0, s2re, s2im, pmin):
     """Exact S0, S2 and the cell area of every polygon (vertices ``loc`` relative to the particle
     centre, CCW; flat with ``offsets``).
 
@@ -553,7 +552,7 @@ def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
     Units: area (length^2), S0 and S2 (length^2).
     """
     n = offsets.shape[0] - 1
-    for i in range(n):
+    for i in prange(n):
         o0 = offsets[i]
         o1 = offsets[i + 1]
         sr = 0.0
@@ -595,3 +594,10 @@ def descriptors_kernel(loc, offsets, area, s0, s2re, s2im, pmin):
         s2re[i] = sr
         s2im[i] = si
         pmin[i] = pm
+
+
+# each cell's values in its own loop iteration, the same operations in the same order: the
+# serial and the parallel variant give the same bits
+descriptors_kernel = njit(cache=True, error_model="numpy")(
+    _copy_function(_descriptors, "_descriptors_serial"))
+descriptors_kernel_parallel = njit(cache=True, parallel=True, error_model="numpy")(_descriptors)

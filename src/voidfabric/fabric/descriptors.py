@@ -22,7 +22,13 @@ import numpy as np
 from .._json import to_plain
 from ..cell import void_ratio
 from . import _kernels as K
-from .tessellation import Tessellation, _tessellate_snapshot, as_snapshot
+from .tessellation import (
+    Tessellation,
+    _on_threads,
+    _tessellate_snapshot,
+    _thread_count,
+    as_snapshot,
+)
 
 if TYPE_CHECKING:
     from ..snapshot import Snapshot
@@ -128,15 +134,18 @@ def orientation_histogram(theta_d: np.ndarray, bins: int = 18) -> OrientationHis
     return OrientationHistogram(edges, density, a_d, abs_a, theta, int(th.size))
 
 
-def cell_moments(t: Tessellation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Exact (area, S0, S2, p_min) of every cell; lengths in m, areas, S0, |S2| in m^2."""
+def cell_moments(t: Tessellation, threads: int | None = 1
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact (area, S0, S2, p_min) of every cell; lengths in m, areas, S0, |S2| in m^2.
+    ``threads`` as for :func:`describe` (the same bits for any count)."""
     n = t.n
     area = np.empty(n)
     s0 = np.empty(n)
     s2r = np.empty(n)
     s2i = np.empty(n)
     pmin = np.empty(n)
-    K.descriptors_kernel(t.local, t.offsets, area, s0, s2r, s2i, pmin)
+    _on_threads(_thread_count(threads, n), K.descriptors_kernel, K.descriptors_kernel_parallel,
+                t.local, t.offsets, area, s0, s2r, s2i, pmin)
     return area, s0, s2r + 1j * s2i, pmin
 
 
@@ -258,10 +267,10 @@ class Description:
         return to_plain(out)
 
 
-def describe_tessellation(t: Tessellation) -> Description:
-    """Descriptors of an existing tessellation (see :func:`describe`)."""
+def describe_tessellation(t: Tessellation, threads: int | None = 1) -> Description:
+    """Descriptors of an existing tessellation (see :func:`describe`; ``threads`` as there)."""
     t0 = time.perf_counter()
-    area, s0, s2, _ = cell_moments(t)
+    area, s0, s2, _ = cell_moments(t, threads)
     abs_s2 = np.abs(s2)
     defined = abs_s2 > DEGENERATE_S2 * s0
     # zero to rounding (|S2| <= 1e-12 S0): reported as exactly 0, theta_d undefined
@@ -345,7 +354,7 @@ def describe_snapshot(snap: Snapshot, *, method: str = "fast", check: bool = Tru
     t1 = time.perf_counter()
     if check:
         P.check_overlaps(t, src, ids)
-    d = describe_tessellation(t)
+    d = describe_tessellation(t, threads)
     d.timings["tessellation"] = t1 - t0
     return d
 
