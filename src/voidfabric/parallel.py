@@ -8,6 +8,8 @@ Every layer that starts threads or processes asks here:
 * :func:`threads_per_worker` -- engine threads when ``workers`` runs share the CPUs;
 * :func:`idle_cpus` -- processes worth starting now: the CPUs not already busy (available CPUs
   minus the 1-minute load average), at least one; it scales with the machine;
+* :func:`others_load` -- the 1-minute load average less this process's own share of it (a
+  process running two threads raises the load by two: that is not a busy machine);
 * :func:`local_workers` -- the worker processes of a local cluster for ``n_tasks`` tasks.
 
 The engine's own thread choice (timed trials among the counts this share allows) is
@@ -19,11 +21,13 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+import time
 
 from .errors import ConfigError
 
 __all__ = ["WORKERS_ENV", "available_cpus", "idle_cpus", "load_average", "local_workers",
-           "threads_per_worker", "workers_sharing"]
+           "others_load", "own_load", "threads_per_worker", "workers_sharing"]
 
 #: environment variable: number of engine processes sharing this process's CPUs (a sweep's
 #: workers); each process then uses at most ``cpus // workers`` threads
@@ -58,6 +62,51 @@ def load_average() -> float:
         return float(os.getloadavg()[0])
     except (AttributeError, OSError):  # pragma: no cover - not Unix
         return 0.0
+
+
+#: time constant of the kernel's 1-minute load average (s)
+LOAD_TIME_CONSTANT = 60.0
+
+
+class _OwnLoad:
+    """This process's CPU use smoothed like the 1-minute load average: between two samples
+    the process ran ``d cpu / d wall`` threads on average, and the average decays with
+    :data:`LOAD_TIME_CONSTANT` as the kernel's does. Starts at zero with the process (this
+    module is imported when the package is)."""
+
+    def __init__(self, clock=time.monotonic, cpu=time.process_time) -> None:
+        self._clock = clock
+        self._cpu = cpu
+        self._lock = threading.Lock()
+        self.wall = clock()
+        self.used = cpu()
+        self.value = 0.0
+
+    def sample(self) -> float:
+        with self._lock:
+            now, used = self._clock(), self._cpu()
+            dt = now - self.wall
+            if dt > 0.0:
+                rate = max(0.0, used - self.used) / dt
+                keep = math.exp(-dt / LOAD_TIME_CONSTANT)
+                self.value = keep * self.value + (1.0 - keep) * rate
+                self.wall, self.used = now, used
+            return self.value
+
+
+_OWN_LOAD = _OwnLoad()
+
+
+def own_load() -> float:
+    """This process's share of the 1-minute load average (its threads running, averaged the
+    way the kernel averages the load)."""
+    return _OWN_LOAD.sample()
+
+
+def others_load() -> float:
+    """The 1-minute load average less this process's own share (:func:`own_load`), at least
+    0: the load of the other programs."""
+    return max(0.0, load_average() - own_load())
 
 
 def idle_cpus(limit: int | None = None, cpus: int | None = None,

@@ -3,6 +3,8 @@ automatic policy chooses."""
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 import pytest
@@ -141,9 +143,57 @@ def test_thread_trial_picks_the_faster_count_and_drops_a_loser_early(monkeypatch
     # equal speed: the fewer threads win
     timed = _trial(ch, {1: 1e-3, 2: 1e-3}, clock)
     assert ch.choice == 1
-    # a short call is not timed
+    # a call shorter than a block is not timed; it runs on the candidate under trial
     clock.now += policy.RECALIBRATE_SECONDS
-    assert ch.block(policy.TRIAL_BLOCK_STEPS) is None
+    assert ch.block(policy.TRIAL_BLOCK_STEPS - 1) is None
+    assert ch.current == 1 and ch.block(policy.TRIAL_BLOCK_STEPS) == (1, policy.TRIAL_BLOCK_STEPS)
+
+
+def test_a_trial_of_short_runs_stays_on_its_candidate_and_finds_the_faster_count(monkeypatch):
+    """A caller running 25 steps at a time (the cyclic test's liquefaction checks): every
+    step of a candidate's trial runs on it, so its blocks find it warm. Synthetic costs:
+    two threads twice as fast, but the first 10 steps after a switch of count three times
+    slower (threads to wake, caches to fill); one thread is chosen otherwise."""
+    ch, clock = _idle_two_cpu_chooser(monkeypatch)
+    base = {1: 1e-3, 2: 0.5e-3}
+    state = {"last": 1, "cold": 0}
+
+    def step_cost(threads):
+        if threads != state["last"]:
+            state["last"], state["cold"] = threads, 10
+        cold = state["cold"] > 0
+        state["cold"] -= 1
+        return base[threads] * (3.0 if cold else 1.0)
+
+    used = {1: 0, 2: 0}
+    for _ in range(200):  # calls of 25 steps, as Simulation.run makes its blocks
+        left = 25
+        while left:
+            blk = ch.block(left)
+            threads, steps = blk if blk is not None else (ch.current, left)
+            seconds = sum(step_cost(threads) for _ in range(steps))
+            clock.now += seconds
+            if blk is not None:
+                ch.record(threads, steps, steps, seconds)
+            used[threads] += steps
+            left -= steps
+    assert ch.choice == 2 and ch.rates[2] > 1.5 * ch.rates[1]
+    assert used[2] > 0.9 * sum(used.values())
+
+
+def test_a_trial_that_cannot_be_timed_is_given_up(monkeypatch):
+    """Runs always shorter than a block: after RECALIBRATE_SECONDS the trial ends without a
+    verdict, and the steps go back to the choice."""
+    ch, clock = _idle_two_cpu_chooser(monkeypatch)
+    assert ch.block(policy.TRIAL_BLOCK_STEPS - 1) is None and ch.current == 1
+    threads, steps = ch.block(100)
+    ch.record(threads, steps, steps, 1e-3)  # the untimed first block of candidate 1
+    for _ in range(4):
+        ch.record(1, steps, steps, 1e-3)
+    assert ch.current == 2  # on to the second candidate
+    clock.now += policy.RECALIBRATE_SECONDS + 1.0
+    assert ch.block(policy.TRIAL_BLOCK_STEPS - 1) is None
+    assert ch.current == ch.choice == 1 and 2 not in ch.rates
 
 
 def test_thread_trial_does_not_time_a_candidates_first_block(monkeypatch):
@@ -162,3 +212,36 @@ def test_thread_trial_does_not_time_a_candidates_first_block(monkeypatch):
         ch.record(threads, steps, steps, steps * per_step)
     assert ch.choice == 2
     assert ch.rates[2] > ch.rates[1]
+
+
+def test_own_load_follows_the_threads_this_process_runs():
+    """Two threads busy for five minutes count about two in the load, as in the kernel's
+    1-minute average; idle a minute, the share decays by e."""
+    from voidfabric.parallel import LOAD_TIME_CONSTANT, _OwnLoad
+
+    clock = _Clock()
+    cpu = {"s": 0.0}
+    own = _OwnLoad(clock=clock, cpu=lambda: cpu["s"])
+    for _ in range(60):  # 5 s samples, two threads running
+        clock.now += 5.0
+        cpu["s"] += 10.0
+        own.sample()
+    assert abs(own.sample() - 2.0 * (1 - math.exp(-300 / LOAD_TIME_CONSTANT))) < 1e-9
+    busy = own.sample()
+    clock.now += LOAD_TIME_CONSTANT  # one sample after a minute without CPU use
+    assert abs(own.sample() - busy / math.e) < 1e-12
+
+
+@pytest.mark.parametrize(("load", "own", "busy"), [
+    (2.3, 2.0, False),  # this process's own two threads: an idle machine
+    (1.6, 0.0, True),  # other programs fill the two CPUs
+    (3.6, 2.0, True),  # both: the others alone fill them
+    (1.2, 0.0, False),  # one other program: a trial decides
+])
+def test_busy_machine_counts_only_the_other_programs(monkeypatch, load, own, busy):
+    import voidfabric.parallel as P
+
+    monkeypatch.setattr(policy, "available_cpus", lambda: 2)
+    monkeypatch.setattr(P, "load_average", lambda: load)
+    monkeypatch.setattr(P, "own_load", lambda: own)
+    assert policy.machine_busy() is busy

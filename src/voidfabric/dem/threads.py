@@ -15,19 +15,19 @@ only decides speed:
 * **Count** (``threads=None``): at most the CPUs this process may run on
   (``os.sched_getaffinity``) divided by the number of engine processes sharing them
   (``VOIDFABRIC_WORKERS``, set by a sweep that runs several cases at once; default 1); one
-  thread for small packings (:data:`MIN_PARTICLES_PER_THREAD`) and while the load average
-  already fills the CPUs; otherwise a short timed trial of each candidate count, repeated every
-  :data:`RECALIBRATE_SECONDS` of wall time, picks the fastest (two threads win on an idle
-  machine and lose when the other core is busy). The trial (:class:`ThreadChooser`) times
-  blocks of :data:`TRIAL_BLOCK_STEPS` and gives up on a candidate as soon as it has taken
-  longer than the best one so far needed for the whole trial: a count that has lost costs
-  little (two threads sharing a busy core can be ten times slower than one).
+  thread for small packings (:data:`MIN_PARTICLES_PER_THREAD`) and while other programs
+  already fill the CPUs (:func:`machine_busy`); otherwise a short timed trial of each
+  candidate count, repeated every :data:`RECALIBRATE_SECONDS` of wall time, picks the fastest
+  (two threads win on an idle machine and lose when the other core is busy). The trial
+  (:class:`ThreadChooser`) times blocks of :data:`TRIAL_BLOCK_STEPS` and gives up on a
+  candidate as soon as it has taken longer than the best one so far needed for the whole
+  trial: a count that has lost costs little (two threads sharing a busy core can be ten
+  times slower than one).
 """
 
 from __future__ import annotations
 
 import numbers
-import os
 import time
 from collections.abc import Callable
 
@@ -41,6 +41,7 @@ from .._jit import (
     workers_sharing,
 )
 from ..errors import ConfigError
+from ..parallel import others_load
 
 __all__ = ["WORKERS_ENV", "MIN_PARTICLES_PER_THREAD", "RECALIBRATE_SECONDS", "CALIBRATION_STEPS",
            "TRIAL_BLOCK_STEPS", "available_cpus", "machine_busy", "workers_sharing",
@@ -65,13 +66,11 @@ def threading_layer() -> str:
 
 
 def machine_busy() -> bool:
-    """True when the 1-minute load average already fills this process's CPUs (other work
-    is running): a trial of more threads would only cost time then."""
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):
-        return False
-    return load >= available_cpus() + 0.5
+    """True when other programs already fill this process's CPUs (their load, the 1-minute
+    load average less this process's own share, is within half a CPU of them): a trial of
+    more threads would only cost time then. This process's own threads are not counted: two
+    engine threads raise the load by two on an otherwise idle machine."""
+    return others_load() >= available_cpus() - 0.5
 
 
 def candidate_threads(n_particles: int) -> list[int]:
@@ -97,21 +96,28 @@ def check_threads(threads: int | None) -> int | None:
 class ThreadChooser:
     """The automatic thread count of one simulation (``threads=None``).
 
-    :meth:`block` says whether the next block of steps is part of a trial (and how many
+    :meth:`block` says whether the next block of steps is a timed trial block (and how many
     threads and steps it gets); the caller times it and reports with :meth:`record`.
-    :attr:`choice` is the count to use outside trials. A trial times each candidate of
+    :attr:`current` is the count for every other step: the candidate under trial while a
+    trial runs, else :attr:`choice`. A trial times each candidate of
     :func:`candidate_threads` (fewest threads first) for :data:`CALIBRATION_STEPS` steps in
     blocks of :data:`TRIAL_BLOCK_STEPS`, after one untimed block (the first parallel call
-    starts the threading layer's pool: timed, it would make two threads lose every first
-    trial); a candidate whose time already exceeds what the best
-    earlier one needed for all the steps is dropped at once. The fastest wins (ties: fewer
-    threads); the next trial starts :data:`RECALIBRATE_SECONDS` later. ``clock``: seconds,
-    monotonic (a parameter for tests).
+    starts the threading layer's pool, and the other threads' caches are cold: timed, it
+    would make two threads lose every first trial). Every step between the blocks runs on
+    the candidate too: a caller whose runs are short (25 steps between the liquefaction checks
+    of the cyclic test) would otherwise switch counts around each block, and every block of
+    the larger count would start cold (it then lost to one thread at 16,000 disks, at half
+    its speed). A candidate whose time already exceeds what the best earlier one needed for
+    all the steps is dropped at once; a trial not finished within
+    :data:`RECALIBRATE_SECONDS` (runs too short to time) is given up. The fastest wins (ties:
+    fewer threads); the next trial starts :data:`RECALIBRATE_SECONDS` later. ``clock``:
+    seconds, monotonic (a parameter for tests).
     """
 
     def __init__(self, n_particles: int, clock: Callable[[], float] = time.monotonic) -> None:
         self.n_particles = int(n_particles)
         self.choice = 1
+        self._trial_started = 0.0
         self.rates: dict[int, float] = {}  # steps per second of the last trial's candidates
         self._clock = clock
         self._queue: list[int] = []
@@ -120,9 +126,20 @@ class ThreadChooser:
         self._seconds = 0.0
         self._warm = False  # the current candidate has had its untimed first block
 
+    @property
+    def current(self) -> int:
+        """The thread count for steps outside timed blocks: the candidate under trial while a
+        trial runs (every step of a trial stays on it, so its timed blocks find its threads
+        started and the data in their caches, however short the caller's runs), else
+        :attr:`choice`."""
+        return self._queue[0] if self._queue else self.choice
+
     def block(self, steps_left: int) -> tuple[int, int] | None:
         """``(threads, steps)`` if the next block is a trial block, else None (use
-        :attr:`choice`)."""
+        :attr:`current`)."""
+        if self._queue and self._clock() - self._trial_started > RECALIBRATE_SECONDS:
+            self._queue = []  # the caller's runs were too short to time: keep the choice
+            self._next_trial = self._clock() + RECALIBRATE_SECONDS
         if not self._queue:
             if self._clock() < self._next_trial:
                 return None
@@ -132,13 +149,14 @@ class ThreadChooser:
                 self._next_trial = self._clock() + RECALIBRATE_SECONDS
                 return None
             self._queue = list(candidates)
+            self._trial_started = self._clock()
             self.rates = {}
             self._steps = 0
             self._seconds = 0.0
             self._warm = False
         steps = min(TRIAL_BLOCK_STEPS, CALIBRATION_STEPS - self._steps)
-        if steps_left < 2 * steps:
-            return None  # too short to time: use the current choice
+        if steps_left < steps:
+            return None  # too short to time: run on the candidate, untimed
         return self._queue[0], steps
 
     def record(self, threads: int, steps: int, requested: int, seconds: float) -> None:
