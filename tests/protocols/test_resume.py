@@ -120,3 +120,18 @@ def test_status_tells_the_shear_and_its_last_checkpoint(tiny_cfg, tiny_prepared,
     steps = [s["step"] for s in seen]
     assert steps == sorted(steps) and all(isinstance(s["cycle"], int) for s in seen)
     assert 0 <= steps[-1] <= run.status["step"]
+
+
+def test_status_counts_the_shear_steps_by_engine_thread_count(tiny_cfg, tiny_prepared, tmp_path):
+    """The finished status counts the shear steps of each engine thread count; they add up to
+    the steps of the shear, and the CLI summary prints the shares."""
+    from voidfabric.cli.runcmd import _summary
+    from voidfabric.store import load_run
+
+    out = tmp_path / "run"
+    run = run_test(tiny_cfg, out)
+    counts = run.status["engine_threads"]
+    assert counts and all(int(k) >= 1 and v > 0 for k, v in counts.items())
+    shear_steps = run.series["step"].iloc[-1] - run.series["step"].iloc[0]
+    assert sum(counts.values()) == shear_steps
+    assert "engine threads  " in _summary(load_run(out))

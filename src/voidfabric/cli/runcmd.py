@@ -50,6 +50,11 @@ def _summary(run: Any) -> str:
         lines.append("liquefaction    not reached")
     lines.append(f"records         {len(run.series)}   snapshots {len(run.snapshots)}   "
                  f"wall {st.get('wall_elapsed', math.nan):.0f} s")
+    threads = st.get("engine_threads") or {}
+    total = sum(threads.values())
+    if total:
+        shares = ", ".join(f"{k}: {100 * v / total:.0f} %" for k, v in threads.items())
+        lines.append(f"engine threads  {shares} of the shear steps run here")
     return "\n".join(lines)
 
 

@@ -444,6 +444,9 @@ class Simulation:
     def _check_threads(self) -> None:
         self.threads = thread_policy.check_threads(self.threads)
         self._auto: thread_policy.ThreadChooser | None = None  # made on first use
+        #: steps run by this object on each thread count (how well the machine served it;
+        #: not part of the state: results never depend on it)
+        self.steps_by_threads: dict[int, int] = {}
 
     @property
     def _chooser(self) -> thread_policy.ThreadChooser:
@@ -454,7 +457,7 @@ class Simulation:
 
     def _threads_now(self) -> int:
         """The thread count for the next kernel call (see :mod:`.threads`)."""
-        return self.threads if self.threads is not None else self._chooser.choice
+        return self.threads if self.threads is not None else self._chooser.current
 
     def _call_with_threads(self, threads: int, fn, *args):
         """``fn(serial, *args)``: one thread runs the serial kernels without touching numba's
@@ -509,7 +512,9 @@ class Simulation:
                 k, status = self._call_with_threads(threads, self._run_kernel, block, sv, stop)
                 self._chooser.record(threads, k, block, time.perf_counter() - t0)
             else:
-                k, status = self._with_threads(self._run_kernel, block, sv, stop)
+                threads = self._threads_now()
+                k, status = self._call_with_threads(threads, self._run_kernel, block, sv, stop)
+            self.steps_by_threads[threads] = self.steps_by_threads.get(threads, 0) + k
             done += k
             if status == K.NEED_REBUILD:
                 self._rebuild()

@@ -248,7 +248,9 @@ class _Session:
                         half_cycle=st.half_cycle, gamma=st.gamma, liquefied=st.liquefied,
                         cycles_to_liquefaction=st.cycle_liq if st.liquefied else None,
                         records=self.series.n_records,
-                        max_reversal_overshoot=st.max_abs_overshoot)
+                        max_reversal_overshoot=st.max_abs_overshoot,
+                        engine_threads={str(k): v for k, v in sorted(
+                            getattr(ctl.sim, "steps_by_threads", {}).items())})
         info.update(extra)
         self.store.set_status(state, reason, **info)
 
