@@ -15,8 +15,13 @@ import numba
 
 from .parallel import WORKERS_ENV, available_cpus, workers_sharing
 
-__all__ = ["WORKERS_ENV", "available_cpus", "call_with_threads", "copy_function",
-           "max_threads", "prefer_omp_layer", "workers_sharing"]
+__all__ = ["BLAS_ENV", "WORKERS_ENV", "available_cpus", "call_with_threads", "copy_function",
+           "limit_blas_threads", "max_threads", "prefer_omp_layer", "workers_sharing"]
+
+#: environment variable: ``keep`` leaves the BLAS library's thread count as it is (see
+#: :func:`limit_blas_threads`)
+BLAS_ENV = "VOIDFABRIC_BLAS_THREADS"
+_blas_limited = False
 
 _LAYER_ORDER = ["omp", "tbb", "workqueue"]
 
@@ -31,6 +36,31 @@ def prefer_omp_layer() -> None:
     numba.config.THREADING_LAYER_PRIORITY = list(_LAYER_ORDER)
 
 
+def limit_blas_threads(again: bool = False) -> None:
+    """Keep the BLAS libraries (OpenBLAS, MKL, ...) loaded so far on one thread for the rest
+    of the process: once, or with ``again`` once more for those loaded since (numpy's and
+    scipy's each bring their own). No effect with ``VOIDFABRIC_BLAS_THREADS=keep`` or
+    without ``threadpoolctl``.
+
+    Why: numpy hands a dot product of more than 10,000 numbers (a measurement of 16,000 disks)
+    to OpenBLAS's own threads, which then spin on the cores for a while. The engine's threads
+    and the other engine processes of a study need those cores: each run between two
+    measurements took three times as long at 16,000 disks, and two threads lost their
+    timed trial against one. voidfabric parallelises with numba, never through BLAS, and
+    the values it records do not change (the engine state never passes through BLAS)."""
+    global _blas_limited
+    if _blas_limited and not again:
+        return
+    _blas_limited = True
+    if os.environ.get(BLAS_ENV, "").strip().lower() == "keep":
+        return
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a dependency; only its absence is handled
+        return
+    threadpool_limits(limits=1, user_api="blas")
+
+
 def max_threads() -> int:
     """Most threads one engine process should use: its share of the CPUs, within numba's
     limit."""
@@ -42,6 +72,8 @@ def call_with_threads(threads: int, fn: Callable[..., Any], *args: Any) -> Any:
     """``fn(*args)`` with numba's thread count set to ``threads`` (at most numba's own count)
     for the call, and restored after."""
     threads = min(int(threads), numba.config.NUMBA_NUM_THREADS)
+    if threads > 1:
+        limit_blas_threads()
     old = numba.get_num_threads()
     if threads == old:
         return fn(*args)

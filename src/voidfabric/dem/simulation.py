@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .. import cell
-from .._jit import call_with_threads
+from .._jit import call_with_threads, limit_blas_threads
 from ..errors import ConfigError, DataError
 from ..snapshot import Snapshot
 from . import _kernels as K
@@ -443,6 +443,7 @@ class Simulation:
     # ------------------------------------------------------------------ running
     def _check_threads(self) -> None:
         self.threads = thread_policy.check_threads(self.threads)
+        limit_blas_threads(again=True)  # an engine process: BLAS threads take its cores
         self._auto: thread_policy.ThreadChooser | None = None  # made on first use
         #: steps run by this object on each thread count (how well the machine served it;
         #: not part of the state: results never depend on it)
