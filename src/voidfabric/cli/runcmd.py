@@ -53,8 +53,9 @@ def _summary(run: Any) -> str:
     threads = st.get("engine_threads") or {}
     total = sum(threads.values())
     if total:
-        shares = ", ".join(f"{k}: {100 * v / total:.0f} %" for k, v in threads.items())
-        lines.append(f"engine threads  {shares} of the shear steps run here")
+        shares = ", ".join(f"{k} thread{'' if k == '1' else 's'} {100 * v / total:.0f} %"
+                           for k, v in threads.items())
+        lines.append(f"engine threads  {shares} of the shear steps")
     return "\n".join(lines)
 
 
