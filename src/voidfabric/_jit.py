@@ -44,10 +44,11 @@ def limit_blas_threads(again: bool = False) -> None:
 
     Why: numpy hands a dot product of more than 10,000 numbers (a measurement of 16,000 disks)
     to OpenBLAS's own threads, which then spin on the cores for a while. The engine's threads
-    and the other engine processes of a study need those cores: each run between two
-    measurements took three times as long at 16,000 disks, and two threads lost their
-    timed trial against one. voidfabric parallelises with numba, never through BLAS, and
-    the values it records do not change (the engine state never passes through BLAS)."""
+    and the other engine processes of a study need those cores: left alone, the 25 steps
+    between two measurements take about three times as long at 16,000 disks, and two threads
+    lose their timed trial against one. voidfabric parallelises with numba, never through
+    BLAS, and the values it records do not change (the engine state never passes through
+    BLAS)."""
     global _blas_limited
     if _blas_limited and not again:
         return

@@ -106,10 +106,10 @@ class ThreadChooser:
     would make two threads lose every first trial). Every step between the blocks runs on
     the candidate too: a caller whose runs are short (25 steps between the liquefaction checks
     of the cyclic test) would otherwise switch counts around each block, and every block of
-    the larger count would start cold (it then lost to one thread at 16,000 disks, at half
-    its speed). A candidate whose time already exceeds what the best earlier one needed for
-    all the steps is dropped at once; a trial not finished within
-    :data:`RECALIBRATE_SECONDS` (runs too short to time) is given up. The fastest wins (ties:
+    the larger count would start cold (two threads would then lose to one at 16,000 disks).
+    A candidate whose time already exceeds what the best earlier one needed for all the
+    steps is dropped at once; a trial not finished within :data:`RECALIBRATE_SECONDS` (runs
+    too short to time) is given up. The fastest wins (ties:
     fewer threads); the next trial starts :data:`RECALIBRATE_SECONDS` later. ``clock``:
     seconds, monotonic (a parameter for tests).
     """
