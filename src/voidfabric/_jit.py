@@ -7,6 +7,7 @@ count, and the most threads one process should use (from the CPU budget of
 from __future__ import annotations
 
 import os
+import threading
 import types
 from collections.abc import Callable
 from typing import Any
@@ -22,6 +23,7 @@ __all__ = ["BLAS_ENV", "WORKERS_ENV", "available_cpus", "call_with_threads", "co
 #: :func:`limit_blas_threads`)
 BLAS_ENV = "VOIDFABRIC_BLAS_THREADS"
 _blas_limited = False
+_blas_lock = threading.Lock()  # simulations are made in threads too (the limits' compactions)
 
 _LAYER_ORDER = ["omp", "tbb", "workqueue"]
 
@@ -52,14 +54,15 @@ def limit_blas_threads(again: bool = False) -> None:
     global _blas_limited
     if _blas_limited and not again:
         return
-    _blas_limited = True
-    if os.environ.get(BLAS_ENV, "").strip().lower() == "keep":
-        return
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - a dependency; only its absence is handled
-        return
-    threadpool_limits(limits=1, user_api="blas")
+    with _blas_lock:
+        _blas_limited = True
+        if os.environ.get(BLAS_ENV, "").strip().lower() == "keep":
+            return
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:  # pragma: no cover - a dependency; only its absence is handled
+            return
+        threadpool_limits(limits=1, user_api="blas")
 
 
 def max_threads() -> int:
