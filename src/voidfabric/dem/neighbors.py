@@ -191,20 +191,15 @@ def build_pairs(x: np.ndarray, rad: np.ndarray, hr: np.ndarray, skin: float,
 def bin_index(x: np.ndarray, hr: np.ndarray, rcut: float) -> np.ndarray:
     """Bin number of each (wrapped) particle, for spatial sorting; a serpentine order keeps
     consecutive bins adjacent."""
-    s, nb1, nb2 = _fractional_bins(x, hr, rcut)
-    return _serpentine_keys(s, nb1, nb2)
+    nb1, nb2 = bin_counts(hr, rcut)
+    return _serpentine_keys(np.linalg.solve(hr, x.T).T, max(nb1, 1), max(nb2, 1))
 
 
 def spatial_order(x: np.ndarray, hr: np.ndarray, rcut: float) -> np.ndarray:
     """The permutation that sorts the (wrapped) particles by :func:`bin_index`, stably (ties
     keep their order): ``np.argsort(bin_index(x, hr, rcut), kind="stable")``, by counting."""
-    s, nb1, nb2 = _fractional_bins(x, hr, rcut)
-    return _counting_order(_serpentine_keys(s, nb1, nb2), nb1 * nb2)
-
-
-def _fractional_bins(x: np.ndarray, hr: np.ndarray, rcut: float):
-    nb1, nb2 = bin_counts(hr, rcut)
-    return np.linalg.solve(hr, x.T).T, max(nb1, 1), max(nb2, 1)
+    keys = bin_index(x, hr, rcut)
+    return _counting_order(keys, int(keys.max()) + 1 if keys.size else 0)
 
 
 @njit(cache=True, nogil=True)

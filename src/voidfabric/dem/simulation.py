@@ -566,7 +566,6 @@ class Simulation:
             n, self._rad, np.asarray(pi), np.asarray(pj), np.asarray(psh))
         self._spring = np.ascontiguousarray(spring, dtype=float)
         self._slots = np.zeros((2 * p, 3))  # per-particle force/torque slots (see _kernels)
-        self._rstar = self._pflt[:, K.PFLT_RSTAR]  # R* of each pair (m)
         self._slot_ptr_u = self._slot_ptr.astype(np.uint64)
         self._pair_i = self._pairs[:, 0]
         self._pair_j = self._pairs[:, 1]

@@ -109,9 +109,9 @@ class ThreadChooser:
     the larger count would start cold (two threads would then lose to one at 16,000 disks).
     A candidate whose time already exceeds what the best earlier one needed for all the
     steps is dropped at once; a trial not finished within :data:`RECALIBRATE_SECONDS` (runs
-    too short to time) is given up. The fastest wins (ties:
-    fewer threads); the next trial starts :data:`RECALIBRATE_SECONDS` later. ``clock``:
-    seconds, monotonic (a parameter for tests).
+    too short to time) is given up. The fastest wins (ties: fewer threads); the next trial
+    starts :data:`RECALIBRATE_SECONDS` later. ``clock``: seconds, monotonic (a parameter for
+    tests).
     """
 
     def __init__(self, n_particles: int, clock: Callable[[], float] = time.monotonic) -> None:
