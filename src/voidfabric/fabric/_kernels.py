@@ -271,6 +271,53 @@ def _gather_ring(r, grid, pos, i, bx, by, cd2, cj, cw0, cw1, m):
 
 
 @njit(cache=True, error_model="numpy")
+def _gather_block(rr, grid, pos, i, bx, by, cd2, cj, cw0, cw1):
+    """The images in rings 0 .. rr around bin (bx, by) of ``grid`` (:class:`BinGrid`), i.e. the
+    bins with |ox| <= rr stx and |oy| <= rr sty, as the candidates of :func:`_gather_ring` from
+    position 0 on; returns their count, or -1 when the buffer is full. The bins of a row are
+    consecutive in ``bin_items``, so the part of a row that does not cross the cell's edge is
+    one range there: gathered row by row, a range per image of the row, not bin by bin. The
+    set is that of rings 0 .. rr, in another order, which matters only to candidates at
+    exactly the same distance (the nearest-first selection takes the first of them)."""
+    hr, _, nbx, nby, stx, sty, bin_start, bin_items = grid
+    cap = cd2.shape[0]
+    ax = rr * stx
+    ay = rr * sty
+    px = pos[i, 0]
+    py = pos[i, 1]
+    m = 0
+    for oy in range(-ay, ay + 1):
+        iy, wy = _wrap(by + oy, nby)
+        row = iy * nbx
+        g = bx - ax
+        g1 = bx + ax
+        while g <= g1:
+            ix, wx = _wrap(g, nbx)
+            last = ix + (g1 - g)  # the row's last bin, if this image holds it
+            if last > nbx - 1:
+                last = nbx - 1
+            g += last - ix + 1
+            sx = wx * hr[0, 0] + wy * hr[0, 1] - px
+            sy = wx * hr[1, 0] + wy * hr[1, 1] - py
+            q0 = bin_start[row + ix]
+            q1 = bin_start[row + last + 1]
+            if m + (q1 - q0) > cap:
+                return -1
+            for q in range(q0, q1):
+                j = bin_items[q]
+                if j == i and wx == 0 and wy == 0:
+                    continue
+                ddx = pos[j, 0] + sx
+                ddy = pos[j, 1] + sy
+                cd2[m] = ddx * ddx + ddy * ddy
+                cj[m] = j
+                cw0[m] = wx
+                cw1[m] = wy
+                m += 1
+    return m
+
+
+@njit(cache=True, error_model="numpy")
 def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
     """Power cells of particles i0 <= i < i1 (see the module docstring) from the records
     :class:`TessParticles`, :class:`BinGrid` and :class:`TessLimits`; one call's state never
@@ -329,13 +376,18 @@ def _tess_range(i0, i1, base, cap, particles, grid, limits, out, err):
                 err[0] = ERR_RINGS
                 err[1] = i
                 return total
-            m = 0
-            for r in range(r_lo, r_hi + 1):
-                m = _gather_ring(r, grid, pos, i, bx, by, cd2, cj, cw0, cw1, m)
-                if m < 0:
-                    err[0] = ERR_CAND_BUFFER
-                    err[1] = i
-                    return total
+            if r_lo == 0:
+                m = _gather_block(r_hi, grid, pos, i, bx, by, cd2, cj, cw0, cw1)
+            else:
+                m = 0
+                for r in range(r_lo, r_hi + 1):
+                    m = _gather_ring(r, grid, pos, i, bx, by, cd2, cj, cw0, cw1, m)
+                    if m < 0:
+                        break
+            if m < 0:
+                err[0] = ERR_CAND_BUFFER
+                err[1] = i
+                return total
             dk = r_hi * wmin  # every image not gathered yet lies farther than this
             # nearest first: selection of the nearest remaining candidate (most cells stop
             # after ~7 of ~25, so this beats a full sort)
