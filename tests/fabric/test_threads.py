@@ -35,9 +35,21 @@ def test_a_short_first_buffer_is_grown_to_the_same_cells(any_packing, monkeypatc
     pos, r, cell = any_packing
     one = tessellate(pos, r, cell)
     _chunks(monkeypatch, 3)
-    monkeypatch.setattr(T, "FIRST_VERTICES", 0)
+    monkeypatch.setattr(T, "SLOTS_PER_PARTICLE", 0)
+    monkeypatch.setattr(T, "CHUNK_SLACK", 0.0)
     monkeypatch.setattr(T, "FIRST_SLACK", 1)
     _same(tessellate(pos, r, cell, threads=3), one)
+
+
+def test_one_chunk_never_needs_more_than_six_slots_per_particle(any_packing, monkeypatch):
+    # Euler's formula on the torus: at most 6 n vertices over n cells, so the first buffer
+    # of a one-chunk pass is always large enough (no second pass)
+    pos, r, cell = any_packing
+    passes = []
+    clip = T._clip_chunks
+    monkeypatch.setattr(T, "_clip_chunks", lambda *a: passes.append(1) or clip(*a))
+    t = tessellate(pos, r, cell, threads=1)
+    assert t.offsets[-1] <= 6 * t.n and len(passes) == 1
 
 
 def _jittered_hex(m: int, seed: int):

@@ -226,9 +226,13 @@ MIN_PARTICLES_PER_THREAD = 1000
 #: with ``threads=None``: fewest particles per thread of the automatic choice (a packing of
 #: tens of thousands of disks takes milliseconds, where starting threads is not free)
 AUTO_PARTICLES_PER_THREAD = 25_000
-#: first guess of the fast route's output buffer: vertices per particle, plus a slack per
-#: chunk (a larger buffer is taken when a chunk needs more)
-FIRST_VERTICES = 8
+#: vertex slots of the fast route per particle. The vertices of a periodic tessellation of
+#: n cells number at most 6 n in all (Euler's formula on the torus, every vertex shared by
+#: three cells or more), so one chunk never needs more; with several, each chunk gets a
+#: slack of CHUNK_SLACK slots per particle, as a part of the cell can hold more than 6 per
+#: particle, and FIRST_SLACK more (a larger buffer is taken when a chunk needs more)
+SLOTS_PER_PARTICLE = 6
+CHUNK_SLACK = 0.25
 FIRST_SLACK = 64
 
 
@@ -316,10 +320,12 @@ def _in_bin_order(items: np.ndarray, pos: np.ndarray, r: np.ndarray, kshift: np.
 
 def _first_chunks(n: int, nthreads: int) -> tuple[np.ndarray, np.ndarray]:
     """(starts, caps): chunks of consecutive particles (bin order), one per thread, and each
-    one's first buffer size, FIRST_VERTICES slots per particle plus FIRST_SLACK (a dense
-    packing has about 6 vertices per cell)."""
+    one's first buffer size (see SLOTS_PER_PARTICLE)."""
     starts = np.linspace(0, n, nthreads + 1).astype(np.int64)
-    caps = FIRST_VERTICES * np.diff(starts) + FIRST_SLACK
+    size = np.diff(starts)
+    caps = SLOTS_PER_PARTICLE * size + FIRST_SLACK
+    if nthreads > 1:
+        caps += (CHUNK_SLACK * size).astype(np.int64)
     return starts, caps
 
 
