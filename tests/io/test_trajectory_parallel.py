@@ -135,3 +135,39 @@ def test_the_budget_scales_with_the_machine():
     assert P.idle_cpus(limit=3, cpus=16, load=0.0) == 3
     assert P.threads_per_worker(4, cores=16) == 4 and P.threads_per_worker(3, cores=2) == 1
     assert P.local_workers(9) == min(9, P.available_cpus()) and P.local_workers(9, 2) == 2
+
+
+WORKER_BLAS = """
+import json, sys
+from threadpoolctl import threadpool_info
+from voidfabric.io import trajectory as T
+from voidfabric.io.lammps import DumpReader
+path = sys.argv[1]
+with DumpReader(path) as rd:
+    entry = next(iter(rd.scan_iter()))
+before = [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+rows = T._chunk_worker((path, entry, 2, None, None, False, "fast", True, False))
+after = [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+print(json.dumps({"before": before, "after": after, "rows": len(rows)}))
+"""
+
+
+def test_a_frame_worker_keeps_blas_on_one_thread(tmp_path):
+    # the worker processes are the parallelism: their BLAS must not start threads of its own
+    import json
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("threadpoolctl")
+    src = _dump(tmp_path / "t.lammpstrj", frames=3)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "VOIDFABRIC_BLAS_THREADS")}
+    env["OPENBLAS_NUM_THREADS"] = "2"  # a BLAS with threads to start with
+    out = subprocess.run([sys.executable, "-c", WORKER_BLAS, str(src)], capture_output=True,
+                         text=True, env=env, check=True, timeout=300)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    if not got["before"]:
+        pytest.skip("threadpoolctl finds no BLAS library in this numpy")
+    assert max(got["before"]) == 2 and got["rows"] == 2
+    assert all(n == 1 for n in got["after"])

@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from .._jit import limit_blas_threads
 from .._safefs import staged_file
 from ..errors import ConfigError, DataError
 from ..fabric.descriptors import Description, describe_snapshot
@@ -232,9 +233,19 @@ def _describe_one(snap: Snapshot, frame: int, method: str, check: bool, per_part
     return frame_row(snap, d, frame), (particle_arrays(snap, d) if per_particle else None)
 
 
+_worker_blas_limited = False  # a frame worker: all its BLAS libraries loaded and limited
+
+
 def _chunk_worker(args: tuple) -> list[tuple[dict, dict | None]]:
+    """Describe ``count`` frames from ``entry`` on: one task of a frame worker process. The
+    workers are the parallelism, so their BLAS stays on one thread (left alone, a large
+    frame's coordinate products start BLAS threads that spin on the other workers' cores):
+    numpy's from the start, scipy's once the first frame has loaded it."""
+    global _worker_blas_limited
     (path, entry, count, cell, plane, sort_by_id, method, check, per_particle) = args
     from .lammps import DumpReader
+
+    limit_blas_threads()
 
     out = []
     reuse: dict = {}
@@ -247,6 +258,9 @@ def _chunk_worker(args: tuple) -> list[tuple[dict, dict | None]]:
                 break
             out.append(_describe_one(snap, entry["frame"] + k, method, check, per_particle,
                                      reuse))
+            if not _worker_blas_limited:
+                limit_blas_threads(again=True)
+                _worker_blas_limited = True
     return out
 
 
