@@ -278,7 +278,9 @@ def _gather_block(rr, grid, pos, i, bx, by, cd2, cj, cw0, cw1):
     consecutive in ``bin_items``, so the part of a row that does not cross the cell's edge is
     one range there: gathered row by row, a range per image of the row, not bin by bin. The
     set is that of rings 0 .. rr, in another order, which matters only to candidates at
-    exactly the same distance (the nearest-first selection takes the first of them)."""
+    exactly the same distance (the nearest-first selection takes the first of them). The
+    inner loop repeats :func:`_gather_ring`'s: one shared, not inlined, loop made the
+    tessellation 8 % slower."""
     hr, _, nbx, nby, stx, sty, bin_start, bin_items = grid
     cap = cd2.shape[0]
     ax = rr * stx
