@@ -4,7 +4,8 @@
     python benchmarks/science_regression.py --out RUNS_DIR --rebase # store as the new table
 
 Runs 2 cases x 3 seeds at 1,000 disks (voidfabric.testing.regression); exits 1 when a
-quantity's seed mean leaves its stored interval. Minutes of CPU; resumable.
+quantity's seed mean differs from the stored one by more than two samples of the same science
+do (Welch's test, a 5 % false-alarm rate for the whole table). Minutes of CPU; resumable.
 """
 
 from __future__ import annotations

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from voidfabric.analysis.study import log_t_interval, t_interval
 from voidfabric.testing import regression as R
 
 TABLE = Path(__file__).resolve().parents[1] / "data" / "science_regression.json"
@@ -16,19 +18,62 @@ def _iv(mean, lo, hi):
     return {"mean": mean, "lo": lo, "hi": hi, "n": 3}
 
 
-def test_compare_flags_exactly_what_left_its_interval():
-    stored = {"Dr46:0.18": {"N_L": _iv(8.0, 5.0, 12.0), "E_0": _iv(0.12, 0.118, 0.122)},
+def _sample(values, q="E_0"):
+    """A seed sample's table entry, as the study's case table makes it."""
+    iv = (log_t_interval if q in R.LOG_SCALE else t_interval)(values)
+    return {"mean": iv.mean, "lo": iv.lo, "hi": iv.hi, "n": iv.n}
+
+
+def test_compare_flags_exactly_what_moved():
+    stored = {"Dr46:0.18": {"N_L": _sample([5.0, 8.0, 12.0], "N_L"),
+                            "E_0": _sample([0.119, 0.121, 0.122])},
               "Dr74:0.35": {"k": _iv(0.02, math.nan, math.nan)}}
-    same = {"Dr46:0.18": {"N_L": _iv(8.0, 0, 0), "E_0": _iv(0.121, 0, 0)},
-            "Dr74:0.35": {"k": _iv(0.02, 0, 0)}}
+    same = {"Dr46:0.18": {"N_L": _sample([4.0, 9.0, 11.0], "N_L"),
+                          "E_0": _sample([0.120, 0.1215, 0.1205])},
+            "Dr74:0.35": {"k": _iv(0.02, math.nan, math.nan)}}
     assert R.compare(same, stored) == []
-    moved = {"Dr46:0.18": {"N_L": _iv(2.7, 0, 0), "E_0": _iv(0.121, 0, 0)},
-             "Dr74:0.35": {"k": _iv(0.021, 0, 0)}}
+    moved = {"Dr46:0.18": {"N_L": _sample([0.2, 0.3, 0.25], "N_L"),
+                           "E_0": _sample([0.120, 0.1215, 0.1205])},
+             "Dr74:0.35": {"k": _iv(0.021, math.nan, math.nan)}}
     dev = R.compare(moved, stored)
     assert {(d.case, d.quantity) for d in dev} == {("Dr46:0.18", "N_L"), ("Dr74:0.35", "k")}
-    assert "outside the stored interval" in str(dev[0])
+    assert "outside" in str(dev[0]) and "same science" in str(dev[0])
     # a quantity that is no longer measured is a deviation too
     assert [d.quantity for d in R.compare({}, {"Dr46:0.18": {"N_L": _iv(8.0, 5, 12)}})] == ["N_L"]
+    # a measurement without a scatter of its own (one seed) is held against the stored interval
+    one = {"Dr46:0.18": {"E_0": {"mean": 0.13, "lo": math.nan, "hi": math.nan, "n": 1}}}
+    assert [d.quantity for d in R.compare(one, {"Dr46:0.18": stored["Dr46:0.18"]})] == ["N_L",
+                                                                                       "E_0"]
+
+
+def test_same_science_is_flagged_at_the_stated_rate_and_a_real_change_is_caught():
+    # tables of the guarded shape (2 cases x 6 quantities, 3 seeds a side) drawn twice from
+    # one distribution: the whole table is flagged in at most ALPHA of the draws (Bonferroni
+    # is conservative), where "the new mean inside the stored mean's interval" flags most
+    rng = np.random.default_rng(11)
+    trials, flagged, flagged_naive = 400, 0, 0
+    for _ in range(trials):
+        tables = []
+        for _side in range(2):
+            t = {}
+            for case in ("a", "b"):
+                t[case] = {}
+                for q in R.QUANTITIES:
+                    x = rng.normal(0.0, 1.0, R.SEEDS)
+                    t[case][q] = _sample(np.exp(x) if q in R.LOG_SCALE else x, q)
+            tables.append(t)
+        flagged += bool(R.compare(tables[1], tables[0]))
+        flagged_naive += any(not (iv["lo"] <= tables[1][c][q]["mean"] <= iv["hi"])
+                             for c, qs in tables[0].items() for q, iv in qs.items())
+    assert flagged / trials <= R.ALPHA + 0.03
+    assert flagged_naive / trials > 0.4
+    # a shift of ten seed standard deviations in one quantity is caught
+    caught = 0
+    for _ in range(100):
+        base = rng.normal(0.0, 1.0, R.SEEDS)
+        new = rng.normal(10.0, 1.0, R.SEEDS)
+        caught += bool(R.compare({"a": {"E_0": _sample(new)}}, {"a": {"E_0": _sample(base)}}))
+    assert caught >= 80
 
 
 def test_table_round_trip(tmp_path):
