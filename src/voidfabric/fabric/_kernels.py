@@ -279,8 +279,8 @@ def _gather_block(rr, grid, pos, i, bx, by, cd2, cj, cw0, cw1):
     one range there: gathered row by row, a range per image of the row, not bin by bin. The
     set is that of rings 0 .. rr, in another order, which matters only to candidates at
     exactly the same distance (the nearest-first selection takes the first of them). The
-    inner loop repeats :func:`_gather_ring`'s: one shared, not inlined, loop made the
-    tessellation 8 % slower."""
+    inner loop repeats :func:`_gather_ring`'s on purpose: as one shared function (not
+    inlined here) it made the tessellation slower."""
     hr, _, nbx, nby, stx, sty, bin_start, bin_items = grid
     cap = cd2.shape[0]
     ax = rr * stx

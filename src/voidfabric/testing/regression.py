@@ -163,7 +163,7 @@ def compare(measured: dict[str, dict[str, dict[str, float]]],
         for q, iv in quantities.items():
             got = (measured.get(case) or {}).get(q, {})
             m = float(got.get("mean", math.nan))
-            lo, hi = _band(q, iv, got, alpha / max(pairs, 1)) if got else (iv["lo"], iv["hi"])
+            lo, hi = _band(q, iv, got, alpha / max(pairs, 1))
             if not (math.isfinite(m) and lo <= m <= hi):
                 out.append(Deviation(case, q, m, lo, hi))
     return out
