@@ -163,6 +163,73 @@ def test_compiled_screen_flags_every_pair_the_exact_test_refuses():
     assert outcomes == {True, False}
 
 
+def _outcome(fn):
+    """What a check does: ("ok",), ("warn", message) or ("refuse", message)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            fn()
+        except DataError as e:
+            return ("refuse", str(e))
+    msgs = [str(w.message) for w in caught if issubclass(w.category, PlausibilityWarning)]
+    return ("warn", *msgs) if msgs else ("ok",)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_screened_check_decides_as_the_exact_test_over_every_pair(seed):
+    """check_overlaps hands the exact test only the pairs its screen picks, with a count of
+    the other overlapping pairs: the outcome (nothing, the warning, the refusal, and the
+    counts and pair they name) must be the exact test's over every neighbour pair, written
+    here directly. Jittered lattices with radii from apart to twice the touching size sweep
+    the share of large overlaps through the systematic-refusal rule."""
+    from voidfabric.fabric import tessellate
+    from voidfabric.fabric.plausibility import _judge, check_overlaps
+
+    rng = np.random.default_rng(10 + seed)
+    pos, _, cell = hex_packing(n_side=8, gap=1.0, seed=seed)
+    a = cell[0, 0] / 8  # lattice spacing
+    pos = pos + rng.normal(0.0, 0.06 * a, pos.shape)
+    base = 0.5 * a * rng.uniform(0.9, 1.0, len(pos))
+    seen = set()
+    for scale in np.linspace(0.8, 2.2, 40):
+        t = tessellate(pos, base * scale, cell)
+        owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
+        keep = owner < t.neighbors
+        i, j = owner[keep], t.neighbors[keep]
+        d = np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+        want = _outcome(lambda: _judge(i, j, d, t.radii, "x", None))  # noqa: B023
+        got = _outcome(lambda: check_overlaps(t, "x"))  # noqa: B023
+        assert got == want, scale
+        seen.add("diameters" if "diameters" in want[-1] else want[0])
+    assert seen == {"ok", "warn", "diameters"}
+
+
+def test_screened_check_counts_touching_pairs_as_the_exact_test():
+    """Disks exactly touching on a lattice overlap by zero to rounding, so whether they count
+    as overlapping pairs (and so whether a few large overlaps are a systematic share) is the
+    exact test's call: the screened check must hand them to it. Three disks grown into their
+    neighbours on an exact touching lattice: the outcome must be the exact test's."""
+    from voidfabric.fabric import tessellate
+    from voidfabric.fabric.plausibility import _judge, check_overlaps
+
+    r0, n_side = 0.3e-3, 6
+    a = 2 * r0
+    pos = np.array([((i + 0.5 * (j % 2)) * a, j * a * np.sqrt(3) / 2)
+                    for j in range(2 * n_side) for i in range(n_side)])
+    cell = np.array([[n_side * a, 0.0], [0.0, 2 * n_side * a * np.sqrt(3) / 2]])
+    r = np.full(len(pos), r0)
+    r[[7, 29, 50]] *= 1.3
+    t = tessellate(pos, r, cell)
+    owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
+    keep = owner < t.neighbors
+    i, j = owner[keep], t.neighbors[keep]
+    d = np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+    touching = np.abs(r[i] + r[j] - d) <= 1e-12 * r0
+    assert touching.sum() > 100 and (r[i] + r[j] - d)[touching].max() > 0
+    assert _outcome(lambda: check_overlaps(t, "x")) == _outcome(
+        lambda: _judge(i, j, d, t.radii, "x", None))
+
+
 @pytest.mark.parametrize("as_array", [False, True])
 def test_messages_name_the_input_ids(as_array):
     """A snapshot's ids (a list, as the readers give, or an array) name the pair."""

@@ -136,9 +136,14 @@ def _refuse(i: int, j: int, d: float, delta: float, radii: np.ndarray, source: s
 
 
 def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, source: str,
-           ids: np.ndarray | list | None, refuse: bool = False) -> None:
+           ids: np.ndarray | list | None, refuse: bool = False, n_over_rest: int = 0) -> None:
     """Refuse coincident centres and systematic overlaps, warn for isolated ones; ``refuse``:
-    refuse any large overlap (the tessellation failed, and the overlap is its cause)."""
+    refuse any large overlap (the tessellation failed, and the overlap is its cause).
+
+    ``i, j, d`` are pairs and their centre distances; ``n_over_rest`` counts overlapping
+    pairs left out of them, each of which overlaps by less than ``MAX_OVERLAP_FRACTION``
+    (also with halved radii) and has distinct centres, so only the share of large overlaps
+    needs it."""
     rmin = np.minimum(radii[i], radii[j])
     delta = radii[i] + radii[j] - d
     coincident = d <= COINCIDENT_RTOL * rmin
@@ -153,7 +158,7 @@ def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, sourc
     # overlapping neighbours overlap by about a radius
     delta_half = 0.5 * (radii[i] + radii[j]) - d
     halved_ok = bool(np.all(delta_half <= MAX_OVERLAP_FRACTION * 0.5 * rmin))
-    n_bad, n_over = int(bad.sum()), int((delta > 0).sum())
+    n_bad, n_over = int(bad.sum()), int((delta > 0).sum()) + int(n_over_rest)
     k = int(np.argmax(np.where(bad, delta / rmin, -np.inf)))
     a, b = sorted((int(i[k]), int(j[k])))
     if refuse or (halved_ok and n_bad >= 2 and n_bad >= SYSTEMATIC_SHARE * n_over):
@@ -167,45 +172,90 @@ def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, sourc
 
 
 @njit(cache=True, error_model="numpy")
+def _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol):
+    """Edge ``e`` of particle i's cell as a pair for the screens: ``(j, bad, delta, slack)``,
+    the neighbour j, whether the pair may be implausible (overlap > frac min(R), or centres
+    closer than ctol min(R), with a rounding margin ``slack``) and its overlap delta."""
+    j = neighbors[e]
+    s0 = shifts[e, 0]
+    s1 = shifts[e, 1]
+    bx = pos[j, 0] + s0 * cell[0, 0] + s1 * cell[0, 1] - pos[i, 0]
+    by = pos[j, 1] + s0 * cell[1, 0] + s1 * cell[1, 1] - pos[i, 1]
+    d = np.sqrt(bx * bx + by * by)
+    rmin = min(radii[i], radii[j])
+    delta = radii[i] + radii[j] - d
+    slack = 1e-9 * (radii[i] + radii[j] + d)
+    bad = delta + slack > frac * rmin or d <= ctol * rmin * (1.0 + 1e-9) + slack
+    return j, bad, delta, slack
+
+
+@njit(cache=True, error_model="numpy")
 def _screen(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
-    """True where some neighbour pair may be implausible (overlap > frac min(R), or centres
-    closer than ctol min(R)); the margins make it flag every pair the exact test refuses."""
+    """True where some neighbour pair may be implausible (:func:`_edge`); the margins make
+    it flag every pair the exact test refuses."""
     n = offsets.shape[0] - 1
     for i in range(n):
         for e in range(offsets[i], offsets[i + 1]):
-            j = neighbors[e]
-            if j <= i:
+            if neighbors[e] <= i:
                 continue
-            s0 = shifts[e, 0]
-            s1 = shifts[e, 1]
-            bx = pos[j, 0] + s0 * cell[0, 0] + s1 * cell[0, 1] - pos[i, 0]
-            by = pos[j, 1] + s0 * cell[1, 0] + s1 * cell[1, 1] - pos[i, 1]
-            d = np.sqrt(bx * bx + by * by)
-            rmin = min(radii[i], radii[j])
-            delta = radii[i] + radii[j] - d
-            slack = 1e-9 * (radii[i] + radii[j] + d)
-            if delta + slack > frac * rmin or d <= ctol * rmin * (1.0 + 1e-9) + slack:
+            if _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol)[1]:
                 return True
     return False
+
+
+@njit(cache=True, error_model="numpy")
+def _collect(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
+    """The neighbour pairs (i < j, in edge order) the exact test must see, once
+    :func:`_screen` has flagged one: ``(edges, owners, n_over_rest)``. They are the pairs
+    :func:`_screen` flags and those whose overlap is zero to within its margin (the exact test
+    decides whether they overlap), as their edges and their cells' particles;
+    ``n_over_rest`` counts the other pairs that certainly overlap."""
+    n = offsets.shape[0] - 1
+    n_over_rest = 0
+    cap = 64
+    edges = np.empty(cap, dtype=np.int64)
+    owners = np.empty(cap, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        for e in range(offsets[i], offsets[i + 1]):
+            if neighbors[e] <= i:
+                continue
+            _, bad, delta, slack = _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol)
+            if not bad:
+                if delta > slack:
+                    n_over_rest += 1
+                    continue
+                if delta < -slack:
+                    continue
+            if m == cap:
+                cap *= 2
+                grown = np.empty(cap, dtype=np.int64)
+                grown[:m] = edges[:m]
+                edges = grown
+                grown = np.empty(cap, dtype=np.int64)
+                grown[:m] = owners[:m]
+                owners = grown
+            edges[m] = e
+            owners[m] = i
+            m += 1
+    return edges[:m], owners[:m], n_over_rest
 
 
 def check_overlaps(t, source: str, ids: np.ndarray | list | None = None) -> None:
     """Refuse implausible overlaps and coincident centres among the tessellation's neighbours.
 
     A compiled screen first (with a rounding margin); only where it flags a pair does the
-    exact vectorised test decide and name the pair."""
-    if not _screen(t.offsets, t.neighbors, t.shifts, t.positions, t.radii, t.cell,
-                   MAX_OVERLAP_FRACTION, COINCIDENT_RTOL):
+    exact vectorised test decide, on the pairs a second compiled pass picks for it, and name
+    the pair."""
+    args = (t.offsets, t.neighbors, t.shifts, t.positions, t.radii, t.cell,
+            MAX_OVERLAP_FRACTION, COINCIDENT_RTOL)
+    if not _screen(*args):
         return
-    owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
-    j = np.asarray(t.neighbors)
-    keep = owner < j
-    i, j = owner[keep], j[keep]
-    if i.size == 0:
-        return
-    branch = t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]
+    edges, i, n_over_rest = _collect(*args)
+    j = np.asarray(t.neighbors)[edges]
+    branch = t.positions[j] + t.shifts[edges] @ t.cell.T - t.positions[i]
     d = np.hypot(branch[:, 0], branch[:, 1])
-    _judge(i, j, d, t.radii, source, ids)
+    _judge(i, j, d, t.radii, source, ids, n_over_rest=n_over_rest)
 
 
 def diagnose(positions: np.ndarray, radii: np.ndarray, cell: np.ndarray, source: str,
