@@ -28,6 +28,9 @@ threads = 1, BLAS threads = 1), the minimum over ``repeats`` after one warm-up o
   and with ``--threads T`` also split between T threads (numba gets T threads; the cells are
   checked to be the one-thread cells bit for bit);
 * descriptors: ``describe_tessellation(t)`` (S0, S2, e_d, theta_d, packing values);
+* checked: ``voidfabric.fabric.describe(positions, radii, cell, threads=1)``, the call a user
+  makes, with its input checks (finite values, disks in the cell, overlaps among the cell
+  neighbours), and with ``--threads T`` also ``threads=T``;
 * qhull alone: ``scipy.spatial.ConvexHull`` of the same lifted points (x, y, x^2+y^2-R^2)
   with the periodic ghosts the qhull route uses: the floor of any qhull-based route;
 * the full qhull route (``method="qhull"``), fewer repeats, up to ``--qroute-max`` disks
@@ -65,6 +68,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
+import warnings  # noqa: E402
 
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
@@ -73,7 +77,8 @@ from numba import njit  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
 from voidfabric.cell import cell_widths, reduce_basis  # noqa: E402
-from voidfabric.fabric import describe_tessellation, tessellate  # noqa: E402
+from voidfabric.fabric import describe, describe_tessellation, tessellate  # noqa: E402
+from voidfabric.fabric.plausibility import PlausibilityWarning  # noqa: E402
 from voidfabric.fabric.tessellation import lifted_ghosts  # noqa: E402
 
 RMIN, RMAX, PHI = 0.15e-3, 0.45e-3, 0.80
@@ -253,6 +258,12 @@ def bench_one(n: int, seed: int, repeats: int, pyvoro_max: int, threads: int = 1
     row["describe_cpu_ms"] = row["tessellation_cpu_ms"] + row["descriptors_cpu_ms"]
     row["describe_threads_ms"] = (row["tessellation_threads_ms"] + row["descriptors_ms"]
                                   if threads > 1 else None)
+    with warnings.catch_warnings():  # the packings' few large overlaps: warned, not refused
+        warnings.simplefilter("ignore", PlausibilityWarning)
+        row["checked_ms"] = _best(lambda: describe(pos, radii, cell, threads=1), repeats)
+        row["checked_threads_ms"] = (
+            _best(lambda: describe(pos, radii, cell, threads=threads), repeats)
+            if threads > 1 else None)
     row["peak_bytes"] = peak_memory(
         lambda: describe_tessellation(tessellate(pos, radii, cell, threads=1)))
     row["bytes_per_particle"] = row["peak_bytes"] / n
@@ -498,7 +509,7 @@ def main(argv: list[str] | None = None) -> int:
     print("dense packings: radii U(0.15, 0.45) mm, packing fraction 0.80, square periodic cell;"
           " times = min of repeats after warm-up, one core, ms; (cpu) = min thread CPU time")
     hdr = (f"{'N':>8} {'tess':>8} {'desc':>7} {'describe':>9} {'(cpu)':>8} {'us/part':>8}"
-           f" {'2 thr':>8} {'MB peak':>8} {'B/part':>7} {'qhull':>8}"
+           f" {'2 thr':>8} {'checked':>8} {'chk 2thr':>8} {'MB peak':>8} {'B/part':>7} {'qhull':>8}"
            f" {'q/desc':>7} {'qroute':>8} {'qr/desc':>8} {'pyvoro':>8} {'pv/desc':>8}"
            f" {'ovl_max':>8}")
     print(hdr)
@@ -509,15 +520,18 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(f"{r['n']:>8} {r['tessellation_ms']:8.2f} {r['descriptors_ms']:7.2f}"
               f" {r['describe_ms']:9.2f} {r['describe_cpu_ms']:8.2f} {r['us_per_particle']:8.3f}"
-              f" {opt(r['describe_threads_ms'], '.2f', 8)} {r['peak_bytes'] / 1e6:8.1f}"
+              f" {opt(r['describe_threads_ms'], '.2f', 8)} {r['checked_ms']:8.2f}"
+              f" {opt(r['checked_threads_ms'], '.2f', 8)} {r['peak_bytes'] / 1e6:8.1f}"
               f" {r['bytes_per_particle']:7.0f} {opt(r['qhull_alone_ms'], '.2f', 8)}"
               f" {opt(r['qhull_alone_over_describe'], '.1f', 7)}"
               f" {opt(r['qhull_route_ms'], '.1f', 8)}"
               f" {opt(r['qhull_route_over_describe'], '.1f', 8)}"
               f" {opt(r['pyvoro_ms'], '.1f', 8)} {opt(r['pyvoro_over_describe'], '.1f', 8)}"
               f" {r['max_overlap_rel']:8.3f}")
-    print("(2 thr: describe with the tessellation split between --threads threads; MB peak: "
-          "numpy/Python memory allocated during one describe, tracemalloc)")
+    print("(2 thr: describe with the tessellation split between --threads threads; checked: "
+          "the whole describe() call with its input checks, one core and (chk 2thr) "
+          "--threads threads; MB peak: numpy/Python memory allocated during one describe, "
+          "tracemalloc)")
     if args.lammps:
         lam = lammps_one_core()
         if lam is None:
