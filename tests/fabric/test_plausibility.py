@@ -120,6 +120,15 @@ def test_direct_search_finds_the_same_pairs_as_brute_force():
         assert got[k] == pytest.approx(v, rel=1e-12)
 
 
+def _all_pairs(t):
+    """Every neighbour pair (i < j) of a tessellation and its centre distance, for the exact
+    test, written directly (vectorised, no screen)."""
+    owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
+    keep = owner < t.neighbors
+    i, j = owner[keep], t.neighbors[keep]
+    return i, j, np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+
+
 def test_compiled_screen_flags_every_pair_the_exact_test_refuses():
     """The compiled pre-screen of check_overlaps must never pass a packing the exact test
     (all neighbour pairs, vectorised) refuses: overlaps just above and below 20 %."""
@@ -140,10 +149,7 @@ def test_compiled_screen_flags_every_pair_the_exact_test_refuses():
         r = r.copy()
         r[k] = dist.min() - r[0] + frac * r[0]
         t = tessellate(pos, r, cell)
-        owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
-        keep = owner < t.neighbors
-        i, j = owner[keep], t.neighbors[keep]
-        d = np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+        i, j, d = _all_pairs(t)
         try:
             _judge(i, j, d, t.radii, "x", None, refuse=True)
             exact_refuses = False
@@ -193,10 +199,7 @@ def test_screened_check_decides_as_the_exact_test_over_every_pair(seed):
     seen = set()
     for scale in np.linspace(0.8, 2.2, 40):
         t = tessellate(pos, base * scale, cell)
-        owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
-        keep = owner < t.neighbors
-        i, j = owner[keep], t.neighbors[keep]
-        d = np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+        i, j, d = _all_pairs(t)
         want = _outcome(lambda: _judge(i, j, d, t.radii, "x", None))  # noqa: B023
         got = _outcome(lambda: check_overlaps(t, "x"))  # noqa: B023
         assert got == want, scale
@@ -220,10 +223,7 @@ def test_screened_check_counts_touching_pairs_as_the_exact_test():
     r = np.full(len(pos), r0)
     r[[7, 29, 50]] *= 1.3
     t = tessellate(pos, r, cell)
-    owner = np.repeat(np.arange(t.n), np.diff(t.offsets))
-    keep = owner < t.neighbors
-    i, j = owner[keep], t.neighbors[keep]
-    d = np.hypot(*(t.positions[j] + t.shifts[keep] @ t.cell.T - t.positions[i]).T)
+    i, j, d = _all_pairs(t)
     touching = np.abs(r[i] + r[j] - d) <= 1e-12 * r0
     assert touching.sum() > 100 and (r[i] + r[j] - d)[touching].max() > 0
     assert _outcome(lambda: check_overlaps(t, "x")) == _outcome(

@@ -173,9 +173,9 @@ def _judge(i: np.ndarray, j: np.ndarray, d: np.ndarray, radii: np.ndarray, sourc
 
 @njit(cache=True, error_model="numpy")
 def _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol):
-    """Edge ``e`` of particle i's cell as a pair for the screens: ``(j, bad, delta, slack)``,
-    the neighbour j, whether the pair may be implausible (overlap > frac min(R), or centres
-    closer than ctol min(R), with a rounding margin ``slack``) and its overlap delta."""
+    """Edge ``e`` of particle i's cell as a pair for the screens: ``(bad, delta, slack)``,
+    whether the pair may be implausible (overlap > frac min(R), or centres closer than
+    ctol min(R), with a rounding margin ``slack``) and its overlap delta."""
     j = neighbors[e]
     s0 = shifts[e, 0]
     s1 = shifts[e, 1]
@@ -186,7 +186,7 @@ def _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol):
     delta = radii[i] + radii[j] - d
     slack = 1e-9 * (radii[i] + radii[j] + d)
     bad = delta + slack > frac * rmin or d <= ctol * rmin * (1.0 + 1e-9) + slack
-    return j, bad, delta, slack
+    return bad, delta, slack
 
 
 @njit(cache=True, error_model="numpy")
@@ -198,7 +198,7 @@ def _screen(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
         for e in range(offsets[i], offsets[i + 1]):
             if neighbors[e] <= i:
                 continue
-            if _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol)[1]:
+            if _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol)[0]:
                 return True
     return False
 
@@ -206,39 +206,32 @@ def _screen(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
 @njit(cache=True, error_model="numpy")
 def _collect(offsets, neighbors, shifts, pos, radii, cell, frac, ctol):
     """The neighbour pairs (i < j, in edge order) the exact test must see, once
-    :func:`_screen` has flagged one: ``(edges, owners, n_over_rest)``. They are the pairs
+    :func:`_screen` has flagged one: ``(edges, n_over_rest)``. They are the pairs
     :func:`_screen` flags and those whose overlap is zero to within its margin (the exact test
-    decides whether they overlap), as their edges and their cells' particles;
-    ``n_over_rest`` counts the other pairs that certainly overlap."""
+    decides whether they overlap), as their edges; ``n_over_rest`` counts the other pairs
+    that certainly overlap."""
     n = offsets.shape[0] - 1
     n_over_rest = 0
-    cap = 64
-    edges = np.empty(cap, dtype=np.int64)
-    owners = np.empty(cap, dtype=np.int64)
+    edges = np.empty(64, dtype=np.int64)
     m = 0
     for i in range(n):
         for e in range(offsets[i], offsets[i + 1]):
             if neighbors[e] <= i:
                 continue
-            _, bad, delta, slack = _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol)
+            bad, delta, slack = _edge(i, e, neighbors, shifts, pos, radii, cell, frac, ctol)
             if not bad:
                 if delta > slack:
                     n_over_rest += 1
                     continue
                 if delta < -slack:
                     continue
-            if m == cap:
-                cap *= 2
-                grown = np.empty(cap, dtype=np.int64)
-                grown[:m] = edges[:m]
+            if m == edges.shape[0]:
+                grown = np.empty(2 * m, dtype=np.int64)
+                grown[:m] = edges
                 edges = grown
-                grown = np.empty(cap, dtype=np.int64)
-                grown[:m] = owners[:m]
-                owners = grown
             edges[m] = e
-            owners[m] = i
             m += 1
-    return edges[:m], owners[:m], n_over_rest
+    return edges[:m], n_over_rest
 
 
 def check_overlaps(t, source: str, ids: np.ndarray | list | None = None) -> None:
@@ -251,7 +244,8 @@ def check_overlaps(t, source: str, ids: np.ndarray | list | None = None) -> None
             MAX_OVERLAP_FRACTION, COINCIDENT_RTOL)
     if not _screen(*args):
         return
-    edges, i, n_over_rest = _collect(*args)
+    edges, n_over_rest = _collect(*args)
+    i = np.searchsorted(t.offsets, edges, side="right") - 1  # the cell each edge is of
     j = np.asarray(t.neighbors)[edges]
     branch = t.positions[j] + t.shifts[edges] @ t.cell.T - t.positions[i]
     d = np.hypot(branch[:, 0], branch[:, 1])
